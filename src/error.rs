@@ -1,0 +1,44 @@
+//! The top-level error type: one variant per stage, each wrapping that stage's
+//! own typed error. Every message names the file, link or line involved.
+
+use std::path::PathBuf;
+
+use crate::{config::ConfigError, mesh::MeshError, scene::SceneError};
+
+/// Any error `shatter` reports to a user.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// Configuration or materials file problem.
+    #[error(transparent)]
+    Config(#[from] ConfigError),
+    /// Scene description (URDF, URIs, joint tree, mesh files) problem.
+    #[error(transparent)]
+    Scene(#[from] SceneError),
+    /// Mesh content problem (non-finite coordinates, nothing left after cleaning, ...).
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+    /// Writing an output file failed.
+    #[error("cannot write {}: {source}", path.display())]
+    Output {
+        /// The file that could not be written.
+        path: PathBuf,
+        /// The underlying I/O error.
+        source: std::io::Error,
+    },
+    /// A bug or an environment failure, not the user's input.
+    #[error("internal error: {0}")]
+    Internal(String),
+}
+
+impl Error {
+    /// Process exit code for this error: 2 for bad input, 1 for internal failures.
+    pub fn exit_code(&self) -> i32 {
+        match self {
+            Error::Config(_) | Error::Scene(_) | Error::Mesh(_) => 2,
+            Error::Output { .. } | Error::Internal(_) => 1,
+        }
+    }
+}
+
+/// Result with the crate's [`Error`].
+pub type Result<T, E = Error> = std::result::Result<T, E>;

@@ -1,0 +1,291 @@
+//! A static bounding-volume hierarchy over axis-aligned boxes.
+//!
+//! Built top-down by median split along the longest axis of the centroid
+//! bounds; nodes are stored flat, in depth-first order. Queries use an explicit
+//! stack and visit items in a deterministic order.
+
+use super::P3;
+
+/// An axis-aligned bounding box, in metres.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Aabb {
+    /// Minimum corner.
+    pub min: [f64; 3],
+    /// Maximum corner.
+    pub max: [f64; 3],
+}
+
+impl Aabb {
+    /// The empty box (contains nothing; the identity for [`Aabb::union`]).
+    pub const EMPTY: Aabb = Aabb { min: [f64::INFINITY; 3], max: [f64::NEG_INFINITY; 3] };
+
+    /// The smallest box containing all `points`.
+    pub fn from_points<'a>(points: impl IntoIterator<Item = &'a P3>) -> Aabb {
+        let mut b = Aabb::EMPTY;
+        for p in points {
+            b.grow(p);
+        }
+        b
+    }
+
+    /// Extends the box to contain `p`.
+    #[inline]
+    pub fn grow(&mut self, p: &P3) {
+        for k in 0..3 {
+            self.min[k] = self.min[k].min(p[k]);
+            self.max[k] = self.max[k].max(p[k]);
+        }
+    }
+
+    /// The smallest box containing both boxes.
+    #[inline]
+    pub fn union(&self, o: &Aabb) -> Aabb {
+        let mut r = *self;
+        for k in 0..3 {
+            r.min[k] = r.min[k].min(o.min[k]);
+            r.max[k] = r.max[k].max(o.max[k]);
+        }
+        r
+    }
+
+    /// The box grown by `margin` metres on every side.
+    #[inline]
+    pub fn inflated(&self, margin: f64) -> Aabb {
+        let mut r = *self;
+        for k in 0..3 {
+            r.min[k] -= margin;
+            r.max[k] += margin;
+        }
+        r
+    }
+
+    /// Whether the closed boxes share at least one point.
+    #[inline]
+    pub fn overlaps(&self, o: &Aabb) -> bool {
+        (0..3).all(|k| self.min[k] <= o.max[k] && o.min[k] <= self.max[k])
+    }
+
+    /// Whether the box contains no point.
+    pub fn is_empty(&self) -> bool {
+        (0..3).any(|k| self.min[k] > self.max[k])
+    }
+
+    /// Length of the diagonal, metres (0 for an empty box).
+    pub fn diagonal(&self) -> f64 {
+        if self.is_empty() {
+            return 0.0;
+        }
+        let d: f64 = (0..3).map(|k| (self.max[k] - self.min[k]).powi(2)).sum();
+        d.sqrt()
+    }
+
+    /// Centre of the box.
+    #[inline]
+    pub fn center(&self) -> [f64; 3] {
+        [
+            0.5 * (self.min[0] + self.max[0]),
+            0.5 * (self.min[1] + self.max[1]),
+            0.5 * (self.min[2] + self.max[2]),
+        ]
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Node {
+    bounds: Aabb,
+    /// Leaf: first index into `items`; inner: index of the right child (the
+    /// left child always follows its parent).
+    start_or_right: u32,
+    /// Number of items for a leaf, 0 for an inner node.
+    count: u32,
+}
+
+/// A bounding-volume hierarchy over a fixed set of boxes, identified by their
+/// index in the slice given to [`Bvh::build`].
+#[derive(Debug, Clone)]
+pub struct Bvh {
+    nodes: Vec<Node>,
+    items: Vec<u32>,
+    /// Boxes in `items` order, for the per-item test in leaves.
+    leaf_boxes: Vec<Aabb>,
+}
+
+const LEAF_SIZE: usize = 4;
+
+impl Bvh {
+    /// Builds the hierarchy over `boxes`. O(n log n).
+    pub fn build(boxes: &[Aabb]) -> Bvh {
+        let mut items: Vec<u32> = (0..boxes.len() as u32).collect();
+        let centers: Vec<[f64; 3]> = boxes.iter().map(Aabb::center).collect();
+        let mut nodes = Vec::with_capacity(2 * boxes.len() / LEAF_SIZE + 1);
+        if !boxes.is_empty() {
+            build_rec(boxes, &centers, &mut items, 0, &mut nodes);
+        }
+        let leaf_boxes = items.iter().map(|&i| boxes[i as usize]).collect();
+        Bvh { nodes, items, leaf_boxes }
+    }
+
+    /// Number of boxes in the hierarchy.
+    pub fn len(&self) -> usize {
+        self.items.len()
+    }
+
+    /// Whether the hierarchy holds no box.
+    pub fn is_empty(&self) -> bool {
+        self.items.is_empty()
+    }
+
+    /// Calls `f(i)` for every box `i` that overlaps `query`.
+    pub fn query(&self, query: &Aabb, mut f: impl FnMut(u32)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            if !node.bounds.overlaps(query) {
+                continue;
+            }
+            if node.count > 0 {
+                let s = node.start_or_right as usize;
+                for k in s..s + node.count as usize {
+                    if self.leaf_boxes[k].overlaps(query) {
+                        f(self.items[k]);
+                    }
+                }
+            } else {
+                stack.push(node.start_or_right);
+                stack.push(n + 1);
+            }
+        }
+    }
+
+    /// Visits every box whose bounds a ray-segment may hit: calls `f(i)` for
+    /// each box overlapping the segment's bounding box, pruned by a slab test.
+    pub fn query_segment(&self, a: &P3, b: &P3, mut f: impl FnMut(u32)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let d = b - a;
+        let inv = [1.0 / d.x, 1.0 / d.y, 1.0 / d.z];
+        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        stack.push(0);
+        while let Some(n) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            if !slab_hit(&node.bounds, a, &inv) {
+                continue;
+            }
+            if node.count > 0 {
+                let s = node.start_or_right as usize;
+                for k in s..s + node.count as usize {
+                    if slab_hit(&self.leaf_boxes[k], a, &inv) {
+                        f(self.items[k]);
+                    }
+                }
+            } else {
+                stack.push(node.start_or_right);
+                stack.push(n + 1);
+            }
+        }
+    }
+}
+
+/// Whether the segment `a + t d`, t in [0, 1], meets the box (conservative).
+fn slab_hit(b: &Aabb, a: &P3, inv: &[f64; 3]) -> bool {
+    let mut t0 = 0.0f64;
+    let mut t1 = 1.0f64;
+    for k in 0..3 {
+        let (mut lo, mut hi) = ((b.min[k] - a[k]) * inv[k], (b.max[k] - a[k]) * inv[k]);
+        if lo > hi {
+            std::mem::swap(&mut lo, &mut hi);
+        }
+        // NaN (0 * inf) means the segment is parallel and on the slab plane: keep.
+        if lo.is_nan() || hi.is_nan() {
+            if a[k] < b.min[k] || a[k] > b.max[k] {
+                return false;
+            }
+            continue;
+        }
+        t0 = t0.max(lo);
+        t1 = t1.min(hi);
+        if t0 > t1 * (1.0 + 1e-12) + 1e-300 {
+            return false;
+        }
+    }
+    true
+}
+
+fn build_rec(
+    boxes: &[Aabb],
+    centers: &[[f64; 3]],
+    items: &mut [u32],
+    offset: usize,
+    nodes: &mut Vec<Node>,
+) -> u32 {
+    let me = nodes.len() as u32;
+    let mut bounds = Aabb::EMPTY;
+    for &i in items.iter() {
+        bounds = bounds.union(&boxes[i as usize]);
+    }
+    if items.len() <= LEAF_SIZE {
+        nodes.push(Node { bounds, start_or_right: offset as u32, count: items.len() as u32 });
+        return me;
+    }
+    let mut cb = Aabb::EMPTY;
+    for &i in items.iter() {
+        cb.grow(&P3::from(centers[i as usize]));
+    }
+    let ext: Vec<f64> = (0..3).map(|k| cb.max[k] - cb.min[k]).collect();
+    let axis = if ext[0] >= ext[1] && ext[0] >= ext[2] {
+        0
+    } else if ext[1] >= ext[2] {
+        1
+    } else {
+        2
+    };
+    let mid = items.len() / 2;
+    items.select_nth_unstable_by(mid, |&x, &y| {
+        centers[x as usize][axis].total_cmp(&centers[y as usize][axis]).then(x.cmp(&y))
+    });
+    nodes.push(Node { bounds, start_or_right: 0, count: 0 });
+    let (left, right) = items.split_at_mut(mid);
+    build_rec(boxes, centers, left, offset, nodes);
+    let r = build_rec(boxes, centers, right, offset + mid, nodes);
+    nodes[me as usize].start_or_right = r;
+    me
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn unit_box(x: f64) -> Aabb {
+        Aabb { min: [x, 0.0, 0.0], max: [x + 1.0, 1.0, 1.0] }
+    }
+
+    #[test]
+    fn query_matches_brute_force() {
+        let boxes: Vec<Aabb> = (0..200).map(|i| unit_box(((i * 37) % 101) as f64 * 0.5)).collect();
+        let bvh = Bvh::build(&boxes);
+        for q in 0..50 {
+            let qb = unit_box(q as f64 * 1.1).inflated(0.05);
+            let mut got = vec![];
+            bvh.query(&qb, |i| got.push(i));
+            got.sort();
+            let want: Vec<u32> =
+                (0..boxes.len() as u32).filter(|&i| boxes[i as usize].overlaps(&qb)).collect();
+            assert_eq!(got, want);
+        }
+    }
+
+    #[test]
+    fn segment_query_is_conservative() {
+        let boxes: Vec<Aabb> = (0..50).map(|i| unit_box(i as f64 * 2.0)).collect();
+        let bvh = Bvh::build(&boxes);
+        let mut got = vec![];
+        bvh.query_segment(&P3::new(-1.0, 0.5, 0.5), &P3::new(4.5, 0.5, 0.5), |i| got.push(i));
+        got.sort();
+        assert_eq!(got, vec![0, 1, 2]);
+    }
+}

@@ -1,0 +1,15 @@
+//! Geometric kernel shared by the stages: axis-aligned boxes, a bounding-volume
+//! hierarchy over boxes, and exact (adaptive-precision) triangle predicates.
+//!
+//! Pure functions of their inputs: no I/O, no global state.
+
+mod bvh;
+mod predicates;
+
+pub use bvh::{Aabb, Bvh};
+pub use predicates::{segment_triangle_intersect, triangle_pair_intersects, triangles_intersect, Shared};
+
+/// A point or vector in metres, double precision.
+pub type P3 = nalgebra::Point3<f64>;
+/// A vector in metres (or unitless, for directions), double precision.
+pub type V3 = nalgebra::Vector3<f64>;

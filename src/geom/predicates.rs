@@ -1,0 +1,299 @@
+//! Exact triangle and segment intersection tests.
+//!
+//! Every decision is taken from the signs of `orient3d`/`orient2d`, evaluated
+//! with Shewchuk's adaptive-precision arithmetic (the `robust` crate), so the
+//! answers are exact for the `f64` inputs: no epsilon, no false negatives from
+//! round-off. All sets are closed: touching counts as intersecting.
+
+use robust::{orient2d, orient3d, Coord, Coord3D};
+
+use super::P3;
+
+#[inline]
+fn c3(p: &P3) -> Coord3D<f64> {
+    Coord3D { x: p.x, y: p.y, z: p.z }
+}
+
+#[inline]
+fn o3(a: &P3, b: &P3, c: &P3, d: &P3) -> f64 {
+    orient3d(c3(a), c3(b), c3(c), c3(d))
+}
+
+/// Projection onto the coordinate plane that drops axis `drop`.
+#[inline]
+fn c2(p: &P3, drop: usize) -> Coord<f64> {
+    match drop {
+        0 => Coord { x: p.y, y: p.z },
+        1 => Coord { x: p.z, y: p.x },
+        _ => Coord { x: p.x, y: p.y },
+    }
+}
+
+#[inline]
+fn o2(a: &P3, b: &P3, c: &P3, drop: usize) -> f64 {
+    orient2d(c2(a, drop), c2(b, drop), c2(c, drop))
+}
+
+/// The axis along which the triangle's normal is largest: dropping it gives a
+/// non-degenerate projection of the triangle's plane.
+fn dominant_axis(p: &P3, q: &P3, r: &P3) -> usize {
+    let n = (q - p).cross(&(r - p));
+    let (x, y, z) = (n.x.abs(), n.y.abs(), n.z.abs());
+    if x >= y && x >= z {
+        0
+    } else if y >= z {
+        1
+    } else {
+        2
+    }
+}
+
+#[inline]
+fn same_sign_closed(a: f64, b: f64, c: f64) -> bool {
+    (a >= 0.0 && b >= 0.0 && c >= 0.0) || (a <= 0.0 && b <= 0.0 && c <= 0.0)
+}
+
+/// Closed 2D point-in-triangle test in projection `drop`.
+fn point_in_tri_2d(a: &P3, p: &P3, q: &P3, r: &P3, drop: usize) -> bool {
+    same_sign_closed(o2(p, q, a, drop), o2(q, r, a, drop), o2(r, p, a, drop))
+}
+
+/// Closed 2D segment-segment intersection in projection `drop`.
+fn seg_seg_2d(a: &P3, b: &P3, c: &P3, d: &P3, drop: usize) -> bool {
+    let d1 = o2(c, d, a, drop);
+    let d2 = o2(c, d, b, drop);
+    let d3 = o2(a, b, c, drop);
+    let d4 = o2(a, b, d, drop);
+    if ((d1 > 0.0 && d2 < 0.0) || (d1 < 0.0 && d2 > 0.0))
+        && ((d3 > 0.0 && d4 < 0.0) || (d3 < 0.0 && d4 > 0.0))
+    {
+        return true;
+    }
+    let on = |p: &P3, q: &P3, x: &P3| {
+        let (p2, q2, x2) = (c2(p, drop), c2(q, drop), c2(x, drop));
+        x2.x >= p2.x.min(q2.x) && x2.x <= p2.x.max(q2.x) && x2.y >= p2.y.min(q2.y) && x2.y <= p2.y.max(q2.y)
+    };
+    (d1 == 0.0 && on(c, d, a))
+        || (d2 == 0.0 && on(c, d, b))
+        || (d3 == 0.0 && on(a, b, c))
+        || (d4 == 0.0 && on(a, b, d))
+}
+
+fn coplanar_seg_tri(a: &P3, b: &P3, p: &P3, q: &P3, r: &P3) -> bool {
+    let drop = dominant_axis(p, q, r);
+    point_in_tri_2d(a, p, q, r, drop)
+        || point_in_tri_2d(b, p, q, r, drop)
+        || seg_seg_2d(a, b, p, q, drop)
+        || seg_seg_2d(a, b, q, r, drop)
+        || seg_seg_2d(a, b, r, p, drop)
+}
+
+/// Whether the closed segment `a`-`b` meets the closed triangle `t`. Exact.
+pub fn segment_triangle_intersect(a: &P3, b: &P3, t: &[P3; 3]) -> bool {
+    let [p, q, r] = t;
+    let da = o3(p, q, r, a);
+    let db = o3(p, q, r, b);
+    if (da > 0.0 && db > 0.0) || (da < 0.0 && db < 0.0) {
+        return false;
+    }
+    if da == 0.0 && db == 0.0 {
+        return coplanar_seg_tri(a, b, p, q, r);
+    }
+    // The segment crosses or touches the plane; does its line pass through t?
+    same_sign_closed(o3(a, b, p, q), o3(a, b, q, r), o3(a, b, r, p))
+}
+
+/// Whether two closed triangles share at least one point. Exact.
+///
+/// Two triangles meet exactly when an edge of one meets the other triangle
+/// (the ends of their intersection lie on the boundary of one of them).
+pub fn triangles_intersect(t1: &[P3; 3], t2: &[P3; 3]) -> bool {
+    for (a, b) in [(0, 1), (1, 2), (2, 0)] {
+        if segment_triangle_intersect(&t1[a], &t1[b], t2) || segment_triangle_intersect(&t2[a], &t2[b], t1) {
+            return true;
+        }
+    }
+    false
+}
+
+/// The mesh feature two triangles share, in their local corner indices.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Shared {
+    /// No common vertex.
+    None,
+    /// One common vertex: corner `.0` of the first is corner `.1` of the second.
+    Vertex(usize, usize),
+    /// A common edge: corners `.0` of the first and `.1` of the second are the
+    /// same two vertices, in that order.
+    Edge([usize; 2], [usize; 2]),
+    /// All three vertices shared (a duplicated triangle).
+    All,
+}
+
+impl Shared {
+    /// The shared feature of two index triangles.
+    pub fn of(a: &[u32; 3], b: &[u32; 3]) -> Shared {
+        let mut pairs = [(0usize, 0usize); 3];
+        let mut n = 0;
+        for i in 0..3 {
+            for j in 0..3 {
+                if a[i] == b[j] {
+                    pairs[n] = (i, j);
+                    n += 1;
+                }
+            }
+        }
+        match n {
+            0 => Shared::None,
+            1 => Shared::Vertex(pairs[0].0, pairs[0].1),
+            2 => Shared::Edge([pairs[0].0, pairs[1].0], [pairs[0].1, pairs[1].1]),
+            _ => Shared::All,
+        }
+    }
+}
+
+/// Whether the closed direction `u - v` lies in the closed wedge of triangle
+/// `(v, c, d)` at `v`, all four points being coplanar.
+fn ray_in_wedge(v: &P3, u: &P3, c: &P3, d: &P3) -> bool {
+    let drop = dominant_axis(v, c, d);
+    let s = o2(v, c, d, drop);
+    let s1 = o2(v, c, u, drop);
+    let s2 = o2(v, u, d, drop);
+    if s > 0.0 {
+        if s1 < 0.0 || s2 < 0.0 {
+            return false;
+        }
+    } else if s1 > 0.0 || s2 > 0.0 {
+        return false;
+    }
+    // On a boundary ray: make sure it is that ray and not its opposite.
+    if s1 == 0.0 && (u - v).dot(&(c - v)) <= 0.0 {
+        return false;
+    }
+    if s2 == 0.0 && (u - v).dot(&(d - v)) <= 0.0 {
+        return false;
+    }
+    true
+}
+
+/// Whether two triangles of one mesh intersect beyond the feature they share.
+///
+/// Adjacent triangles touch by construction; that contact is not a collision.
+/// What still counts: for a shared vertex, any other common point (the
+/// non-shared edges are tested against the other triangle, and in the coplanar
+/// case the edges at the shared vertex against the other's wedge); for a shared
+/// edge, a fold (coplanar, with both third vertices on the same side).
+pub fn triangle_pair_intersects(t1: &[P3; 3], t2: &[P3; 3], shared: Shared) -> bool {
+    match shared {
+        Shared::None => triangles_intersect(t1, t2),
+        Shared::All => true,
+        Shared::Vertex(i, j) => {
+            let (a, b) = (&t1[(i + 1) % 3], &t1[(i + 2) % 3]);
+            let (c, d) = (&t2[(j + 1) % 3], &t2[(j + 2) % 3]);
+            let v = &t1[i];
+            if segment_triangle_intersect(a, b, t2) || segment_triangle_intersect(c, d, t1) {
+                return true;
+            }
+            // An edge at v can enter the other triangle only if it lies in its plane.
+            for u in [a, b] {
+                if o3(v, c, d, u) == 0.0 && ray_in_wedge(v, u, c, d) {
+                    return true;
+                }
+            }
+            for u in [c, d] {
+                if o3(v, a, b, u) == 0.0 && ray_in_wedge(v, u, a, b) {
+                    return true;
+                }
+            }
+            false
+        }
+        Shared::Edge(e1, _) => {
+            let (u, w) = (&t1[e1[0]], &t1[e1[1]]);
+            let a = &t1[3 - e1[0] - e1[1]];
+            let b = t2
+                .iter()
+                .find(|p| *p != u && *p != w)
+                .expect("a triangle sharing an edge has a third vertex");
+            if o3(u, w, a, b) != 0.0 {
+                return false;
+            }
+            let drop = dominant_axis(u, w, a);
+            let sa = o2(u, w, a, drop);
+            let sb = o2(u, w, b, drop);
+            (sa > 0.0 && sb > 0.0) || (sa < 0.0 && sb < 0.0)
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn p(x: f64, y: f64, z: f64) -> P3 {
+        P3::new(x, y, z)
+    }
+
+    #[test]
+    fn crossing_triangles() {
+        let t1 = [p(0., 0., 0.), p(1., 0., 0.), p(0., 1., 0.)];
+        let t2 = [p(0.2, 0.2, -1.), p(0.2, 0.2, 1.), p(5., 5., 0.5)];
+        assert!(triangles_intersect(&t1, &t2));
+        let t3 = [p(0.2, 0.2, 0.1), p(0.3, 0.2, 1.), p(5., 5., 0.5)];
+        assert!(!triangles_intersect(&t1, &t3));
+    }
+
+    #[test]
+    fn coplanar_containment_and_touching() {
+        let big = [p(0., 0., 0.), p(10., 0., 0.), p(0., 10., 0.)];
+        let small = [p(1., 1., 0.), p(2., 1., 0.), p(1., 2., 0.)];
+        assert!(triangles_intersect(&big, &small));
+        let apart = [p(11., 11., 0.), p(12., 11., 0.), p(11., 12., 0.)];
+        assert!(!triangles_intersect(&big, &apart));
+        // Touching at a single point counts (closed sets).
+        let touch = [p(10., 0., 0.), p(11., 0., 0.), p(10., 1., 0.)];
+        assert!(triangles_intersect(&big, &touch));
+    }
+
+    #[test]
+    fn adjacent_flat_fan_is_not_a_collision() {
+        // Four coplanar triangles around the origin.
+        let o = p(0., 0., 0.);
+        let r = [p(1., 0., 0.), p(0., 1., 0.), p(-1., 0., 0.), p(0., -1., 0.)];
+        let t = |i: usize| [o, r[i], r[(i + 1) % 4]];
+        // Opposite triangles share only the centre vertex.
+        assert!(!triangle_pair_intersects(&t(0), &t(2), Shared::Vertex(0, 0)));
+        // Neighbours share an edge (o, r1): corners (0,2) of t0 and (0,1) of t1.
+        assert!(!triangle_pair_intersects(&t(0), &t(1), Shared::Edge([0, 2], [0, 1])));
+    }
+
+    #[test]
+    fn fold_over_a_shared_edge_is_a_collision() {
+        let t1 = [p(0., 0., 0.), p(1., 0., 0.), p(0.5, 1., 0.)];
+        let t2 = [p(1., 0., 0.), p(0., 0., 0.), p(0.5, 0.5, 0.)];
+        assert!(triangle_pair_intersects(&t1, &t2, Shared::Edge([0, 1], [1, 0])));
+        // Bent, not folded.
+        let t3 = [p(1., 0., 0.), p(0., 0., 0.), p(0.5, -1., 0.3)];
+        assert!(!triangle_pair_intersects(&t1, &t3, Shared::Edge([0, 1], [1, 0])));
+    }
+
+    #[test]
+    fn shared_vertex_penetration_is_a_collision() {
+        let t1 = [p(0., 0., 0.), p(1., 0., 0.), p(0., 1., 0.)];
+        // Shares the origin and pierces t1 with its far edge.
+        let t2 = [p(0., 0., 0.), p(0.3, 0.3, -1.), p(0.3, 0.3, 1.)];
+        assert!(triangle_pair_intersects(&t1, &t2, Shared::Vertex(0, 0)));
+        // Shares the origin, leaves upward.
+        let t3 = [p(0., 0., 0.), p(-1., 0., 1.), p(0., -1., 1.)];
+        assert!(!triangle_pair_intersects(&t1, &t3, Shared::Vertex(0, 0)));
+        // Coplanar, overlapping wedge at the shared vertex.
+        let t4 = [p(0., 0., 0.), p(1., 1., 0.), p(-1., 1., 0.)];
+        assert!(triangle_pair_intersects(&t1, &t4, Shared::Vertex(0, 0)));
+    }
+
+    #[test]
+    fn shared_detection() {
+        assert_eq!(Shared::of(&[0, 1, 2], &[3, 4, 5]), Shared::None);
+        assert_eq!(Shared::of(&[0, 1, 2], &[2, 4, 5]), Shared::Vertex(2, 0));
+        assert_eq!(Shared::of(&[0, 1, 2], &[1, 0, 5]), Shared::Edge([0, 1], [1, 0]));
+    }
+}

@@ -1,0 +1,27 @@
+//! `shatter`: breakable objects for ROS 2.
+//!
+//! The crate is a pipeline whose stages are modules, in data-flow order:
+//!
+//! 1. [`scene`]: URDF (or a bare mesh file) to placed, raw triangle meshes per link.
+//! 2. [`mesh`]: raw meshes to clean, consistently oriented triangle meshes, with a report.
+//! 3. later stages (thick shells, springs, fracture, fragments, rigid bodies, ROS, bags)
+//!    are siblings of these, each with one entry point.
+//!
+//! [`geom`] holds the geometric kernel shared by the stages (exact predicates,
+//! bounding-volume hierarchy); [`config`] the user-facing configuration and the
+//! materials table; [`app`] the command implementations behind the `shatter`
+//! binary. See `ARCHITECTURE.md` for the invariants.
+//!
+//! Units are SI throughout: metres, kilograms, seconds, newtons.
+#![warn(missing_docs)]
+// Index loops read better than iterator chains in geometric and numeric kernels.
+#![allow(clippy::needless_range_loop)]
+
+pub mod app;
+pub mod config;
+pub mod error;
+pub mod geom;
+pub mod mesh;
+pub mod scene;
+
+pub use error::{Error, Result};

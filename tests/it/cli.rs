@@ -1,0 +1,84 @@
+//! The command line: subcommands run, exit codes, JSON field names.
+
+use serde_json::Value;
+
+use crate::common::{data, run, shatter};
+
+#[test]
+fn demo_runs_on_the_bundled_scene() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut c = shatter();
+    c.arg("demo").arg("--out").arg(dir.path().join("out"));
+    let (code, out, err) = run(c);
+    assert_eq!(code, 0, "{err}");
+    for name in ["vase", "glass", "tile", "box"] {
+        assert!(out.contains(name), "{out}");
+    }
+    let j: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/scene.json")).unwrap()).unwrap();
+    assert_eq!(j["scene"], "shatter_demo");
+}
+
+#[test]
+fn inspect_json_field_names_are_stable() {
+    let mut c = shatter();
+    c.args(["inspect", "--json"]).arg(data("spot.obj"));
+    let (code, out, err) = run(c);
+    assert_eq!(code, 0, "{err}");
+    let j: Value = serde_json::from_str(&out).unwrap();
+    for k in ["scene", "kind", "source", "warnings", "links"] {
+        assert!(j.get(k).is_some(), "missing {k}");
+    }
+    let l = &j["links"][0];
+    for k in ["name", "parent", "joint", "pose", "visuals", "raw_triangles", "breakable", "mesh"] {
+        assert!(l.get(k).is_some(), "missing links[].{k}");
+    }
+    let r = &l["mesh"]["report"];
+    for k in [
+        "vertices",
+        "triangles",
+        "components",
+        "boundary_edges",
+        "boundary_loops",
+        "non_manifold_edges",
+        "non_manifold_vertices",
+        "self_intersecting_pairs",
+        "closed",
+        "volume",
+        "area",
+        "bbox_min",
+        "bbox_max",
+        "diagonal",
+        "shortest_edge",
+        "longest_edge",
+    ] {
+        assert!(r.get(k).is_some(), "missing report.{k}");
+    }
+    assert_eq!(l["breakable"]["material"], "porcelain");
+    assert_eq!(l["breakable"]["thickness"], 0.004);
+}
+
+#[test]
+fn inspect_text_and_bench_run() {
+    let mut c = shatter();
+    c.arg("inspect").arg(data("cow.obj"));
+    let (code, out, _) = run(c);
+    assert_eq!(code, 0);
+    assert!(out.contains("self-intersecting triangle pairs: 81"), "{out}");
+    let mut c = shatter();
+    c.args(["bench", "load", "--runs", "1", "--json"]).arg(data("cow.obj"));
+    let (code, out, err) = run(c);
+    assert_eq!(code, 0, "{err}");
+    let j: Value = serde_json::from_str(&out).unwrap();
+    assert_eq!(j["input_triangles"], 5804);
+}
+
+#[test]
+fn usage_errors_exit_2() {
+    let (code, _, _) = run({
+        let mut c = shatter();
+        c.arg("no-such-command");
+        c
+    });
+    assert_eq!(code, 2);
+}
