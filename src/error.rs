@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use crate::{config::ConfigError, mesh::MeshError, scene::SceneError};
+use crate::{config::ConfigError, mesh::MeshError, scene::SceneError, shell::ShellError};
 
 /// Any error `shatter` reports to a user.
 #[derive(Debug, thiserror::Error)]
@@ -17,6 +17,9 @@ pub enum Error {
     /// Mesh content problem (non-finite coordinates, nothing left after cleaning, ...).
     #[error(transparent)]
     Mesh(#[from] MeshError),
+    /// Thick-shell construction refused its input or parameters.
+    #[error(transparent)]
+    Shell(#[from] ShellError),
     /// Writing an output file failed.
     #[error("cannot write {}: {source}", path.display())]
     Output {
@@ -34,7 +37,7 @@ impl Error {
     /// Process exit code for this error: 2 for bad input, 1 for internal failures.
     pub fn exit_code(&self) -> i32 {
         match self {
-            Error::Config(_) | Error::Scene(_) | Error::Mesh(_) => 2,
+            Error::Config(_) | Error::Scene(_) | Error::Mesh(_) | Error::Shell(_) => 2,
             Error::Output { .. } | Error::Internal(_) => 1,
         }
     }

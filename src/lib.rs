@@ -23,5 +23,6 @@ pub mod error;
 pub mod geom;
 pub mod mesh;
 pub mod scene;
+pub mod shell;
 
 pub use error::{Error, Result};

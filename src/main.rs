@@ -60,6 +60,35 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Build the thick shell of a mesh; write PREFIX_outer.obj and PREFIX_inner.obj.
+    Shell {
+        /// A mesh file (.stl, .obj, .dae).
+        mesh: PathBuf,
+        /// Thickness epsilon, m (or a fraction of the bounding-box diagonal with --relative).
+        #[arg(long)]
+        thickness: f64,
+        /// Read --thickness as a fraction of the bounding-box diagonal.
+        #[arg(long)]
+        relative: bool,
+        /// Propagation algorithm.
+        #[arg(long, value_enum, default_value_t = AlgorithmArg::Front)]
+        algorithm: AlgorithmArg,
+        /// k: steps to the full depth.
+        #[arg(long, default_value_t = 5)]
+        iterations: u32,
+        /// Vertex normals: angle- or area-weighted.
+        #[arg(long, value_enum, default_value_t = NormalsArg::Angle)]
+        normals: NormalsArg,
+        /// Skip the ray-cast initial step sizes (one fixed step epsilon / k).
+        #[arg(long)]
+        fixed_steps: bool,
+        /// Output prefix.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print the statistics as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmarks (figures for BENCHMARKS.md).
     Bench {
         #[command(subcommand)]
@@ -71,6 +100,18 @@ enum Command {
         #[arg(long, default_value_os_t = app::source_dir().join("scene/meshes"))]
         out: PathBuf,
     },
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum AlgorithmArg {
+    Front,
+    Single,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum NormalsArg {
+    Angle,
+    Area,
 }
 
 #[derive(Debug, Subcommand)]
@@ -145,6 +186,58 @@ fn run(cli: Cli) -> Result<(), Error> {
                     b.load_clean_median_s * 1e3,
                     b.load_clean_min_s * 1e3,
                     b.analyze_median_s * 1e3
+                );
+            }
+        }
+        Command::Shell {
+            mesh,
+            thickness,
+            relative,
+            algorithm,
+            iterations,
+            normals,
+            fixed_steps,
+            out,
+            json: as_json,
+        } => {
+            let cfg = g.config()?;
+            let params = shatter::shell::ShellParams {
+                thickness,
+                relative,
+                algorithm: match algorithm {
+                    AlgorithmArg::Front => shatter::shell::Algorithm::Front,
+                    AlgorithmArg::Single => shatter::shell::Algorithm::Single,
+                },
+                iterations,
+                normals: match normals {
+                    NormalsArg::Angle => shatter::shell::NormalWeighting::Angle,
+                    NormalsArg::Area => shatter::shell::NormalWeighting::Area,
+                },
+                initial_steps: !fixed_steps,
+                ..Default::default()
+            };
+            let r = app::shell::run(&mesh, &params, &out, &cfg, tty)?;
+            if as_json {
+                println!("{}", json(&r)?);
+            } else {
+                let s = &r.stats;
+                println!(
+                    "{}: {} triangles, epsilon {:.4e} m, {}: {:.1} ms, {} rounds, {} collisions, {} rejected moves; depth mean {:.4e} min {:.4e} max {:.4e} m, {:.1}% at full depth, {} degenerate elements\nwrote {} and {}",
+                    r.input,
+                    r.triangles,
+                    s.thickness,
+                    s.algorithm,
+                    s.timings.total_s * 1e3,
+                    s.iterations,
+                    s.collisions,
+                    s.rejected_moves,
+                    s.mean_depth,
+                    s.min_depth,
+                    s.max_depth,
+                    s.full_depth_fraction * 100.0,
+                    s.degenerate_elements,
+                    r.files[0].display(),
+                    r.files[1].display()
                 );
             }
         }

@@ -6,6 +6,7 @@ pub mod assets;
 pub mod bench;
 pub mod inspect;
 pub mod output;
+pub mod shell;
 
 use std::path::PathBuf;
 

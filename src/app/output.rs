@@ -50,3 +50,10 @@ pub fn obj_text(mesh: &TriMesh, header: &str) -> String {
     }
     s
 }
+
+/// A spinner on stderr when `show` (a terminal), else a hidden bar.
+pub fn spinner(show: bool, msg: &str) -> indicatif::ProgressBar {
+    let bar = if show { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
+    bar.set_message(msg.to_string());
+    bar
+}

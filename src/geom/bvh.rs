@@ -108,6 +108,12 @@ pub struct Bvh {
     items: Vec<u32>,
     /// Boxes in `items` order, for the per-item test in leaves.
     leaf_boxes: Vec<Aabb>,
+    /// Parent of each node (the root's is itself).
+    parent: Vec<u32>,
+    /// Position in `items` of each item.
+    slot: Vec<u32>,
+    /// Leaf node holding each slot.
+    leaf_of_slot: Vec<u32>,
 }
 
 const LEAF_SIZE: usize = 4;
@@ -122,7 +128,24 @@ impl Bvh {
             build_rec(boxes, &centers, &mut items, 0, &mut nodes);
         }
         let leaf_boxes = items.iter().map(|&i| boxes[i as usize]).collect();
-        Bvh { nodes, items, leaf_boxes }
+        let mut parent = vec![0u32; nodes.len()];
+        let mut leaf_of_slot = vec![0u32; items.len()];
+        for (n, node) in nodes.iter().enumerate() {
+            if node.count > 0 {
+                let s = node.start_or_right as usize;
+                for k in s..s + node.count as usize {
+                    leaf_of_slot[k] = n as u32;
+                }
+            } else {
+                parent[n + 1] = n as u32;
+                parent[node.start_or_right as usize] = n as u32;
+            }
+        }
+        let mut slot = vec![0u32; items.len()];
+        for (k, &it) in items.iter().enumerate() {
+            slot[it as usize] = k as u32;
+        }
+        Bvh { nodes, items, leaf_boxes, parent, slot, leaf_of_slot }
     }
 
     /// Number of boxes in the hierarchy.
@@ -135,12 +158,54 @@ impl Bvh {
         self.items.is_empty()
     }
 
+    /// Replaces the box of item `i` and refits its ancestors: O(depth). The
+    /// tree's shape stays as built, so queries stay correct (if slower when
+    /// boxes have moved far).
+    pub fn update(&mut self, i: u32, b: Aabb) {
+        let k = self.slot[i as usize] as usize;
+        self.leaf_boxes[k] = b;
+        let mut n = self.leaf_of_slot[k] as usize;
+        loop {
+            let node = self.nodes[n];
+            let bounds = if node.count > 0 {
+                let s = node.start_or_right as usize;
+                self.leaf_boxes[s..s + node.count as usize].iter().fold(Aabb::EMPTY, |a, b| a.union(b))
+            } else {
+                self.nodes[n + 1].bounds.union(&self.nodes[node.start_or_right as usize].bounds)
+            };
+            if bounds == node.bounds {
+                break; // nothing above changes either
+            }
+            self.nodes[n].bounds = bounds;
+            if n == 0 {
+                break;
+            }
+            n = self.parent[n] as usize;
+        }
+    }
+
+    /// Replaces every item's box and refits the whole tree: O(n).
+    pub fn refit(&mut self, boxes: &[Aabb]) {
+        for (k, &it) in self.items.iter().enumerate() {
+            self.leaf_boxes[k] = boxes[it as usize];
+        }
+        for n in (0..self.nodes.len()).rev() {
+            let node = self.nodes[n];
+            self.nodes[n].bounds = if node.count > 0 {
+                let s = node.start_or_right as usize;
+                self.leaf_boxes[s..s + node.count as usize].iter().fold(Aabb::EMPTY, |a, b| a.union(b))
+            } else {
+                self.nodes[n + 1].bounds.union(&self.nodes[node.start_or_right as usize].bounds)
+            };
+        }
+    }
+
     /// Calls `f(i)` for every box `i` that overlaps `query`.
     pub fn query(&self, query: &Aabb, mut f: impl FnMut(u32)) {
         if self.nodes.is_empty() {
             return;
         }
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        let mut stack = Stack::new();
         stack.push(0);
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n as usize];
@@ -169,7 +234,7 @@ impl Bvh {
         }
         let d = b - a;
         let inv = [1.0 / d.x, 1.0 / d.y, 1.0 / d.z];
-        let mut stack: Vec<u32> = Vec::with_capacity(64);
+        let mut stack = Stack::new();
         stack.push(0);
         while let Some(n) = stack.pop() {
             let node = &self.nodes[n as usize];
@@ -188,6 +253,43 @@ impl Bvh {
                 stack.push(n + 1);
             }
         }
+    }
+}
+
+/// A traversal stack on the call stack; spills to the heap only for trees
+/// deeper than any median-split tree of fewer than 2^60 boxes.
+struct Stack {
+    fixed: [u32; 64],
+    len: usize,
+    spill: Vec<u32>,
+}
+
+impl Stack {
+    #[inline]
+    fn new() -> Stack {
+        Stack { fixed: [0; 64], len: 0, spill: Vec::new() }
+    }
+
+    #[inline]
+    fn push(&mut self, n: u32) {
+        if self.len < 64 {
+            self.fixed[self.len] = n;
+            self.len += 1;
+        } else {
+            self.spill.push(n);
+        }
+    }
+
+    #[inline]
+    fn pop(&mut self) -> Option<u32> {
+        if let Some(n) = self.spill.pop() {
+            return Some(n);
+        }
+        if self.len == 0 {
+            return None;
+        }
+        self.len -= 1;
+        Some(self.fixed[self.len])
     }
 }
 
@@ -277,6 +379,33 @@ mod tests {
                 (0..boxes.len() as u32).filter(|&i| boxes[i as usize].overlaps(&qb)).collect();
             assert_eq!(got, want);
         }
+    }
+
+    #[test]
+    fn updates_and_refits_keep_queries_exact() {
+        let mut boxes: Vec<Aabb> = (0..300).map(|i| unit_box(((i * 37) % 101) as f64 * 0.5)).collect();
+        let mut bvh = Bvh::build(&boxes);
+        for i in (0..300).step_by(7) {
+            boxes[i] = boxes[i].inflated(0.7 + (i % 5) as f64);
+            bvh.update(i as u32, boxes[i]);
+        }
+        let check = |bvh: &Bvh, boxes: &[Aabb]| {
+            for q in 0..60 {
+                let qb = unit_box(q as f64 * 0.9 - 3.0).inflated(0.01);
+                let mut got = vec![];
+                bvh.query(&qb, |i| got.push(i));
+                got.sort();
+                let want: Vec<u32> =
+                    (0..boxes.len() as u32).filter(|&i| boxes[i as usize].overlaps(&qb)).collect();
+                assert_eq!(got, want);
+            }
+        };
+        check(&bvh, &boxes);
+        for (i, b) in boxes.iter_mut().enumerate() {
+            *b = b.inflated(-0.1 * (i % 3) as f64);
+        }
+        bvh.refit(&boxes);
+        check(&bvh, &boxes);
     }
 
     #[test]

@@ -4,9 +4,11 @@
 //! Pure functions of their inputs: no I/O, no global state.
 
 mod bvh;
+mod plane;
 mod predicates;
 
 pub use bvh::{Aabb, Bvh};
+pub use plane::{certainly_apart, Plane};
 pub use predicates::{segment_triangle_intersect, triangle_pair_intersects, triangles_intersect, Shared};
 
 /// A point or vector in metres, double precision.

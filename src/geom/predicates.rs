@@ -106,14 +106,65 @@ pub fn segment_triangle_intersect(a: &P3, b: &P3, t: &[P3; 3]) -> bool {
 /// Whether two closed triangles share at least one point. Exact.
 ///
 /// Two triangles meet exactly when an edge of one meets the other triangle
-/// (the ends of their intersection lie on the boundary of one of them).
+/// (the ends of their intersection lie on the boundary of one of them). The
+/// plane-side signs are computed once per vertex, and reject most pairs
+/// before any edge test (Moller's early-out, here with exact signs).
 pub fn triangles_intersect(t1: &[P3; 3], t2: &[P3; 3]) -> bool {
-    for (a, b) in [(0, 1), (1, 2), (2, 0)] {
-        if segment_triangle_intersect(&t1[a], &t1[b], t2) || segment_triangle_intersect(&t2[a], &t2[b], t1) {
+    let s2 = [
+        o3(&t1[0], &t1[1], &t1[2], &t2[0]),
+        o3(&t1[0], &t1[1], &t1[2], &t2[1]),
+        o3(&t1[0], &t1[1], &t1[2], &t2[2]),
+    ];
+    if one_side(&s2) {
+        return false;
+    }
+    let s1 = [
+        o3(&t2[0], &t2[1], &t2[2], &t1[0]),
+        o3(&t2[0], &t2[1], &t2[2], &t1[1]),
+        o3(&t2[0], &t2[1], &t2[2], &t1[2]),
+    ];
+    if one_side(&s1) {
+        return false;
+    }
+    if s2 == [0.0; 3] {
+        // Coplanar: an edge of one crosses the other, or one contains the other.
+        return (0..3).any(|k| {
+            coplanar_seg_tri(&t1[k], &t1[(k + 1) % 3], &t2[0], &t2[1], &t2[2])
+                || coplanar_seg_tri(&t2[k], &t2[(k + 1) % 3], &t1[0], &t1[1], &t1[2])
+        });
+    }
+    for k in 0..3 {
+        let (a, b) = (k, (k + 1) % 3);
+        if straddles(s1[a], s1[b]) && edge_through(&t1[a], &t1[b], t2, s1[a], s1[b]) {
+            return true;
+        }
+        if straddles(s2[a], s2[b]) && edge_through(&t2[a], &t2[b], t1, s2[a], s2[b]) {
             return true;
         }
     }
     false
+}
+
+/// All three signs strictly positive or strictly negative.
+#[inline]
+fn one_side(s: &[f64; 3]) -> bool {
+    (s[0] > 0.0 && s[1] > 0.0 && s[2] > 0.0) || (s[0] < 0.0 && s[1] < 0.0 && s[2] < 0.0)
+}
+
+/// The segment's ends are not strictly on one side of the plane.
+#[inline]
+fn straddles(da: f64, db: f64) -> bool {
+    !((da > 0.0 && db > 0.0) || (da < 0.0 && db < 0.0))
+}
+
+/// Segment a-b, whose ends have plane signs `da`, `db` (not strictly on one
+/// side of `t`'s plane), meets `t`.
+#[inline]
+fn edge_through(a: &P3, b: &P3, t: &[P3; 3], da: f64, db: f64) -> bool {
+    if da == 0.0 && db == 0.0 {
+        return coplanar_seg_tri(a, b, &t[0], &t[1], &t[2]);
+    }
+    same_sign_closed(o3(a, b, &t[0], &t[1]), o3(a, b, &t[1], &t[2]), o3(a, b, &t[2], &t[0]))
 }
 
 /// The mesh feature two triangles share, in their local corner indices.
@@ -191,21 +242,26 @@ pub fn triangle_pair_intersects(t1: &[P3; 3], t2: &[P3; 3], shared: Shared) -> b
             let (a, b) = (&t1[(i + 1) % 3], &t1[(i + 2) % 3]);
             let (c, d) = (&t2[(j + 1) % 3], &t2[(j + 2) % 3]);
             let v = &t1[i];
+            // If a and b lie strictly on one side of t2's plane, t1 meets that
+            // plane only at v (t1 is the hull of v, a, b): nothing beyond v.
+            // Likewise c, d against t1's plane. This settles most pairs with
+            // two orientation tests.
+            let (da, db) = (o3(&t2[0], &t2[1], &t2[2], a), o3(&t2[0], &t2[1], &t2[2], b));
+            if (da > 0.0 && db > 0.0) || (da < 0.0 && db < 0.0) {
+                return false;
+            }
+            let (dc, dd) = (o3(&t1[0], &t1[1], &t1[2], c), o3(&t1[0], &t1[1], &t1[2], d));
+            if (dc > 0.0 && dd > 0.0) || (dc < 0.0 && dd < 0.0) {
+                return false;
+            }
             if segment_triangle_intersect(a, b, t2) || segment_triangle_intersect(c, d, t1) {
                 return true;
             }
             // An edge at v can enter the other triangle only if it lies in its plane.
-            for u in [a, b] {
-                if o3(v, c, d, u) == 0.0 && ray_in_wedge(v, u, c, d) {
-                    return true;
-                }
-            }
-            for u in [c, d] {
-                if o3(v, a, b, u) == 0.0 && ray_in_wedge(v, u, a, b) {
-                    return true;
-                }
-            }
-            false
+            (da == 0.0 && ray_in_wedge(v, a, c, d))
+                || (db == 0.0 && ray_in_wedge(v, b, c, d))
+                || (dc == 0.0 && ray_in_wedge(v, c, a, b))
+                || (dd == 0.0 && ray_in_wedge(v, d, a, b))
         }
         Shared::Edge(e1, _) => {
             let (u, w) = (&t1[e1[0]], &t1[e1[1]]);
@@ -288,6 +344,76 @@ mod tests {
         // Coplanar, overlapping wedge at the shared vertex.
         let t4 = [p(0., 0., 0.), p(1., 1., 0.), p(-1., 1., 0.)];
         assert!(triangle_pair_intersects(&t1, &t4, Shared::Vertex(0, 0)));
+    }
+
+    #[test]
+    fn fast_test_agrees_with_edge_tests() {
+        // Pseudo-random triangles in a small box: the early-out version must
+        // agree with the plain six-edge definition.
+        let mut x = 12345u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            // Coarse values make coplanar and touching cases common.
+            ((x % 5) as f64) * 0.5
+        };
+        let mut hits = 0;
+        for _ in 0..20000 {
+            let t1 = [p(rnd(), rnd(), rnd()), p(rnd(), rnd(), rnd()), p(rnd(), rnd(), rnd())];
+            let t2 = [p(rnd(), rnd(), rnd()), p(rnd(), rnd(), rnd()), p(rnd(), rnd(), rnd())];
+            let slow = (0..3).any(|k| {
+                segment_triangle_intersect(&t1[k], &t1[(k + 1) % 3], &t2)
+                    || segment_triangle_intersect(&t2[k], &t2[(k + 1) % 3], &t1)
+            });
+            let n1 = (t1[1] - t1[0]).cross(&(t1[2] - t1[0])).norm();
+            let n2 = (t2[1] - t2[0]).cross(&(t2[2] - t2[0])).norm();
+            if n1 == 0.0 || n2 == 0.0 {
+                continue; // degenerate triangles are cleaned away before any test
+            }
+            assert_eq!(triangles_intersect(&t1, &t2), slow, "{t1:?} {t2:?}");
+            hits += slow as u32;
+        }
+        assert!(hits > 1000, "the sample exercises intersections ({hits})");
+    }
+
+    #[test]
+    fn shared_vertex_rule_agrees_with_the_definition() {
+        // For triangles sharing exactly one vertex, "intersect beyond v" means
+        // some point other than v is common. Check the fast rule against a
+        // dense sampling of that definition on random coarse-grid triangles.
+        let mut x = 99u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            ((x % 5) as f64) - 2.0
+        };
+        let mut positives = 0;
+        for _ in 0..5000 {
+            let v = p(0., 0., 0.);
+            let t1 = [v, p(rnd(), rnd(), rnd()), p(rnd(), rnd(), rnd())];
+            let t2 = [v, p(rnd(), rnd(), rnd()), p(rnd(), rnd(), rnd())];
+            let area = |t: &[P3; 3]| (t[1] - t[0]).cross(&(t[2] - t[0])).norm();
+            if area(&t1) == 0.0 || area(&t2) == 0.0 || t1[1..].iter().any(|q| t2.contains(q)) {
+                continue;
+            }
+            // Reference: shrink t1 and t2 away from v (drop a tiny corner at v) and
+            // test the remaining parts with the plain closed test.
+            let cut = |t: &[P3; 3], s: f64| {
+                let (a, b) = (t[1], t[2]);
+                let a0 = P3::from(v.coords + (a - v) * s);
+                let b0 = P3::from(v.coords + (b - v) * s);
+                [[a0, a, b], [a0, b, b0]]
+            };
+            let s = 1.0 / 1024.0;
+            let reference = cut(&t1, s).iter().any(|x| triangles_intersect(x, &t2))
+                || cut(&t2, s).iter().any(|y| triangles_intersect(&t1, y));
+            let got = triangle_pair_intersects(&t1, &t2, Shared::Vertex(0, 0));
+            assert_eq!(got, reference, "{t1:?} {t2:?}");
+            positives += got as u32;
+        }
+        assert!(positives > 100, "{positives}");
     }
 
     #[test]

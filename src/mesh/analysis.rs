@@ -122,6 +122,11 @@ pub fn analyze(mesh: &TriMesh, self_intersections: bool) -> MeshReport {
 pub fn self_intersections_of(mesh: &TriMesh) -> Vec<(u32, u32)> {
     let boxes: Vec<Aabb> = (0..mesh.triangles.len()).map(|t| Aabb::from_points(&mesh.corners(t))).collect();
     let bvh = Bvh::build(&boxes);
+    self_intersections_with(mesh, &bvh, &boxes)
+}
+
+/// As [`self_intersections_of`], with a prebuilt BVH over the triangle boxes.
+pub fn self_intersections_with(mesh: &TriMesh, bvh: &Bvh, boxes: &[Aabb]) -> Vec<(u32, u32)> {
     let mut out = Vec::new();
     for (i, bi) in boxes.iter().enumerate() {
         let ti = mesh.corners(i);

@@ -15,7 +15,7 @@ mod parse;
 pub mod primitives;
 mod subdivide;
 
-pub use analysis::{analyze, MeshReport};
+pub use analysis::{analyze, self_intersections_of, self_intersections_with, MeshReport};
 pub use clean::{clean, CleanOptions, CleanReport};
 pub use parse::{parse, MeshFormat};
 pub use subdivide::subdivide;
@@ -156,6 +156,12 @@ pub enum MeshError {
         /// What is wrong.
         message: String,
     },
+}
+
+/// Number of edges used by more than two triangles.
+pub fn count_non_manifold_edges(mesh: &TriMesh) -> usize {
+    let e = clean::Edges::new(&mesh.triangles);
+    (0..e.len()).filter(|&k| e.users(k).len() > 2).count()
 }
 
 /// Options of the whole mesh stage.

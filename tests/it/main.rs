@@ -6,3 +6,4 @@ mod cli;
 mod common;
 mod meshes;
 mod scene_urdf;
+mod shell;

@@ -1,0 +1,141 @@
+//! A certified floating-point filter for "these points lie strictly on one
+//! side of that triangle's plane".
+//!
+//! The sign of q . ((p1 - p0) x (p2 - p0)), q = p - p0, is the sign of
+//! `orient3d(p0, p1, p2, p)` (up to a fixed flip). Evaluated in floating point
+//! with the cross product cached per triangle, it is exact whenever its
+//! magnitude exceeds Shewchuk's bound (7 + 56 eps) eps times the permanent
+//! (the same expression with absolute values), because it is the same
+//! computation his orient3d fast path certifies. The filter answers only when
+//! every sign is certain, so callers fall back to the exact predicate
+//! otherwise and no decision ever depends on round-off.
+
+use super::P3;
+
+/// Shewchuk's `o3derrboundA`.
+const ERR: f64 = (7.0 + 56.0 * f64::EPSILON) * f64::EPSILON;
+
+/// A triangle's plane with what the certified side test needs.
+#[derive(Debug, Clone, Copy)]
+pub struct Plane {
+    p0: [f64; 3],
+    /// (p1 - p0) x (p2 - p0), as computed.
+    n: [f64; 3],
+    /// The permanent's factors: |e1_y e2_z| + |e1_z e2_y|, and so on.
+    perm: [f64; 3],
+}
+
+impl Plane {
+    /// The plane of triangle `t`.
+    #[inline]
+    pub fn of(t: &[P3; 3]) -> Plane {
+        let e1 = [t[1].x - t[0].x, t[1].y - t[0].y, t[1].z - t[0].z];
+        let e2 = [t[2].x - t[0].x, t[2].y - t[0].y, t[2].z - t[0].z];
+        Plane {
+            p0: [t[0].x, t[0].y, t[0].z],
+            n: [e1[1] * e2[2] - e1[2] * e2[1], e1[2] * e2[0] - e1[0] * e2[2], e1[0] * e2[1] - e1[1] * e2[0]],
+            perm: [
+                (e1[1] * e2[2]).abs() + (e1[2] * e2[1]).abs(),
+                (e1[2] * e2[0]).abs() + (e1[0] * e2[2]).abs(),
+                (e1[0] * e2[1]).abs() + (e1[1] * e2[0]).abs(),
+            ],
+        }
+    }
+
+    /// +1 or -1 if `p` is certainly on that side, 0 if uncertain (or on the plane).
+    #[inline]
+    pub fn side(&self, p: &P3) -> i8 {
+        let q = [p.x - self.p0[0], p.y - self.p0[1], p.z - self.p0[2]];
+        let det = q[0] * self.n[0] + q[1] * self.n[1] + q[2] * self.n[2];
+        let bound = ERR * (q[0].abs() * self.perm[0] + q[1].abs() * self.perm[1] + q[2].abs() * self.perm[2]);
+        if det > bound {
+            1
+        } else if det < -bound {
+            -1
+        } else {
+            0
+        }
+    }
+
+    /// Whether all `points` are certainly strictly on one side.
+    #[inline]
+    pub fn one_side(&self, points: &[P3]) -> bool {
+        let mut first = 0i8;
+        for p in points {
+            let s = self.side(p);
+            if s == 0 || (first != 0 && s != first) {
+                return false;
+            }
+            first = s;
+        }
+        true
+    }
+}
+
+/// Whether two triangles certainly do not intersect beyond the vertices they
+/// share: the corners of one that are not shared lie certainly strictly on
+/// one side of the other's plane. `mask_a[k]` / `mask_b[k]`: corner k is
+/// shared. False means "not certain", not "intersecting".
+#[inline]
+pub fn certainly_apart(
+    ta: &[P3; 3],
+    pa: &Plane,
+    mask_a: [bool; 3],
+    tb: &[P3; 3],
+    pb: &Plane,
+    mask_b: [bool; 3],
+) -> bool {
+    let pick = |t: &[P3; 3], m: [bool; 3]| {
+        let mut out = [P3::origin(); 3];
+        let mut n = 0;
+        for k in 0..3 {
+            if !m[k] {
+                out[n] = t[k];
+                n += 1;
+            }
+        }
+        (out, n)
+    };
+    let (fb, nb) = pick(tb, mask_b);
+    if nb > 0 && pa.one_side(&fb[..nb]) {
+        return true;
+    }
+    let (fa, na) = pick(ta, mask_a);
+    na > 0 && pb.one_side(&fa[..na])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use robust::{orient3d, Coord3D};
+
+    #[test]
+    fn agrees_with_orient3d_whenever_it_answers() {
+        let c = |p: &P3| Coord3D { x: p.x, y: p.y, z: p.z };
+        let mut x = 7u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            // Nearly coplanar configurations stress the bound.
+            (x % 1000) as f64 * 1e-3 + ((x >> 20) % 3) as f64 * 1e-17
+        };
+        let mut answered = 0;
+        for _ in 0..100_000 {
+            let t = [
+                P3::new(rnd(), rnd(), 0.0),
+                P3::new(rnd(), rnd(), 0.0),
+                P3::new(rnd(), rnd(), 1e-16 * rnd()),
+            ];
+            let p = P3::new(rnd(), rnd(), 1e-16 * (rnd() - 0.5));
+            let s = Plane::of(&t).side(&p);
+            let exact = orient3d(c(&t[0]), c(&t[1]), c(&t[2]), c(&p));
+            if s != 0 {
+                answered += 1;
+                // orient3d's sign is the opposite of q . n.
+                assert_eq!(s as f64, -exact.signum(), "{t:?} {p:?}");
+            }
+        }
+        assert!(answered > 1000);
+    }
+}

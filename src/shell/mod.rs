@@ -1,0 +1,598 @@
+//! Shell stage: a clean triangle mesh in, a thick shell out (paper, section 3).
+//!
+//! Entry point: [`build`]. The outer surface S is the input; the inner
+//! surface S' has the same topology, each vertex v' = v - d n(v) with a depth
+//! d per vertex. Depths grow iteratively (single-vertex or front propagation,
+//! 3.2.2-3.2.3) from per-vertex step sizes precomputed by ray casting
+//! (3.2.4); a move is accepted only if no shell element then intersects
+//! another (exact predicates), so on a well-defined surface the result never
+//! self-intersects. Pure: no I/O, deterministic.
+//!
+//! Units: metres. The requested thickness is a maximum; a vertex gets less
+//! where the surface is too thin or too curved for it.
+
+mod collide;
+mod normals;
+mod steps;
+
+pub use normals::{vertex_normals, NormalWeighting};
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    geom::{Bvh, P3, V3},
+    mesh::TriMesh,
+};
+use collide::{Broad, Counters, Elements};
+
+/// Which propagation algorithm grows the depths.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Algorithm {
+    /// Front propagation (3.2.3): all vertices move at once; colliding
+    /// elements move back and halve their steps.
+    #[default]
+    Front,
+    /// Single-vertex propagation (3.2.2): one vertex at a time, halving its
+    /// step on collision and retrying at once.
+    Single,
+}
+
+impl std::fmt::Display for Algorithm {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Algorithm::Front => "front",
+            Algorithm::Single => "single",
+        })
+    }
+}
+
+/// Parameters of [`build`].
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ShellParams {
+    /// Requested thickness epsilon: metres, or a fraction of the bounding-box
+    /// diagonal when `relative` is set.
+    pub thickness: f64,
+    /// Whether `thickness` is relative to the bounding-box diagonal.
+    pub relative: bool,
+    /// Propagation algorithm.
+    pub algorithm: Algorithm,
+    /// k: the number of steps in which a vertex reaches its target depth.
+    pub iterations: u32,
+    /// epsilon_min as a fraction of epsilon: a vertex whose step falls below
+    /// it stops (it is as close to another part of the shell as it gets).
+    pub min_step: f64,
+    /// Cap on propagation rounds (0: 8 k + 16).
+    pub max_rounds: u32,
+    /// Vertex-normal weighting.
+    pub normals: NormalWeighting,
+    /// Precompute per-vertex step sizes by ray casting (3.2.4). Off: every
+    /// vertex starts with step epsilon / k and target epsilon.
+    pub initial_steps: bool,
+    /// With `initial_steps`, also cast along the inverted normals of incident
+    /// faces that deviate from the vertex normal (sharp edges): depth stays
+    /// within half the thickness seen from every adjacent face.
+    pub face_rays: bool,
+    /// Per-vertex depth limits, metres (e.g. from the material); empty: none.
+    #[serde(skip)]
+    pub max_depth: Vec<f64>,
+}
+
+impl Default for ShellParams {
+    fn default() -> Self {
+        ShellParams {
+            thickness: 0.004,
+            relative: false,
+            algorithm: Algorithm::Front,
+            iterations: 5,
+            min_step: 1e-3,
+            max_rounds: 0,
+            normals: NormalWeighting::Angle,
+            initial_steps: true,
+            face_rays: true,
+            max_depth: Vec::new(),
+        }
+    }
+}
+
+/// Seconds spent per phase.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ShellTimings {
+    /// Vertex normals.
+    pub normals_s: f64,
+    /// Initial step sizes (ray casts).
+    pub steps_s: f64,
+    /// Swept boxes, candidate pairs, and the input's own intersections.
+    pub broad_phase_s: f64,
+    /// Propagation (narrow phase included).
+    pub propagation_s: f64,
+    /// Degenerate-element count.
+    pub report_s: f64,
+    /// All of the above.
+    pub total_s: f64,
+}
+
+/// What [`build`] did and produced.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct ShellStats {
+    /// The algorithm used.
+    pub algorithm: String,
+    /// Requested thickness epsilon, m.
+    pub thickness: f64,
+    /// Propagation rounds run.
+    pub iterations: u32,
+    /// Triangle pairs (inner-inner, inner-outer) whose boxes overlapped when
+    /// one of them moved.
+    pub broad_pairs: u64,
+    /// Triangle pairs that reached the exact test.
+    pub exact_tests: u64,
+    /// Element collisions detected.
+    pub collisions: u64,
+    /// Collisions by kind: inner-inner between adjacent elements, inner-inner
+    /// between elements apart, outer-inner adjacent, outer-inner apart, and an
+    /// element's own t meeting its t'.
+    pub collision_kinds: [u64; 5],
+    /// Vertex moves taken back.
+    pub rejected_moves: u64,
+    /// Vertices stopped by epsilon_min before their target.
+    pub stopped_vertices: usize,
+    /// Mean vertex depth, m.
+    pub mean_depth: f64,
+    /// Smallest vertex depth, m.
+    pub min_depth: f64,
+    /// Largest vertex depth, m.
+    pub max_depth: f64,
+    /// Fraction of vertices at the full requested thickness.
+    pub full_depth_fraction: f64,
+    /// Vertices of depth 0.
+    pub zero_depth_vertices: usize,
+    /// Degenerate shell elements: a vertex of depth 0, or t meeting t'.
+    pub degenerate_elements: usize,
+    /// Edges of the input used by more than two triangles (extruded like the
+    /// others; each side's elements are tested against each other).
+    pub non_manifold_edges: usize,
+    /// Elements whose outer triangle intersects another in the input; they
+    /// are not extruded against each other (the input is not well-defined there).
+    pub input_intersecting_elements: usize,
+    /// Time per phase.
+    pub timings: ShellTimings,
+}
+
+/// A thick shell.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Shell {
+    /// The outer surface S (the input mesh).
+    pub outer: TriMesh,
+    /// Inner vertex positions: `inner[i] = outer.positions[i] - depth[i] * normals[i]`, m.
+    pub inner: Vec<P3>,
+    /// Depth per vertex, m.
+    pub depth: Vec<f64>,
+    /// Unit extrusion direction (outward vertex normal) per vertex.
+    pub normals: Vec<V3>,
+    /// Statistics.
+    pub stats: ShellStats,
+}
+
+impl Shell {
+    /// S' as a mesh: the same vertex order and triangle order as `outer`,
+    /// each triangle wound the other way (its normal faces away from the
+    /// shell material, into the hollow).
+    pub fn inner_mesh(&self) -> TriMesh {
+        TriMesh {
+            positions: self.inner.clone(),
+            triangles: self.outer.triangles.iter().map(|t| [t[0], t[2], t[1]]).collect(),
+            colors: self.outer.colors.clone(),
+        }
+    }
+}
+
+/// Everything the shell stage can refuse.
+#[derive(Debug, thiserror::Error)]
+pub enum ShellError {
+    /// A parameter is out of range.
+    #[error("shell: {0}")]
+    Params(String),
+    /// The mesh cannot be extruded.
+    #[error("shell: {0}")]
+    Mesh(String),
+}
+
+/// Builds the thick shell of `mesh` (clean, consistently oriented; see
+/// [`crate::mesh::prepare`]).
+pub fn build(mesh: &TriMesh, params: &ShellParams) -> Result<Shell, ShellError> {
+    build_with_progress(mesh, params, &mut |_, _| {})
+}
+
+/// As [`build`], calling `progress(round, moving_vertices)` at the start of
+/// every propagation round.
+pub fn build_with_progress(
+    mesh: &TriMesh,
+    params: &ShellParams,
+    progress: &mut dyn FnMut(u32, usize),
+) -> Result<Shell, ShellError> {
+    let t_start = Instant::now();
+    if let Some(v) = mesh.first_non_finite() {
+        return Err(ShellError::Mesh(format!("vertex {v} has a non-finite coordinate")));
+    }
+    if mesh.triangles.is_empty() {
+        return Err(ShellError::Mesh("the mesh has no triangles".into()));
+    }
+    let nv = mesh.positions.len();
+    if let Some((t, &bad)) = mesh
+        .triangles
+        .iter()
+        .enumerate()
+        .find_map(|(i, t)| t.iter().find(|&&v| v as usize >= nv).map(|v| (i, v)))
+    {
+        return Err(ShellError::Mesh(format!("triangle {t} references vertex {bad} of {nv}")));
+    }
+    let diag = mesh.aabb().diagonal();
+    let eps = if params.relative { params.thickness * diag } else { params.thickness };
+    if !(eps.is_finite() && eps > 0.0) {
+        return Err(ShellError::Params(format!("thickness must be positive and finite, got {eps} m")));
+    }
+    if params.iterations == 0 || params.iterations > 10_000 {
+        return Err(ShellError::Params(format!(
+            "iterations must be in 1..=10000, got {}",
+            params.iterations
+        )));
+    }
+    if !(params.min_step > 0.0 && params.min_step < 1.0) {
+        return Err(ShellError::Params(format!("min_step must be in (0, 1), got {}", params.min_step)));
+    }
+    if !params.max_depth.is_empty() && params.max_depth.len() != nv {
+        return Err(ShellError::Params(format!(
+            "max_depth has {} entries for {nv} vertices",
+            params.max_depth.len()
+        )));
+    }
+    let k = params.iterations as f64;
+    let mut timings = ShellTimings::default();
+
+    // 1. Normals.
+    let t0 = Instant::now();
+    let normals = vertex_normals(mesh, params.normals);
+    timings.normals_s = t0.elapsed().as_secs_f64();
+
+    // 2. Targets and steps.
+    let t0 = Instant::now();
+    let surface_bvh = Bvh::build(&steps::triangle_boxes(mesh));
+    let incidence = steps::Incidence::new(mesh);
+    let mut cap: Vec<f64> = (0..nv)
+        .map(|i| {
+            let limit = params.max_depth.get(i).copied().unwrap_or(f64::INFINITY).max(0.0);
+            if normals[i].norm_squared() == 0.0 {
+                0.0
+            } else {
+                eps.min(limit)
+            }
+        })
+        .collect();
+    let target: Vec<f64> = if params.initial_steps {
+        let hits = steps::first_hits(mesh, &normals, &cap, &surface_bvh, &incidence, params.face_rays);
+        // Half the first hit, rounded down so that two sides sharing a gap
+        // never claim more than all of it.
+        cap.iter().zip(&hits).map(|(c, h)| c.min(0.5 * h * (1.0 - 1e-12))).collect()
+    } else {
+        std::mem::take(&mut cap)
+    };
+    let mut step: Vec<f64> = target.iter().map(|t| t / k).collect();
+    timings.steps_s = t0.elapsed().as_secs_f64();
+
+    // 3. Broad phase, and the input's own intersections (exempt elements).
+    let t0 = Instant::now();
+    let depth0 = vec![0.0; nv];
+    let elems = Elements::new(mesh, &mesh.positions, &depth0);
+    let broad = Broad::new(&elems);
+    let tainted = collide::input_intersections(&elems, &broad);
+    timings.broad_phase_s = t0.elapsed().as_secs_f64();
+
+    // 4. Propagation.
+    let t0 = Instant::now();
+    let max_rounds = if params.max_rounds == 0 { 8 * params.iterations + 16 } else { params.max_rounds };
+    let mut run = Run {
+        mesh,
+        normals: &normals,
+        incidence: &incidence,
+        tainted: &tainted,
+        elems,
+        broad,
+        target: &target,
+        min_step: params.min_step * eps,
+        depth: vec![0.0; nv],
+        inner: mesh.positions.clone(),
+        stopped: vec![false; nv],
+        counters: Counters::default(),
+        broad_pairs: 0,
+        rejected: 0,
+        rounds: 0,
+    };
+    match params.algorithm {
+        Algorithm::Front => run.front(&mut step, max_rounds, progress),
+        Algorithm::Single => run.single(&mut step, max_rounds, progress),
+    }
+    timings.propagation_s = t0.elapsed().as_secs_f64();
+
+    // 5. Report.
+    let t0 = Instant::now();
+    let elements = Elements::new(mesh, &run.inner, &run.depth);
+    let mut scratch = Counters::default();
+    let degenerate = (0..mesh.triangles.len())
+        .filter(|&e| {
+            mesh.triangles[e].iter().any(|&v| run.depth[v as usize] == 0.0) || elements.own(e, &mut scratch)
+        })
+        .count();
+    timings.report_s = t0.elapsed().as_secs_f64();
+    timings.total_s = t_start.elapsed().as_secs_f64();
+
+    let depth = run.depth;
+    let full = depth.iter().filter(|&&d| d >= eps * (1.0 - 1e-12)).count();
+    let stats = ShellStats {
+        algorithm: params.algorithm.to_string(),
+        thickness: eps,
+        iterations: run.rounds,
+        broad_pairs: run.broad_pairs,
+        exact_tests: run.counters.exact_tests,
+        collisions: run.counters.collisions,
+        collision_kinds: run.counters.kinds,
+        rejected_moves: run.rejected,
+        stopped_vertices: run.stopped.iter().filter(|&&s| s).count(),
+        mean_depth: depth.iter().sum::<f64>() / nv as f64,
+        min_depth: depth.iter().copied().fold(f64::INFINITY, f64::min),
+        max_depth: depth.iter().copied().fold(0.0, f64::max),
+        full_depth_fraction: full as f64 / nv as f64,
+        zero_depth_vertices: depth.iter().filter(|&&d| d == 0.0).count(),
+        degenerate_elements: degenerate,
+        input_intersecting_elements: tainted.iter().filter(|&&t| t).count(),
+        non_manifold_edges: crate::mesh::count_non_manifold_edges(mesh),
+        timings,
+    };
+    Ok(Shell { outer: mesh.clone(), inner: run.inner, depth, normals, stats })
+}
+
+/// The mutable state of one propagation run.
+struct Run<'a> {
+    mesh: &'a TriMesh,
+    normals: &'a [V3],
+    incidence: &'a steps::Incidence,
+    /// Elements exempt from collisions (input self-intersections).
+    tainted: &'a [bool],
+    /// Triangles and boxes of the tentative configuration.
+    elems: Elements,
+    broad: Broad,
+    target: &'a [f64],
+    min_step: f64,
+    /// Accepted (consistent) depths and inner positions.
+    depth: Vec<f64>,
+    inner: Vec<P3>,
+    stopped: Vec<bool>,
+    counters: Counters,
+    broad_pairs: u64,
+    rejected: u64,
+    rounds: u32,
+}
+
+impl Run<'_> {
+    #[inline]
+    fn active(&self, v: usize) -> bool {
+        !self.stopped[v] && self.depth[v] < self.target[v]
+    }
+
+    #[inline]
+    fn position(&self, v: usize, d: f64) -> P3 {
+        self.mesh.positions[v] - self.normals[v] * d
+    }
+
+    /// Halves `v`'s step after a rejected move; stops it below epsilon_min.
+    fn reject(&mut self, v: usize, step: &mut [f64]) {
+        self.rejected += 1;
+        step[v] *= 0.5;
+        if step[v] < self.min_step {
+            self.stopped[v] = true;
+        }
+    }
+
+    /// Refreshes the cached triangles and boxes of `elements` after their
+    /// vertices changed in (`tinner`, `tdepth`).
+    fn refresh(&mut self, elements: &[u32], tinner: &[P3], tdepth: &[f64]) {
+        for &e in elements {
+            self.elems.refresh(self.mesh, e as usize, tinner, tdepth);
+        }
+        if elements.len() > self.elems.len() / 8 {
+            self.broad.refit(&self.elems);
+        } else {
+            for &e in elements {
+                self.broad.update(e as usize, &self.elems);
+            }
+        }
+    }
+
+    /// Front propagation: move every active vertex, test the elements that
+    /// moved, move back the vertices of colliding elements (and retest what
+    /// that changes, until the configuration is consistent), commit.
+    fn front(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
+        let nv = self.mesh.positions.len();
+        let ne = self.mesh.triangles.len();
+        let mut tdepth = self.depth.clone();
+        let mut tinner = self.inner.clone();
+        let mut changed = vec![false; ne];
+        let mut changed_list: Vec<u32> = Vec::new();
+        let mut hit = vec![false; ne];
+        let mut hit_list: Vec<u32> = Vec::new();
+        let mut reverted = vec![false; nv];
+        let mark = |v: usize, changed: &mut [bool], list: &mut Vec<u32>, inc: &steps::Incidence| {
+            for &e in inc.of(v) {
+                if !changed[e as usize] {
+                    changed[e as usize] = true;
+                    list.push(e);
+                }
+            }
+        };
+        while self.rounds < max_rounds {
+            let moving: Vec<usize> = (0..nv).filter(|&v| self.active(v)).collect();
+            if moving.is_empty() {
+                break;
+            }
+            self.rounds += 1;
+            progress(self.rounds, moving.len());
+            for &v in &moving {
+                tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
+                tinner[v] = self.position(v, tdepth[v]);
+                reverted[v] = false;
+                mark(v, &mut changed, &mut changed_list, self.incidence);
+            }
+            loop {
+                changed_list.sort_unstable();
+                self.refresh(&changed_list, &tinner, &tdepth);
+                for &a in &changed_list {
+                    let a = a as usize;
+                    if self.tainted[a] {
+                        continue;
+                    }
+                    let mut h = self.elems.own(a, &mut self.counters);
+                    let (elems, counters, pairs) = (&self.elems, &mut self.counters, &mut self.broad_pairs);
+                    let tainted = self.tainted;
+                    let mut mark_hit = |b: usize| {
+                        h = true;
+                        if !hit[b] {
+                            hit[b] = true;
+                            hit_list.push(b as u32);
+                        }
+                    };
+                    self.broad.inner_near_inner(a, elems, |b| {
+                        // Each pair of changed inner triangles once (from its smaller end).
+                        if tainted[b] || (changed[b] && b < a) {
+                            return;
+                        }
+                        *pairs += 1;
+                        if elems.inner_inner(a, b, counters) {
+                            mark_hit(b);
+                        }
+                    });
+                    self.broad.outer_near_inner(a, elems, |b| {
+                        if tainted[b] {
+                            return;
+                        }
+                        *pairs += 1;
+                        if elems.inner_outer(a, b, counters) {
+                            mark_hit(b);
+                        }
+                    });
+                    if h && !hit[a] {
+                        hit[a] = true;
+                        hit_list.push(a as u32);
+                    }
+                }
+                for &e in &changed_list {
+                    changed[e as usize] = false;
+                }
+                changed_list.clear();
+                if hit_list.is_empty() {
+                    break;
+                }
+                hit_list.sort_unstable();
+                let mut undone = false;
+                for &e in &hit_list {
+                    hit[e as usize] = false;
+                    for &v in &self.mesh.triangles[e as usize] {
+                        let v = v as usize;
+                        if tdepth[v] != self.depth[v] && !reverted[v] {
+                            reverted[v] = true;
+                            tdepth[v] = self.depth[v];
+                            tinner[v] = self.inner[v];
+                            undone = true;
+                            mark(v, &mut changed, &mut changed_list, self.incidence);
+                        }
+                    }
+                }
+                hit_list.clear();
+                if !undone {
+                    // Only contacts that no move caused remain.
+                    break;
+                }
+            }
+            for &v in &moving {
+                if reverted[v] {
+                    self.reject(v, step);
+                } else {
+                    self.depth[v] = tdepth[v];
+                    self.inner[v] = tinner[v];
+                }
+            }
+        }
+    }
+
+    /// Single-vertex propagation: each vertex in turn takes its step; on a
+    /// collision of any element around it, it moves back, halves the step and
+    /// tries again, until the move is accepted or the step is below
+    /// epsilon_min.
+    fn single(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
+        let nv = self.mesh.positions.len();
+        let mut tdepth = self.depth.clone();
+        let mut tinner = self.inner.clone();
+        while self.rounds < max_rounds {
+            let moving = (0..nv).filter(|&v| self.active(v)).count();
+            if moving == 0 {
+                break;
+            }
+            self.rounds += 1;
+            progress(self.rounds, moving);
+            for v in 0..nv {
+                while self.active(v) {
+                    tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
+                    tinner[v] = self.position(v, tdepth[v]);
+                    let fan = self.incidence.of(v);
+                    for &e in fan {
+                        self.elems.refresh(self.mesh, e as usize, &tinner, &tdepth);
+                        self.broad.update(e as usize, &self.elems);
+                    }
+                    let mut collides = false;
+                    for &e in fan {
+                        let e = e as usize;
+                        if self.tainted[e] {
+                            continue;
+                        }
+                        if self.elems.own(e, &mut self.counters) {
+                            collides = true;
+                            break;
+                        }
+                        let (elems, counters, pairs) =
+                            (&self.elems, &mut self.counters, &mut self.broad_pairs);
+                        let tainted = self.tainted;
+                        self.broad.inner_near_inner(e, elems, |b| {
+                            if !collides && !tainted[b] {
+                                *pairs += 1;
+                                collides = elems.inner_inner(e, b, counters);
+                            }
+                        });
+                        self.broad.outer_near_inner(e, elems, |b| {
+                            if !collides && !tainted[b] {
+                                *pairs += 1;
+                                collides = elems.inner_outer(e, b, counters);
+                            }
+                        });
+                        if collides {
+                            break;
+                        }
+                    }
+                    if collides {
+                        tdepth[v] = self.depth[v];
+                        tinner[v] = self.inner[v];
+                        for &e in fan {
+                            self.elems.refresh(self.mesh, e as usize, &tinner, &tdepth);
+                            self.broad.update(e as usize, &self.elems);
+                        }
+                        self.reject(v, step);
+                    } else {
+                        self.depth[v] = tdepth[v];
+                        self.inner[v] = tinner[v];
+                        break;
+                    }
+                }
+            }
+        }
+    }
+}
