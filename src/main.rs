@@ -82,6 +82,12 @@ enum Command {
         /// Skip the ray-cast initial step sizes (one fixed step epsilon / k).
         #[arg(long)]
         fixed_steps: bool,
+        /// Spatial structure of the collision broad phase.
+        #[arg(long, value_enum, default_value_t = BroadArg::Bvh)]
+        broad_phase: BroadArg,
+        /// epsilon_min as a fraction of epsilon: a vertex stops when its step falls below it.
+        #[arg(long, default_value_t = shatter::shell::ShellParams::default().min_step)]
+        min_step: f64,
         /// Output prefix.
         #[arg(long)]
         out: PathBuf,
@@ -109,6 +115,12 @@ enum AlgorithmArg {
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum BroadArg {
+    Grid,
+    Bvh,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum NormalsArg {
     Angle,
     Area,
@@ -116,6 +128,28 @@ enum NormalsArg {
 
 #[derive(Debug, Subcommand)]
 enum Bench {
+    /// Thick-shell construction on cow, spot, a 12k-triangle model and the bunny
+    /// (the paper's Table 1 form).
+    Shell {
+        /// Thickness as fractions of the bounding-box diagonal.
+        #[arg(long, value_delimiter = ',', default_values_t = [0.01, 0.02, 0.05])]
+        eps: Vec<f64>,
+        /// Algorithms.
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = [AlgorithmArg::Front, AlgorithmArg::Single])]
+        algorithms: Vec<AlgorithmArg>,
+        /// Only these models (cow, spot, spot-12k, bunny).
+        #[arg(long, value_delimiter = ',')]
+        models: Vec<String>,
+        /// Also run front propagation with area-weighted normals and with fixed steps.
+        #[arg(long)]
+        variants: bool,
+        /// Runs per cell (median).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Loading and cleaning a mesh (default: the Stanford bunny from tests/data).
     Load {
         /// Mesh file.
@@ -127,6 +161,28 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Writes to stdout; a closed pipe (`shatter ... | head`) ends the program
+/// quietly instead of panicking.
+fn emit_str(s: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(s.as_bytes()).and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: cannot write to stdout: {e}");
+        std::process::exit(1);
+    }
+}
+
+macro_rules! emit {
+    ($($t:tt)*) => { emit_str(&format!($($t)*)) };
+}
+
+macro_rules! emitln {
+    ($($t:tt)*) => { emit_str(&(format!($($t)*) + "\n")) };
 }
 
 fn init_logging(g: &Global) {
@@ -155,7 +211,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         Command::Demo { out } => {
             let cfg = g.config()?;
             let r = app::demo(&out, &cfg, tty)?;
-            print!("{r}");
+            emit!("{r}");
         }
         Command::Inspect { scene, json: as_json } => {
             let cfg = g.config()?;
@@ -164,9 +220,9 @@ fn run(cli: Cli) -> Result<(), Error> {
                 tracing::warn!("{w}");
             }
             if as_json {
-                println!("{}", json(&r)?);
+                emitln!("{}", json(&r)?);
             } else {
-                print!("{}", app::inspect::text(&r));
+                emit!("{}", app::inspect::text(&r));
             }
         }
         Command::Bench { which: Bench::Load { mesh, runs, json: as_json } } => {
@@ -174,9 +230,9 @@ fn run(cli: Cli) -> Result<(), Error> {
             let path = mesh.unwrap_or_else(|| app::source_dir().join("tests/data/stanford-bunny.obj"));
             let b = app::bench::load(&path, runs, &cfg, tty)?;
             if as_json {
-                println!("{}", json(&b)?);
+                emitln!("{}", json(&b)?);
             } else {
-                println!(
+                emitln!(
                     "{}: {} triangles, {} runs\n  parse {:.2} ms, clean {:.2} ms, load+clean {:.2} ms (min {:.2} ms), analysis {:.2} ms",
                     b.file,
                     b.input_triangles,
@@ -197,6 +253,8 @@ fn run(cli: Cli) -> Result<(), Error> {
             iterations,
             normals,
             fixed_steps,
+            broad_phase,
+            min_step,
             out,
             json: as_json,
         } => {
@@ -214,14 +272,19 @@ fn run(cli: Cli) -> Result<(), Error> {
                     NormalsArg::Area => shatter::shell::NormalWeighting::Area,
                 },
                 initial_steps: !fixed_steps,
+                min_step,
+                broad_phase: match broad_phase {
+                    BroadArg::Grid => shatter::shell::BroadPhase::Grid,
+                    BroadArg::Bvh => shatter::shell::BroadPhase::Bvh,
+                },
                 ..Default::default()
             };
             let r = app::shell::run(&mesh, &params, &out, &cfg, tty)?;
             if as_json {
-                println!("{}", json(&r)?);
+                emitln!("{}", json(&r)?);
             } else {
                 let s = &r.stats;
-                println!(
+                emitln!(
                     "{}: {} triangles, epsilon {:.4e} m, {}: {:.1} ms, {} rounds, {} collisions, {} rejected moves; depth mean {:.4e} min {:.4e} max {:.4e} m, {:.1}% at full depth, {} degenerate elements\nwrote {} and {}",
                     r.input,
                     r.triangles,
@@ -241,9 +304,29 @@ fn run(cli: Cli) -> Result<(), Error> {
                 );
             }
         }
+        Command::Bench { which: Bench::Shell { eps, algorithms, models, variants, runs, json: as_json } } => {
+            let cfg = g.config()?;
+            let mut all = app::bench::shell_models(&cfg)?;
+            if !models.is_empty() {
+                all.retain(|(n, _)| models.iter().any(|m| m == n));
+            }
+            let algs: Vec<_> = algorithms
+                .iter()
+                .map(|a| match a {
+                    AlgorithmArg::Front => shatter::shell::Algorithm::Front,
+                    AlgorithmArg::Single => shatter::shell::Algorithm::Single,
+                })
+                .collect();
+            let cells = app::bench::shell(&all, &eps, &algs, variants, runs, tty)?;
+            if as_json {
+                emitln!("{}", json(&cells)?);
+            } else {
+                emit!("{}", app::bench::shell_table(&cells));
+            }
+        }
         Command::Assets { out } => {
             for p in app::assets::write_all(&out)? {
-                println!("wrote {}", p.display());
+                emitln!("wrote {}", p.display());
             }
         }
     }
@@ -251,6 +334,19 @@ fn run(cli: Cli) -> Result<(), Error> {
 }
 
 fn main() -> ExitCode {
+    // A bug must still end in one line (and exit code 1), not a backtrace.
+    std::panic::set_hook(Box::new(|info| {
+        let msg = info
+            .payload()
+            .downcast_ref::<&str>()
+            .map(|s| s.to_string())
+            .or_else(|| info.payload().downcast_ref::<String>().cloned())
+            .unwrap_or_default();
+        let at = info.location().map(|l| format!(" at {}:{}", l.file(), l.line())).unwrap_or_default();
+        eprintln!(
+            "error: internal failure: {msg}{at} (a bug in shatter; please report it with the command line)"
+        );
+    }));
     let cli = Cli::parse();
     init_logging(&cli.global);
     match std::panic::catch_unwind(|| run(cli)) {

@@ -85,3 +85,144 @@ pub fn load(path: &Path, runs: usize, config: &Config, progress: bool) -> Result
         report,
     })
 }
+
+/// One cell of the shell benchmark (the paper's Table 1 form).
+#[derive(Debug, Clone, Serialize)]
+pub struct ShellCell {
+    /// Model name.
+    pub model: String,
+    /// Triangles.
+    pub triangles: usize,
+    /// Requested thickness as a fraction of the bounding-box diagonal.
+    pub epsilon_rel: f64,
+    /// Algorithm.
+    pub algorithm: String,
+    /// Variant: "default", "area normals", "fixed steps".
+    pub variant: String,
+    /// Median wall time of `shell::build`, s.
+    pub seconds: f64,
+    /// Collisions detected.
+    pub collisions: u64,
+    /// Propagation rounds.
+    pub rounds: u32,
+    /// Mean depth over epsilon.
+    pub mean_depth_rel: f64,
+    /// Fraction of vertices at full depth.
+    pub full_depth_fraction: f64,
+    /// Degenerate elements.
+    pub degenerate: usize,
+    /// Time per phase of the median run.
+    pub timings: crate::shell::ShellTimings,
+}
+
+/// The models of the shell benchmark: cow, spot, the bunny, and spot refined
+/// to about 12k triangles (the paper's castle size), from tests/data.
+pub fn shell_models(config: &Config) -> Result<Vec<(String, mesh::TriMesh)>, Error> {
+    let dir = crate::app::source_dir().join("tests/data");
+    let mut out = vec![];
+    for (name, file) in [("cow", "cow.obj"), ("spot", "spot.obj"), ("bunny", "stanford-bunny.obj")] {
+        let s = scene::load(&dir.join(file), config)?;
+        out.push((name.to_string(), mesh::prepare(name, &s.links[0].mesh, &config.mesh)?.mesh));
+    }
+    let spot = out[1].1.clone();
+    let fine = mesh::subdivide(&spot, 0.058);
+    out.insert(2, (format!("spot-{}k", fine.triangles.len() / 1000), fine));
+    Ok(out)
+}
+
+/// Runs the shell benchmark: every model x epsilon x algorithm (and, for
+/// front propagation, the area-normal and fixed-step variants), `runs` runs
+/// each, median time.
+pub fn shell(
+    models: &[(String, mesh::TriMesh)],
+    eps: &[f64],
+    algorithms: &[crate::shell::Algorithm],
+    variants: bool,
+    runs: usize,
+    progress: bool,
+) -> Result<Vec<ShellCell>, Error> {
+    use crate::shell::{Algorithm, NormalWeighting, ShellParams};
+    let mut plan: Vec<(usize, f64, Algorithm, &str)> = vec![];
+    for m in 0..models.len() {
+        for &e in eps {
+            for &a in algorithms {
+                plan.push((m, e, a, "default"));
+                if variants && a == Algorithm::Front {
+                    plan.push((m, e, a, "area normals"));
+                    plan.push((m, e, a, "fixed steps"));
+                }
+            }
+        }
+    }
+    let bar = if progress {
+        indicatif::ProgressBar::new(plan.len() as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("bench shell {bar:30} {pos}/{len} {msg}")
+            .expect("valid template"),
+    );
+    let mut cells = vec![];
+    for (m, e, a, variant) in plan {
+        let (name, mesh) = &models[m];
+        bar.set_message(format!("{name} eps {e} {a} {variant}"));
+        let params = ShellParams {
+            thickness: e,
+            relative: true,
+            algorithm: a,
+            normals: if variant == "area normals" { NormalWeighting::Area } else { NormalWeighting::Angle },
+            initial_steps: variant != "fixed steps",
+            ..Default::default()
+        };
+        let mut results = vec![];
+        for _ in 0..runs.max(1) {
+            let t0 = Instant::now();
+            let s = crate::shell::build(mesh, &params)?;
+            results.push((t0.elapsed().as_secs_f64(), s.stats));
+        }
+        results.sort_by(|x, y| x.0.total_cmp(&y.0));
+        let (secs, st) = results.swap_remove(results.len() / 2);
+        cells.push(ShellCell {
+            model: name.clone(),
+            triangles: mesh.triangles.len(),
+            epsilon_rel: e,
+            algorithm: a.to_string(),
+            variant: variant.to_string(),
+            seconds: secs,
+            collisions: st.collisions,
+            rounds: st.iterations,
+            mean_depth_rel: st.mean_depth / st.thickness,
+            full_depth_fraction: st.full_depth_fraction,
+            degenerate: st.degenerate_elements,
+            timings: st.timings,
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    Ok(cells)
+}
+
+/// The shell benchmark as a Markdown table.
+pub fn shell_table(cells: &[ShellCell]) -> String {
+    let mut s = String::from(
+        "| model | triangles | epsilon (diag) | algorithm | variant | ms | collisions | rounds | mean depth / eps | at full depth | degenerate |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for c in cells {
+        s.push_str(&format!(
+            "| {} | {} | {}% | {} | {} | {:.1} | {} | {} | {:.3} | {:.1}% | {} |\n",
+            c.model,
+            c.triangles,
+            c.epsilon_rel * 100.0,
+            c.algorithm,
+            c.variant,
+            c.seconds * 1e3,
+            c.collisions,
+            c.rounds,
+            c.mean_depth_rel,
+            c.full_depth_fraction * 100.0,
+            c.degenerate
+        ));
+    }
+    s
+}

@@ -1,13 +1,16 @@
 //! Geometric kernel shared by the stages: axis-aligned boxes, a bounding-volume
-//! hierarchy over boxes, and exact (adaptive-precision) triangle predicates.
+//! hierarchy and a spatial-hash grid over boxes, a certified floating-point
+//! plane filter, and exact (adaptive-precision) triangle predicates.
 //!
 //! Pure functions of their inputs: no I/O, no global state.
 
 mod bvh;
+mod grid;
 mod plane;
 mod predicates;
 
 pub use bvh::{Aabb, Bvh};
+pub use grid::{Grid, Stamps};
 pub use plane::{certainly_apart, Plane};
 pub use predicates::{segment_triangle_intersect, triangle_pair_intersects, triangles_intersect, Shared};
 

@@ -16,53 +16,139 @@
 //! floating-point plane-side filter, and only then the exact predicates.
 
 use crate::{
-    geom::{certainly_apart, triangle_pair_intersects, Aabb, Bvh, Plane, Shared, P3},
+    geom::{certainly_apart, triangle_pair_intersects, Aabb, Bvh, Grid, Plane, Shared, Stamps, P3},
     mesh::TriMesh,
 };
 
-/// The broad phase: BVHs over the outer and the current inner triangles.
+/// Which spatial structure the broad phase uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Deserialize, serde::Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum BroadPhase {
+    /// Uniform grid with spatial hashing, rebuilt once per round over the
+    /// boxes of each inner triangle's current and next position.
+    Grid,
+    /// Bounding-volume hierarchy, built once and refitted as triangles move.
+    /// The default: measured faster (BENCHMARKS.md).
+    #[default]
+    Bvh,
+}
+
+/// The broad phase: a static structure over the outer triangles and a moving
+/// one over the inner triangles.
 pub(crate) struct Broad {
-    outer: Bvh,
-    inner: Bvh,
+    kind: BroadPhase,
+    outer_bvh: Bvh,
+    inner_bvh: Bvh,
+    outer_grid: Option<Grid>,
+    inner_grid: Option<Grid>,
+    /// Inner boxes of the accepted configuration (grid mode).
+    accepted: Vec<Aabb>,
+    cell: f64,
 }
 
 impl Broad {
     /// Over the elements' current triangles.
-    pub(crate) fn new(elems: &Elements) -> Broad {
-        Broad { outer: Bvh::build(&elems.outer_box), inner: Bvh::build(&elems.inner_box) }
+    pub(crate) fn new(elems: &Elements, kind: BroadPhase) -> Broad {
+        let n = elems.len().max(1) as f64;
+        let cell = elems
+            .outer_box
+            .iter()
+            .map(|b| (0..3).map(|k| b.max[k] - b.min[k]).fold(0.0, f64::max))
+            .sum::<f64>()
+            / n;
+        let cell = if cell > 0.0 && cell.is_finite() { cell } else { 1.0 };
+        let grid = kind == BroadPhase::Grid;
+        Broad {
+            kind,
+            outer_bvh: Bvh::build(&elems.outer_box),
+            inner_bvh: Bvh::build(&elems.inner_box),
+            outer_grid: grid.then(|| Grid::build(&elems.outer_box, cell)),
+            inner_grid: None,
+            accepted: elems.inner_box.clone(),
+            cell,
+        }
     }
 
-    /// After element `e`'s inner triangle changed.
+    /// After the inner triangles of `changed` elements moved.
+    pub(crate) fn moved(&mut self, changed: &[u32], elems: &Elements) {
+        if self.kind != BroadPhase::Bvh {
+            return;
+        }
+        if changed.len() > elems.len() / 8 {
+            self.inner_bvh.refit(&elems.inner_box);
+        } else {
+            for &e in changed {
+                self.inner_bvh.update(e, elems.inner_box[e as usize]);
+            }
+        }
+    }
+
+    /// At the start of a round, with every inner triangle at its tentative
+    /// position: in grid mode, rebuilds the inner grid over the boxes of the
+    /// accepted and the tentative positions together, so that the round's
+    /// moves and take-backs all stay covered.
+    pub(crate) fn begin_round(&mut self, elems: &Elements) {
+        if self.kind == BroadPhase::Grid {
+            let boxes: Vec<Aabb> =
+                self.accepted.iter().zip(&elems.inner_box).map(|(a, b)| a.union(b)).collect();
+            self.inner_grid = Some(Grid::build(&boxes, self.cell));
+        }
+    }
+
+    /// Whether [`Broad::begin_round`] / [`Broad::end_round`] matter.
+    pub(crate) fn needs_rounds(&self) -> bool {
+        self.kind == BroadPhase::Grid
+    }
+
+    /// At the end of a round, with every inner triangle where it stays.
+    pub(crate) fn end_round(&mut self, elems: &Elements) {
+        if self.kind == BroadPhase::Grid {
+            self.accepted.copy_from_slice(&elems.inner_box);
+        }
+    }
+
+    /// Calls `f(b)` for every other element whose inner triangle's box may
+    /// meet `e`'s inner triangle's box (callers test the boxes again).
     #[inline]
-    pub(crate) fn update(&mut self, e: usize, elems: &Elements) {
-        self.inner.update(e as u32, elems.inner_box[e]);
-    }
-
-    /// After most inner triangles changed.
-    pub(crate) fn refit(&mut self, elems: &Elements) {
-        self.inner.refit(&elems.inner_box);
-    }
-
-    /// Calls `f(b)` for every other element whose inner triangle's box meets
-    /// `e`'s inner triangle's box.
-    #[inline]
-    pub(crate) fn inner_near_inner(&self, e: usize, elems: &Elements, mut f: impl FnMut(usize)) {
-        self.inner.query(&elems.inner_box[e], |b| {
+    pub(crate) fn inner_near_inner(
+        &self,
+        e: usize,
+        elems: &Elements,
+        stamps: &mut Stamps,
+        mut f: impl FnMut(usize),
+    ) {
+        let q = &elems.inner_box[e];
+        let mut g = |b: u32| {
             if b as usize != e {
                 f(b as usize)
             }
-        });
+        };
+        match &self.inner_grid {
+            Some(grid) if self.kind == BroadPhase::Grid => grid.query(q, stamps, &mut g),
+            _ => self.inner_bvh.query(q, &mut g),
+        }
     }
 
     /// Calls `f(b)` for every other element whose outer triangle's box meets
     /// `e`'s inner triangle's box.
     #[inline]
-    pub(crate) fn outer_near_inner(&self, e: usize, elems: &Elements, mut f: impl FnMut(usize)) {
-        self.outer.query(&elems.inner_box[e], |b| {
+    pub(crate) fn outer_near_inner(
+        &self,
+        e: usize,
+        elems: &Elements,
+        stamps: &mut Stamps,
+        mut f: impl FnMut(usize),
+    ) {
+        let q = &elems.inner_box[e];
+        let mut g = |b: u32| {
             if b as usize != e {
                 f(b as usize)
             }
-        });
+        };
+        match &self.outer_grid {
+            Some(grid) => grid.query(q, stamps, &mut g),
+            None => self.outer_bvh.query(q, &mut g),
+        }
     }
 }
 
@@ -71,7 +157,7 @@ impl Broad {
 pub(crate) fn input_intersections(elems: &Elements, broad: &Broad) -> Vec<bool> {
     let mut tainted = vec![false; elems.len()];
     for a in 0..elems.len() {
-        broad.outer.query(&elems.outer_box[a], |b| {
+        broad.outer_bvh.query(&elems.outer_box[a], |b| {
             let b = b as usize;
             if b > a && elems.outer_pair(a, b) {
                 tainted[a] = true;
@@ -85,6 +171,8 @@ pub(crate) fn input_intersections(elems: &Elements, broad: &Broad) -> Vec<bool> 
 /// Counters of the narrow phase.
 #[derive(Debug, Clone, Copy, Default)]
 pub(crate) struct Counters {
+    /// Triangle pairs whose boxes the broad phase returned.
+    pub pairs: u64,
     /// Triangle pairs given to the exact test.
     pub exact_tests: u64,
     /// Element pairs (or single elements) found colliding.
@@ -92,6 +180,71 @@ pub(crate) struct Counters {
     /// Collisions by kind: [inner-inner sharing a vertex, inner-inner apart,
     /// outer-inner sharing, outer-inner apart, own t-t'].
     pub kinds: [u64; 5],
+}
+
+impl Counters {
+    /// Adds `o` into `self`.
+    pub(crate) fn add(&mut self, o: &Counters) {
+        self.pairs += o.pairs;
+        self.exact_tests += o.exact_tests;
+        self.collisions += o.collisions;
+        for k in 0..5 {
+            self.kinds[k] += o.kinds[k];
+        }
+    }
+}
+
+/// What testing one moved element found.
+pub(crate) struct ElementHits {
+    /// The element itself collides with something.
+    pub any: bool,
+    /// The other elements it collides with.
+    pub others: Vec<u32>,
+    /// Counters of the tests run.
+    pub counters: Counters,
+}
+
+/// Tests the moved inner triangle of element `a` against its own outer
+/// triangle, the inner triangles near it (skipping changed ones of smaller id
+/// when `changed` is given: that pair is tested from the other end) and the
+/// outer triangles near it. Exempt (`tainted`) elements are skipped.
+pub(crate) fn test_element(
+    a: usize,
+    elems: &Elements,
+    broad: &Broad,
+    tainted: &[bool],
+    changed: Option<&[bool]>,
+    stamps: &mut Stamps,
+    stop_at_first: bool,
+) -> ElementHits {
+    let mut c = Counters::default();
+    let mut others = Vec::new();
+    let mut any = elems.own(a, &mut c);
+    if !(any && stop_at_first) {
+        broad.inner_near_inner(a, elems, stamps, |b| {
+            if (stop_at_first && any) || tainted[b] || changed.is_some_and(|ch| ch[b] && b < a) {
+                return;
+            }
+            c.pairs += 1;
+            if elems.inner_inner(a, b, &mut c) {
+                any = true;
+                others.push(b as u32);
+            }
+        });
+    }
+    if !(any && stop_at_first) {
+        broad.outer_near_inner(a, elems, stamps, |b| {
+            if (stop_at_first && any) || tainted[b] {
+                return;
+            }
+            c.pairs += 1;
+            if elems.inner_outer(a, b, &mut c) {
+                any = true;
+                others.push(b as u32);
+            }
+        });
+    }
+    ElementHits { any, others, counters: c }
 }
 
 /// Per-element triangles and boxes of one configuration of inner vertices,

@@ -15,6 +15,7 @@ mod collide;
 mod normals;
 mod steps;
 
+pub use collide::BroadPhase;
 pub use normals::{vertex_normals, NormalWeighting};
 
 use std::time::Instant;
@@ -76,6 +77,11 @@ pub struct ShellParams {
     /// faces that deviate from the vertex normal (sharp edges): depth stays
     /// within half the thickness seen from every adjacent face.
     pub face_rays: bool,
+    /// Spatial structure of the collision broad phase.
+    pub broad_phase: BroadPhase,
+    /// Test moved elements on all cores (front propagation). The result is
+    /// bit-identical either way.
+    pub parallel: bool,
     /// Per-vertex depth limits, metres (e.g. from the material); empty: none.
     #[serde(skip)]
     pub max_depth: Vec<f64>,
@@ -88,11 +94,13 @@ impl Default for ShellParams {
             relative: false,
             algorithm: Algorithm::Front,
             iterations: 5,
-            min_step: 1e-3,
+            min_step: 1e-2,
             max_rounds: 0,
             normals: NormalWeighting::Angle,
             initial_steps: true,
             face_rays: true,
+            broad_phase: BroadPhase::Bvh,
+            parallel: true,
             max_depth: Vec::new(),
         }
     }
@@ -124,6 +132,9 @@ pub struct ShellStats {
     pub thickness: f64,
     /// Propagation rounds run.
     pub iterations: u32,
+    /// Collision passes over changed elements (front: a round takes several
+    /// when take-backs must be rechecked).
+    pub passes: u32,
     /// Triangle pairs (inner-inner, inner-outer) whose boxes overlapped when
     /// one of them moved.
     pub broad_pairs: u64,
@@ -286,7 +297,7 @@ pub fn build_with_progress(
     let t0 = Instant::now();
     let depth0 = vec![0.0; nv];
     let elems = Elements::new(mesh, &mesh.positions, &depth0);
-    let broad = Broad::new(&elems);
+    let broad = Broad::new(&elems, params.broad_phase);
     let tainted = collide::input_intersections(&elems, &broad);
     timings.broad_phase_s = t0.elapsed().as_secs_f64();
 
@@ -306,9 +317,10 @@ pub fn build_with_progress(
         inner: mesh.positions.clone(),
         stopped: vec![false; nv],
         counters: Counters::default(),
-        broad_pairs: 0,
+        parallel: params.parallel,
         rejected: 0,
         rounds: 0,
+        passes: 0,
     };
     match params.algorithm {
         Algorithm::Front => run.front(&mut step, max_rounds, progress),
@@ -334,7 +346,8 @@ pub fn build_with_progress(
         algorithm: params.algorithm.to_string(),
         thickness: eps,
         iterations: run.rounds,
-        broad_pairs: run.broad_pairs,
+        passes: run.passes,
+        broad_pairs: run.counters.pairs,
         exact_tests: run.counters.exact_tests,
         collisions: run.counters.collisions,
         collision_kinds: run.counters.kinds,
@@ -370,9 +383,11 @@ struct Run<'a> {
     inner: Vec<P3>,
     stopped: Vec<bool>,
     counters: Counters,
-    broad_pairs: u64,
+    /// Test changed elements on several threads.
+    parallel: bool,
     rejected: u64,
     rounds: u32,
+    passes: u32,
 }
 
 impl Run<'_> {
@@ -401,12 +416,35 @@ impl Run<'_> {
         for &e in elements {
             self.elems.refresh(self.mesh, e as usize, tinner, tdepth);
         }
-        if elements.len() > self.elems.len() / 8 {
-            self.broad.refit(&self.elems);
+        self.broad.moved(elements, &self.elems);
+    }
+
+    /// Tests every changed element (in parallel when allowed and worth it);
+    /// results in the order of `list`, so the outcome is the same with or
+    /// without threads.
+    fn test_changed(&self, list: &[u32], changed: &[bool]) -> Vec<Option<(u32, collide::ElementHits)>> {
+        use rayon::prelude::*;
+        let one = |a: u32, stamps: &mut crate::geom::Stamps| {
+            (!self.tainted[a as usize]).then(|| {
+                (
+                    a,
+                    collide::test_element(
+                        a as usize,
+                        &self.elems,
+                        &self.broad,
+                        self.tainted,
+                        Some(changed),
+                        stamps,
+                        false,
+                    ),
+                )
+            })
+        };
+        if self.parallel && list.len() >= 256 {
+            list.par_iter().map_init(crate::geom::Stamps::default, |st, &a| one(a, st)).collect()
         } else {
-            for &e in elements {
-                self.broad.update(e as usize, &self.elems);
-            }
+            let mut st = crate::geom::Stamps::default();
+            list.iter().map(|&a| one(a, &mut st)).collect()
         }
     }
 
@@ -444,46 +482,23 @@ impl Run<'_> {
                 reverted[v] = false;
                 mark(v, &mut changed, &mut changed_list, self.incidence);
             }
+            let mut first_pass = true;
             loop {
                 changed_list.sort_unstable();
                 self.refresh(&changed_list, &tinner, &tdepth);
-                for &a in &changed_list {
-                    let a = a as usize;
-                    if self.tainted[a] {
-                        continue;
-                    }
-                    let mut h = self.elems.own(a, &mut self.counters);
-                    let (elems, counters, pairs) = (&self.elems, &mut self.counters, &mut self.broad_pairs);
-                    let tainted = self.tainted;
-                    let mut mark_hit = |b: usize| {
-                        h = true;
-                        if !hit[b] {
-                            hit[b] = true;
-                            hit_list.push(b as u32);
+                if first_pass {
+                    self.broad.begin_round(&self.elems);
+                    first_pass = false;
+                }
+                self.passes += 1;
+                let results = self.test_changed(&changed_list, &changed);
+                for r in results.into_iter().flatten() {
+                    self.counters.add(&r.1.counters);
+                    for &b in r.1.others.iter().chain(r.1.any.then_some(&r.0)) {
+                        if !hit[b as usize] {
+                            hit[b as usize] = true;
+                            hit_list.push(b);
                         }
-                    };
-                    self.broad.inner_near_inner(a, elems, |b| {
-                        // Each pair of changed inner triangles once (from its smaller end).
-                        if tainted[b] || (changed[b] && b < a) {
-                            return;
-                        }
-                        *pairs += 1;
-                        if elems.inner_inner(a, b, counters) {
-                            mark_hit(b);
-                        }
-                    });
-                    self.broad.outer_near_inner(a, elems, |b| {
-                        if tainted[b] {
-                            return;
-                        }
-                        *pairs += 1;
-                        if elems.inner_outer(a, b, counters) {
-                            mark_hit(b);
-                        }
-                    });
-                    if h && !hit[a] {
-                        hit[a] = true;
-                        hit_list.push(a as u32);
                     }
                 }
                 for &e in &changed_list {
@@ -522,6 +537,7 @@ impl Run<'_> {
                     self.inner[v] = tinner[v];
                 }
             }
+            self.broad.end_round(&self.elems);
         }
     }
 
@@ -531,6 +547,7 @@ impl Run<'_> {
     /// epsilon_min.
     fn single(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
         let nv = self.mesh.positions.len();
+        let mut stamps = crate::geom::Stamps::default();
         let mut tdepth = self.depth.clone();
         let mut tinner = self.inner.clone();
         while self.rounds < max_rounds {
@@ -540,51 +557,52 @@ impl Run<'_> {
             }
             self.rounds += 1;
             progress(self.rounds, moving);
+            if self.broad.needs_rounds() {
+                // Cover this round's largest moves: every active vertex one step on.
+                let all: Vec<u32> = (0..self.mesh.triangles.len() as u32).collect();
+                let mut far = tdepth.clone();
+                let mut far_inner = tinner.clone();
+                for v in 0..nv {
+                    if self.active(v) {
+                        far[v] = (self.depth[v] + step[v]).min(self.target[v]);
+                        far_inner[v] = self.position(v, far[v]);
+                    }
+                }
+                self.refresh(&all, &far_inner, &far);
+                self.broad.begin_round(&self.elems);
+                self.refresh(&all, &tinner, &tdepth);
+            }
             for v in 0..nv {
                 while self.active(v) {
                     tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
                     tinner[v] = self.position(v, tdepth[v]);
                     let fan = self.incidence.of(v);
-                    for &e in fan {
-                        self.elems.refresh(self.mesh, e as usize, &tinner, &tdepth);
-                        self.broad.update(e as usize, &self.elems);
-                    }
+                    self.refresh(fan, &tinner, &tdepth);
                     let mut collides = false;
                     for &e in fan {
                         let e = e as usize;
                         if self.tainted[e] {
                             continue;
                         }
-                        if self.elems.own(e, &mut self.counters) {
+                        let r = collide::test_element(
+                            e,
+                            &self.elems,
+                            &self.broad,
+                            self.tainted,
+                            None,
+                            &mut stamps,
+                            true,
+                        );
+                        self.counters.add(&r.counters);
+                        if r.any {
                             collides = true;
-                            break;
-                        }
-                        let (elems, counters, pairs) =
-                            (&self.elems, &mut self.counters, &mut self.broad_pairs);
-                        let tainted = self.tainted;
-                        self.broad.inner_near_inner(e, elems, |b| {
-                            if !collides && !tainted[b] {
-                                *pairs += 1;
-                                collides = elems.inner_inner(e, b, counters);
-                            }
-                        });
-                        self.broad.outer_near_inner(e, elems, |b| {
-                            if !collides && !tainted[b] {
-                                *pairs += 1;
-                                collides = elems.inner_outer(e, b, counters);
-                            }
-                        });
-                        if collides {
                             break;
                         }
                     }
                     if collides {
                         tdepth[v] = self.depth[v];
                         tinner[v] = self.inner[v];
-                        for &e in fan {
-                            self.elems.refresh(self.mesh, e as usize, &tinner, &tdepth);
-                            self.broad.update(e as usize, &self.elems);
-                        }
+                        self.refresh(fan, &tinner, &tdepth);
                         self.reject(v, step);
                     } else {
                         self.depth[v] = tdepth[v];
@@ -593,6 +611,7 @@ impl Run<'_> {
                     }
                 }
             }
+            self.broad.end_round(&self.elems);
         }
     }
 }

@@ -348,3 +348,21 @@ fn cli_writes_paired_files_identically_twice() {
     }
     assert!(outs[0] == outs[1], "output files differ between runs");
 }
+
+#[test]
+fn threads_and_broad_phase_do_not_change_the_result() {
+    use shatter::shell::BroadPhase;
+    let m = load("cow.obj");
+    let base = ShellParams { thickness: 0.02, relative: true, ..Default::default() };
+    let reference = shell::build(&m, &base).unwrap();
+    for (parallel, broad_phase) in
+        [(false, BroadPhase::Bvh), (true, BroadPhase::Grid), (false, BroadPhase::Grid)]
+    {
+        let s = shell::build(&m, &ShellParams { parallel, broad_phase, ..base.clone() }).unwrap();
+        let bits = |s: &Shell| {
+            s.inner.iter().flat_map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]).collect::<Vec<_>>()
+        };
+        assert!(bits(&s) == bits(&reference), "parallel {parallel}, {broad_phase:?} differs");
+        assert_eq!(s.stats.collisions, reference.stats.collisions);
+    }
+}
