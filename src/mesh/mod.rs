@@ -209,5 +209,17 @@ pub fn prepare(name: &str, raw: &TriMesh, opts: &MeshOptions) -> Result<Prepared
         mesh = subdivide(&mesh, l);
     }
     let report = analyze(&mesh, opts.find_self_intersections);
+    tracing::debug!(
+        "{name}: cleaned {} -> {} triangles ({} welded, {} degenerate, {} duplicate, {} flipped); {} components, {} holes, {} self-intersecting pairs",
+        cleaning.input_triangles,
+        report.triangles,
+        cleaning.welded_vertices,
+        cleaning.degenerate_triangles,
+        cleaning.duplicate_triangles,
+        cleaning.flipped_triangles,
+        report.components,
+        report.boundary_loops,
+        report.self_intersecting_pairs
+    );
     Ok(Prepared { mesh, cleaning, report })
 }

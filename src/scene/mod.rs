@@ -290,12 +290,45 @@ pub fn load(path: &Path, config: &Config) -> Result<Scene, SceneError> {
         let base = path.parent().unwrap_or(Path::new("."));
         let base = if base.as_os_str().is_empty() { Path::new(".") } else { base };
         let resolver = Resolver::from_env(&resolved_packages(config), base);
-        return urdf::load_urdf(path, &bytes, config, &resolver);
+        let scene = urdf::load_urdf(path, &bytes, config, &resolver)?;
+        log_scene(&scene);
+        return Ok(scene);
     }
     if MeshFormat::from_path(path).is_some() {
-        return load_bare_mesh(path, config);
+        let scene = load_bare_mesh(path, config)?;
+        log_scene(&scene);
+        return Ok(scene);
     }
     Err(SceneError::UnknownFileType { path: path.to_path_buf() })
+}
+
+fn log_scene(scene: &Scene) {
+    tracing::info!(
+        "scene '{}' from {}: {} links, {} breakable",
+        scene.name,
+        scene.source.display(),
+        scene.links.len(),
+        scene.breakables().count()
+    );
+    for l in &scene.links {
+        let t = l.world_pose.translation.vector;
+        tracing::debug!(
+            "link '{}': {} visuals, {} raw triangles, at ({:.4}, {:.4}, {:.4}) m{}",
+            l.name,
+            l.visuals.len(),
+            l.mesh.triangles.len(),
+            t.x,
+            t.y,
+            t.z,
+            l.breakable
+                .as_ref()
+                .map(|b| format!(", breakable {} {} m", b.material, b.thickness))
+                .unwrap_or_default()
+        );
+    }
+    for w in &scene.warnings {
+        tracing::debug!("scene warning: {w}");
+    }
 }
 
 /// Loads URDF text that did not come from a file (e.g. `/robot_description`);

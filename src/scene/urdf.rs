@@ -256,7 +256,10 @@ pub(super) fn load_urdf(
                 urdf_rs::Geometry::Mesh { filename, scale } => {
                     let scale = scale.map(|s| s.0).unwrap_or([1.0; 3]);
                     let file = match resolver.resolve(filename.trim()) {
-                        Ok(f) => f,
+                        Ok(f) => {
+                            tracing::debug!("link '{}': {filename} -> {}", l.name, f.display());
+                            f
+                        }
                         Err(reason) => {
                             let e = SceneError::Unresolved {
                                 path: path.to_path_buf(),

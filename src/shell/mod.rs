@@ -263,10 +263,34 @@ pub fn build_with_progress(
     let k = params.iterations as f64;
     let mut timings = ShellTimings::default();
 
-    // 1. Normals.
+    // 1. Normals (on the input, so that nothing below depends on its order).
     let t0 = Instant::now();
     let normals = vertex_normals(mesh, params.normals);
     timings.normals_s = t0.elapsed().as_secs_f64();
+
+    // Work on a copy renumbered in space-filling-curve order: neighbours in
+    // space become neighbours in memory. Every decision below is a set
+    // operation or a minimum, so the result does not depend on the numbering
+    // (single-vertex propagation visits vertices in input order).
+    let input = mesh;
+    let (vperm, tperm) = spatial_order(input);
+    let mut vinv = vec![0u32; nv];
+    for (new, &old) in vperm.iter().enumerate() {
+        vinv[old as usize] = new as u32;
+    }
+    let work = TriMesh {
+        positions: vperm.iter().map(|&o| input.positions[o as usize]).collect(),
+        triangles: tperm.iter().map(|&t| input.triangles[t as usize].map(|v| vinv[v as usize])).collect(),
+        colors: vec![],
+    };
+    let mesh = &work;
+    let input_normals = normals;
+    let normals: Vec<V3> = vperm.iter().map(|&o| input_normals[o as usize]).collect();
+    let max_depth: Vec<f64> = if params.max_depth.is_empty() {
+        vec![]
+    } else {
+        vperm.iter().map(|&o| params.max_depth[o as usize]).collect()
+    };
 
     // 2. Targets and steps.
     let t0 = Instant::now();
@@ -274,7 +298,7 @@ pub fn build_with_progress(
     let incidence = steps::Incidence::new(mesh);
     let mut cap: Vec<f64> = (0..nv)
         .map(|i| {
-            let limit = params.max_depth.get(i).copied().unwrap_or(f64::INFINITY).max(0.0);
+            let limit = max_depth.get(i).copied().unwrap_or(f64::INFINITY).max(0.0);
             if normals[i].norm_squared() == 0.0 {
                 0.0
             } else {
@@ -313,6 +337,7 @@ pub fn build_with_progress(
         broad,
         target: &target,
         min_step: params.min_step * eps,
+        order: &vinv,
         depth: vec![0.0; nv],
         inner: mesh.positions.clone(),
         stopped: vec![false; nv],
@@ -340,7 +365,9 @@ pub fn build_with_progress(
     timings.report_s = t0.elapsed().as_secs_f64();
     timings.total_s = t_start.elapsed().as_secs_f64();
 
-    let depth = run.depth;
+    let depth: Vec<f64> = vinv.iter().map(|&n| run.depth[n as usize]).collect();
+    let inner: Vec<P3> = vinv.iter().map(|&n| run.inner[n as usize]).collect();
+    let stopped = run.stopped.iter().filter(|&&s| s).count();
     let full = depth.iter().filter(|&&d| d >= eps * (1.0 - 1e-12)).count();
     let stats = ShellStats {
         algorithm: params.algorithm.to_string(),
@@ -352,7 +379,7 @@ pub fn build_with_progress(
         collisions: run.counters.collisions,
         collision_kinds: run.counters.kinds,
         rejected_moves: run.rejected,
-        stopped_vertices: run.stopped.iter().filter(|&&s| s).count(),
+        stopped_vertices: stopped,
         mean_depth: depth.iter().sum::<f64>() / nv as f64,
         min_depth: depth.iter().copied().fold(f64::INFINITY, f64::min),
         max_depth: depth.iter().copied().fold(0.0, f64::max),
@@ -360,10 +387,40 @@ pub fn build_with_progress(
         zero_depth_vertices: depth.iter().filter(|&&d| d == 0.0).count(),
         degenerate_elements: degenerate,
         input_intersecting_elements: tainted.iter().filter(|&&t| t).count(),
-        non_manifold_edges: crate::mesh::count_non_manifold_edges(mesh),
+        non_manifold_edges: crate::mesh::count_non_manifold_edges(input),
         timings,
     };
-    Ok(Shell { outer: mesh.clone(), inner: run.inner, depth, normals, stats })
+    Ok(Shell { outer: input.clone(), inner, depth, normals: input_normals, stats })
+}
+
+/// Vertex and triangle orders along a Morton (Z-order) curve: `vperm[new] =
+/// old`. Ties keep input order.
+fn spatial_order(mesh: &TriMesh) -> (Vec<u32>, Vec<u32>) {
+    let bb = mesh.aabb();
+    let ext: Vec<f64> = (0..3).map(|k| (bb.max[k] - bb.min[k]).max(1e-300)).collect();
+    let key = |p: [f64; 3]| -> u64 {
+        let mut code = 0u64;
+        let q: Vec<u64> =
+            (0..3).map(|k| (((p[k] - bb.min[k]) / ext[k]).clamp(0.0, 1.0) * 2097151.0) as u64).collect();
+        for bit in (0..21).rev() {
+            for k in 0..3 {
+                code = (code << 1) | ((q[k] >> bit) & 1);
+            }
+        }
+        code
+    };
+    let mut v: Vec<(u64, u32)> =
+        mesh.positions.iter().enumerate().map(|(i, p)| (key([p.x, p.y, p.z]), i as u32)).collect();
+    v.sort_unstable();
+    let mut t: Vec<(u64, u32)> = (0..mesh.triangles.len())
+        .map(|i| {
+            let c = mesh.corners(i);
+            let m = (c[0].coords + c[1].coords + c[2].coords) / 3.0;
+            (key([m.x, m.y, m.z]), i as u32)
+        })
+        .collect();
+    t.sort_unstable();
+    (v.into_iter().map(|x| x.1).collect(), t.into_iter().map(|x| x.1).collect())
 }
 
 /// The mutable state of one propagation run.
@@ -378,6 +435,8 @@ struct Run<'a> {
     broad: Broad,
     target: &'a [f64],
     min_step: f64,
+    /// Working index of each input vertex, in input order.
+    order: &'a [u32],
     /// Accepted (consistent) depths and inner positions.
     depth: Vec<f64>,
     inner: Vec<P3>,
@@ -572,7 +631,8 @@ impl Run<'_> {
                 self.broad.begin_round(&self.elems);
                 self.refresh(&all, &tinner, &tdepth);
             }
-            for v in 0..nv {
+            for &v in self.order {
+                let v = v as usize;
                 while self.active(v) {
                     tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
                     tinner[v] = self.position(v, tdepth[v]);
