@@ -24,5 +24,6 @@ pub mod geom;
 pub mod mesh;
 pub mod scene;
 pub mod shell;
+pub mod springs;
 
 pub use error::{Error, Result};

@@ -7,3 +7,4 @@ mod common;
 mod meshes;
 mod scene_urdf;
 mod shell;
+mod springs;

@@ -1,0 +1,15 @@
+//! Spring stage (paper, section 4.1): a thick shell and a material in, a
+//! mass-spring model that deforms under loads out, with the strains the
+//! fracture stage reads. Pure: no I/O.
+//!
+//! Entry points: [`build`] makes the immutable [`SpringModel`] (MuJoCo's
+//! model/data split: the model never changes during a run), and a
+//! [`Simulator`] holds the mutable [`State`] and advances it with
+//! [`Simulator::step`]. The mapping from material to masses, stiffness and
+//! damping is documented in [`model`]; the integrators in [`sim`].
+
+pub mod model;
+pub mod sim;
+
+pub use model::{build, Layers, SpringError, SpringKind, SpringModel, SpringParams};
+pub use sim::{Ground, Impulse, Integrator, Loads, PhaseTimes, Simulator, State, StepReport};

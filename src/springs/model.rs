@@ -1,0 +1,298 @@
+//! The immutable spring model built from a thick shell and a material.
+//!
+//! # From material to springs (SI units)
+//!
+//! * Masses are lumped: one layer, each vertex of S gets rho * d_v * A_v,
+//!   with A_v a third of the area of its triangles (m^2) and d_v its depth
+//!   (m); two layers, every shell element's prism volume (m^3, the mean of
+//!   its two triangles' areas times the mean depth) times rho goes in equal
+//!   sixths to its six vertices. The total is exact for the model's volume.
+//! * A spring along edge e of length L stands for the material strip the
+//!   edge's triangles span. Its stiffness is k = E * h * sum_t(A_t) / L^2
+//!   (N/m), the membrane stiffness of a triangle of area A_t and thickness h
+//!   distributed to its three edges (Van Gelder 1998, "Approximate simulation
+//!   of elastic membranes by triangulated spring meshes", for nu = 0), with h
+//!   the mean depth of the edge's ends: thicker shells are stiffer, as the
+//!   paper asks (4.1). Internal springs (v, v') get k = E * A_v / d_v; cross
+//!   springs across a side quad get k = E * h * L_edge / (2 L_diag) * 0.5.
+//! * Damping is per spring: c = 2 zeta sqrt(k m_ij) (N*s/m), m_ij the reduced
+//!   mass of its two ends, zeta the damping ratio; the force along the spring
+//!   is -(k (L - L0) + c (dv . u)) u, which damps only relative motion along
+//!   the spring (momentum and angular momentum are kept exactly).
+
+use serde::{Deserialize, Serialize};
+
+use crate::{config::Material, geom::P3, shell::Shell};
+
+/// How many layers of springs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Layers {
+    /// Vertices of S, springs on the edges of S: fast, enough for brittle fracture.
+    #[default]
+    One,
+    /// S and S', springs on both, internal (v, v') and cross springs.
+    Two,
+}
+
+/// What a spring connects.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum SpringKind {
+    /// An edge of the outer surface S (the fracture criterion reads these).
+    Outer,
+    /// An edge of the inner surface S'.
+    Inner,
+    /// A vertex and its inner partner (v, v').
+    Internal,
+    /// A diagonal of a side quad of a shell element.
+    Cross,
+}
+
+/// Parameters of the spring model.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SpringParams {
+    /// One or two layers.
+    pub layers: Layers,
+    /// Extrusion length factor f: the dynamics use depths f times the shell's
+    /// (two layers; nothing rendered changes).
+    pub extrusion_factor: f64,
+    /// Damping ratio zeta of every spring, unitless.
+    pub damping_ratio: f64,
+    /// Smallest depth used for masses and stiffness, as a fraction of the
+    /// mean depth (vertices of zero depth still get mass), unitless.
+    pub min_depth_fraction: f64,
+}
+
+impl Default for SpringParams {
+    fn default() -> Self {
+        SpringParams {
+            layers: Layers::One,
+            extrusion_factor: 1.0,
+            damping_ratio: 0.05,
+            min_depth_fraction: 0.05,
+        }
+    }
+}
+
+/// The spring model: masses and springs, immutable during a simulation.
+#[derive(Debug, Clone)]
+pub struct SpringModel {
+    /// Number of mass points. Points 0..outer are the vertices of S; with two
+    /// layers, point outer + i is the inner partner of point i.
+    pub points: usize,
+    /// Vertices of S.
+    pub outer: usize,
+    /// Mass per point, kg.
+    pub mass: Vec<f64>,
+    /// 1 / mass, 1/kg.
+    pub inv_mass: Vec<f64>,
+    /// Rest positions, m.
+    pub rest: Vec<P3>,
+    /// First end of each spring.
+    pub a: Vec<u32>,
+    /// Second end of each spring.
+    pub b: Vec<u32>,
+    /// Rest length, m.
+    pub rest_length: Vec<f64>,
+    /// Stiffness, N/m.
+    pub k: Vec<f64>,
+    /// Damping coefficient, N*s/m.
+    pub c: Vec<f64>,
+    /// Kind of each spring.
+    pub kind: Vec<SpringKind>,
+    /// Triangles of S (for loads and fracture), indices of points.
+    pub triangles: Vec<[u32; 3]>,
+    /// Springs on S, in spring order: `a[s]`, `b[s]` for s < outer_springs.
+    pub outer_springs: usize,
+}
+
+/// Everything the spring stage can refuse.
+#[derive(Debug, thiserror::Error)]
+pub enum SpringError {
+    /// The shell or the parameters cannot make a model.
+    #[error("springs: {0}")]
+    Model(String),
+    /// The state became non-finite; the state was reset to the last finite one.
+    #[error("springs: non-finite state at t = {time} s (point {point}); reset to the last finite state")]
+    NonFinite {
+        /// Simulated time, s.
+        time: f64,
+        /// First offending point.
+        point: usize,
+    },
+    /// A time step or load is out of range.
+    #[error("springs: {0}")]
+    Input(String),
+}
+
+/// Builds the spring model of `shell` in `material` (E, density).
+pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Result<SpringModel, SpringError> {
+    let e_mod = material.youngs_modulus;
+    let rho = material.density;
+    if !(params.extrusion_factor.is_finite() && params.extrusion_factor > 0.0) {
+        return Err(SpringError::Model(format!(
+            "extrusion factor must be positive, got {}",
+            params.extrusion_factor
+        )));
+    }
+    if !(params.damping_ratio.is_finite() && params.damping_ratio >= 0.0) {
+        return Err(SpringError::Model(format!("damping ratio must be >= 0, got {}", params.damping_ratio)));
+    }
+    let m = &shell.outer;
+    let n = m.positions.len();
+    if n == 0 || m.triangles.is_empty() {
+        return Err(SpringError::Model("the shell has no triangles".into()));
+    }
+    let mean_depth = shell.depth.iter().sum::<f64>() / n as f64;
+    if mean_depth.is_nan() || mean_depth <= 0.0 {
+        return Err(SpringError::Model("the shell has zero thickness everywhere".into()));
+    }
+    let floor = params.min_depth_fraction.max(0.0) * mean_depth;
+    let two = params.layers == Layers::Two;
+    let f = params.extrusion_factor;
+    // Depths the dynamics see.
+    let depth: Vec<f64> = shell.depth.iter().map(|&d| d.max(floor) * if two { f } else { 1.0 }).collect();
+    let area = |t: &[u32; 3], p: &[P3]| {
+        let [a, b, c] = t.map(|i| p[i as usize]);
+        0.5 * (b - a).cross(&(c - a)).norm()
+    };
+    let points = if two { 2 * n } else { n };
+    let mut rest: Vec<P3> = m.positions.clone();
+    if two {
+        rest.extend((0..n).map(|i| m.positions[i] - shell.normals[i] * depth[i]));
+    }
+    let mut mass = vec![0.0; points];
+    let mut vertex_area = vec![0.0; n];
+    for t in &m.triangles {
+        let a = area(t, &m.positions);
+        for &v in t {
+            vertex_area[v as usize] += a / 3.0;
+        }
+        if two {
+            let inner = t.map(|v| v + n as u32);
+            let a2 = area(&inner, &rest);
+            let h = (depth[t[0] as usize] + depth[t[1] as usize] + depth[t[2] as usize]) / 3.0;
+            let share = rho * 0.5 * (a + a2) * h / 6.0;
+            for &v in t.iter().chain(inner.iter()) {
+                mass[v as usize] += share;
+            }
+        }
+    }
+    if !two {
+        for i in 0..n {
+            mass[i] = rho * depth[i] * vertex_area[i];
+        }
+    }
+    if let Some(i) = mass.iter().position(|&x| !(x > 0.0 && x.is_finite())) {
+        return Err(SpringError::Model(format!("point {i} has no mass (isolated vertex?)")));
+    }
+
+    // Edges of S with the area of their triangles.
+    let mut edges: Vec<((u32, u32), f64, f64)> = Vec::with_capacity(3 * m.triangles.len());
+    for t in &m.triangles {
+        let a = area(t, &m.positions);
+        for k in 0..3 {
+            let (p, q) = (t[k], t[(k + 1) % 3]);
+            let key = if p < q { (p, q) } else { (q, p) };
+            let a2 = if two { area(&t.map(|v| v + n as u32), &rest) } else { a };
+            edges.push((key, a, a2));
+        }
+    }
+    edges.sort_unstable_by_key(|e| e.0);
+    let mut merged: Vec<((u32, u32), f64, f64)> = Vec::with_capacity(edges.len() / 2 + 1);
+    for e in edges {
+        match merged.last_mut() {
+            Some(last) if last.0 == e.0 => {
+                last.1 += e.1;
+                last.2 += e.2;
+            }
+            _ => merged.push(e),
+        }
+    }
+    let mut model = SpringModel {
+        points,
+        outer: n,
+        inv_mass: mass.iter().map(|x| 1.0 / x).collect(),
+        mass,
+        rest,
+        a: vec![],
+        b: vec![],
+        rest_length: vec![],
+        k: vec![],
+        c: vec![],
+        kind: vec![],
+        triangles: m.triangles.clone(),
+        outer_springs: 0,
+    };
+    let zeta = params.damping_ratio;
+    let push = |model: &mut SpringModel, a: u32, b: u32, k: f64, kind: SpringKind| {
+        let l = (model.rest[a as usize] - model.rest[b as usize]).norm();
+        if !(l > 0.0 && k > 0.0 && k.is_finite()) {
+            return;
+        }
+        let (ma, mb) = (model.mass[a as usize], model.mass[b as usize]);
+        let reduced = ma * mb / (ma + mb);
+        model.a.push(a);
+        model.b.push(b);
+        model.rest_length.push(l);
+        model.k.push(k);
+        model.c.push(2.0 * zeta * (k * reduced).sqrt());
+        model.kind.push(kind);
+    };
+    for &((p, q), a, _) in &merged {
+        let l = (m.positions[p as usize] - m.positions[q as usize]).norm();
+        let h = 0.5 * (depth[p as usize] + depth[q as usize]);
+        push(&mut model, p, q, e_mod * h * a / (l * l) / 2.0, SpringKind::Outer);
+    }
+    model.outer_springs = model.a.len();
+    if two {
+        let nn = n as u32;
+        for &((p, q), _, a2) in &merged {
+            let l = (model.rest[(p + nn) as usize] - model.rest[(q + nn) as usize]).norm();
+            let h = 0.5 * (depth[p as usize] + depth[q as usize]);
+            push(&mut model, p + nn, q + nn, e_mod * h * a2 / (l * l) / 2.0, SpringKind::Inner);
+        }
+        for i in 0..n {
+            push(
+                &mut model,
+                i as u32,
+                i as u32 + nn,
+                e_mod * vertex_area[i] / depth[i],
+                SpringKind::Internal,
+            );
+        }
+        for &((p, q), _, _) in &merged {
+            let le = (m.positions[p as usize] - m.positions[q as usize]).norm();
+            let h = 0.5 * (depth[p as usize] + depth[q as usize]);
+            let ld = (le * le + h * h).sqrt();
+            let k = 0.25 * e_mod * h * le / ld;
+            push(&mut model, p, q + nn, k, SpringKind::Cross);
+            push(&mut model, q, p + nn, k, SpringKind::Cross);
+        }
+    }
+    Ok(model)
+}
+
+impl SpringModel {
+    /// Total mass, kg.
+    pub fn total_mass(&self) -> f64 {
+        self.mass.iter().sum()
+    }
+
+    /// Upper bound on the highest angular frequency of the undamped system,
+    /// rad/s (Gershgorin on M^-1 K: omega^2 <= max_i 2 sum_{s at i} k_s / m_i).
+    pub fn omega_max(&self) -> f64 {
+        let mut sum = vec![0.0; self.points];
+        for s in 0..self.a.len() {
+            sum[self.a[s] as usize] += self.k[s];
+            sum[self.b[s] as usize] += self.k[s];
+        }
+        sum.iter().zip(&self.inv_mass).map(|(k, im)| 2.0 * k * im).fold(0.0, f64::max).sqrt()
+    }
+
+    /// Largest stable time step of symplectic Euler, s: 2 / omega_max.
+    pub fn critical_dt(&self) -> f64 {
+        2.0 / self.omega_max()
+    }
+}

@@ -1,0 +1,473 @@
+//! Simulation of a [`SpringModel`]: state, loads, integrators, one step.
+//!
+//! One step reads as its phases: `forces` (springs, gravity, loads),
+//! `solve` (implicit only), `integrate`, `contacts` (ground), `check`
+//! (non-finite state and the strains the fracture stage reads). Each is timed.
+//!
+//! # Integrators
+//! * Symplectic (semi-implicit) Euler: v += dt M^-1 f(x, v); x += dt v.
+//!   Stable for dt < 2 / omega_max; steps longer than 0.9 of that are split
+//!   into substeps automatically (reported), never run unstable.
+//! * Linearly implicit (backward) Euler, Baraff & Witkin 1998: one Newton
+//!   step of (M - dt D - dt^2 K) dv = dt (f + dt K v), solved matrix-free by
+//!   conjugate gradients (Jacobi preconditioner, warm-started with the last
+//!   dv, relative residual tolerance). The compressive part of the spring
+//!   Hessian is dropped (K negative semidefinite), so the system is SPD and
+//!   the step is unconditionally stable.
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use super::model::{SpringError, SpringKind, SpringModel};
+use crate::geom::{P3, V3};
+
+/// Positions and velocities of every point (structure of arrays), SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct State {
+    /// Positions, m.
+    pub x: Vec<P3>,
+    /// Velocities, m/s.
+    pub v: Vec<V3>,
+    /// Simulated time, s.
+    pub time: f64,
+}
+
+impl State {
+    /// At rest in the model's rest shape.
+    pub fn at_rest(model: &SpringModel) -> State {
+        State { x: model.rest.clone(), v: vec![V3::zeros(); model.points], time: 0.0 }
+    }
+
+    fn first_non_finite(&self) -> Option<usize> {
+        self.x
+            .iter()
+            .zip(&self.v)
+            .position(|(x, v)| !(x.coords.iter().all(|c| c.is_finite()) && v.iter().all(|c| c.is_finite())))
+    }
+}
+
+/// A rigid ground plane z = height.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "mode", rename_all = "lowercase")]
+pub enum Ground {
+    /// Penalty force k * penetration - c * v_n (N/m, N*s/m) per point.
+    Penalty {
+        /// Plane height, m.
+        height: f64,
+        /// Stiffness, N/m.
+        stiffness: f64,
+        /// Damping, N*s/m.
+        damping: f64,
+    },
+    /// Points below are projected onto the plane; the normal velocity is
+    /// reflected with `restitution` (0 = inelastic), tangential kept.
+    Projection {
+        /// Plane height, m.
+        height: f64,
+        /// Coefficient of restitution, unitless in [0, 1].
+        restitution: f64,
+    },
+}
+
+/// An impulse (N*s) applied at a point over a radius and a duration.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+pub struct Impulse {
+    /// Where, m.
+    pub point: [f64; 3],
+    /// Total impulse, N*s.
+    pub impulse: [f64; 3],
+    /// Radius over which it is spread (weights 1 - r/R), m; points within it
+    /// share it by mass. 0: the nearest point takes it all.
+    pub radius: f64,
+    /// Start time, s.
+    pub start: f64,
+    /// Duration, s (0: all in the first step at or after `start`).
+    pub duration: f64,
+}
+
+/// External loads.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct Loads {
+    /// Gravity, m/s^2.
+    pub gravity: V3,
+    /// Ground plane.
+    pub ground: Option<Ground>,
+    /// Impulses.
+    pub impulses: Vec<Impulse>,
+    /// Constant point forces: (point index, force in N).
+    pub forces: Vec<(usize, V3)>,
+}
+
+/// Which integrator.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Integrator {
+    /// Symplectic Euler with automatic substeps below the stability limit.
+    SymplecticEuler,
+    /// Linearly implicit Euler, matrix-free CG.
+    ImplicitEuler {
+        /// Relative residual tolerance of CG, unitless.
+        tolerance: f64,
+        /// Iteration cap of CG.
+        max_iterations: u32,
+    },
+}
+
+impl Default for Integrator {
+    fn default() -> Self {
+        Integrator::ImplicitEuler { tolerance: 1e-6, max_iterations: 200 }
+    }
+}
+
+/// Seconds per phase, accumulated.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PhaseTimes {
+    /// Forces.
+    pub forces_s: f64,
+    /// Linear solve (implicit).
+    pub solve_s: f64,
+    /// Integration.
+    pub integrate_s: f64,
+    /// Ground contact.
+    pub contacts_s: f64,
+    /// Non-finite and strain check.
+    pub check_s: f64,
+}
+
+/// What one [`Simulator::step`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StepReport {
+    /// Substeps taken (symplectic).
+    pub substeps: u32,
+    /// CG iterations (implicit, summed over substeps).
+    pub cg_iterations: u32,
+    /// Largest tensile strain of an outer spring, (L - L0) / L0.
+    pub max_strain: f64,
+    /// The outer spring with that strain.
+    pub max_strain_spring: usize,
+}
+
+/// A running simulation.
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    /// The model.
+    pub model: SpringModel,
+    /// The current state.
+    pub state: State,
+    /// The integrator.
+    pub integrator: Integrator,
+    /// Accumulated time per phase.
+    pub times: PhaseTimes,
+    last_finite: State,
+    warm: Vec<V3>,
+    force: Vec<V3>,
+}
+
+impl Simulator {
+    /// At rest.
+    pub fn new(model: SpringModel, integrator: Integrator) -> Simulator {
+        let state = State::at_rest(&model);
+        let n = model.points;
+        Simulator {
+            last_finite: state.clone(),
+            state,
+            model,
+            integrator,
+            times: PhaseTimes::default(),
+            warm: vec![V3::zeros(); n],
+            force: vec![V3::zeros(); n],
+        }
+    }
+
+    /// Advances by `dt` seconds under `loads`.
+    pub fn step(&mut self, dt: f64, loads: &Loads) -> Result<StepReport, SpringError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(SpringError::Input(format!("time step must be positive, got {dt} s")));
+        }
+        let mut rep = StepReport::default();
+        let sub = match self.integrator {
+            Integrator::SymplecticEuler => (dt / (0.9 * self.model.critical_dt())).ceil().max(1.0) as u32,
+            Integrator::ImplicitEuler { .. } => 1,
+        };
+        let h = dt / sub as f64;
+        for _ in 0..sub {
+            let t0 = Instant::now();
+            self.forces(loads, h);
+            let t1 = Instant::now();
+            self.times.forces_s += (t1 - t0).as_secs_f64();
+            match self.integrator {
+                Integrator::SymplecticEuler => {
+                    for i in 0..self.model.points {
+                        self.state.v[i] += self.force[i] * (h * self.model.inv_mass[i]);
+                        self.state.x[i] += self.state.v[i] * h;
+                    }
+                    self.times.integrate_s += t1.elapsed().as_secs_f64();
+                }
+                Integrator::ImplicitEuler { tolerance, max_iterations } => {
+                    rep.cg_iterations += self.implicit(h, tolerance, max_iterations);
+                    let t2 = Instant::now();
+                    self.times.solve_s += (t2 - t1).as_secs_f64();
+                    for i in 0..self.model.points {
+                        self.state.v[i] += self.warm[i];
+                        self.state.x[i] += self.state.v[i] * h;
+                    }
+                    self.times.integrate_s += t2.elapsed().as_secs_f64();
+                }
+            }
+            let t3 = Instant::now();
+            self.contacts(loads);
+            self.times.contacts_s += t3.elapsed().as_secs_f64();
+            self.state.time += h;
+        }
+        rep.substeps = sub;
+        let t4 = Instant::now();
+        let bad = self.state.first_non_finite();
+        if let Some(point) = bad {
+            let time = self.state.time;
+            self.state = self.last_finite.clone();
+            self.warm.iter_mut().for_each(|w| *w = V3::zeros());
+            self.times.check_s += t4.elapsed().as_secs_f64();
+            return Err(SpringError::NonFinite { time, point });
+        }
+        self.last_finite.clone_from(&self.state);
+        let (s, e) = self.max_outer_strain();
+        rep.max_strain = e;
+        rep.max_strain_spring = s;
+        self.times.check_s += t4.elapsed().as_secs_f64();
+        Ok(rep)
+    }
+
+    /// Spring, damping, gravity and load forces at the current state, N.
+    fn forces(&mut self, loads: &Loads, h: f64) {
+        let m = &self.model;
+        let (x, v) = (&self.state.x, &self.state.v);
+        for i in 0..m.points {
+            self.force[i] = loads.gravity * m.mass[i];
+        }
+        for s in 0..m.a.len() {
+            let (a, b) = (m.a[s] as usize, m.b[s] as usize);
+            let d = x[b] - x[a];
+            let l = d.norm();
+            if l == 0.0 {
+                continue;
+            }
+            let u = d / l;
+            let f = m.k[s] * (l - m.rest_length[s]) + m.c[s] * (v[b] - v[a]).dot(&u);
+            self.force[a] += u * f;
+            self.force[b] -= u * f;
+        }
+        for &(i, f) in &loads.forces {
+            if i < m.points {
+                self.force[i] += f;
+            }
+        }
+        let t = self.state.time;
+        for imp in &loads.impulses {
+            // Fraction of the impulse that falls in [t, t + h).
+            let frac = if imp.duration > 0.0 {
+                let (s, e) = (imp.start.max(t), (imp.start + imp.duration).min(t + h));
+                ((e - s) / imp.duration).max(0.0)
+            } else if imp.start >= t && imp.start < t + h {
+                1.0
+            } else {
+                0.0
+            };
+            if frac == 0.0 {
+                continue;
+            }
+            let p = P3::from(imp.point);
+            let j = V3::from(imp.impulse) * frac;
+            let weights: Vec<(usize, f64)> = if imp.radius > 0.0 {
+                (0..m.outer)
+                    .filter_map(|i| {
+                        let r = (x[i] - p).norm();
+                        (r < imp.radius).then(|| (i, (1.0 - r / imp.radius) * m.mass[i]))
+                    })
+                    .collect()
+            } else {
+                vec![]
+            };
+            let weights = if weights.is_empty() {
+                let near = (0..m.outer)
+                    .min_by(|&i, &k| (x[i] - p).norm().total_cmp(&(x[k] - p).norm()))
+                    .unwrap_or(0);
+                vec![(near, 1.0)]
+            } else {
+                weights
+            };
+            let total: f64 = weights.iter().map(|w| w.1).sum();
+            for (i, w) in weights {
+                // An impulse J over h is a force J / h.
+                self.force[i] += j * (w / total / h);
+            }
+        }
+        if let Some(Ground::Penalty { height, stiffness, damping }) = loads.ground {
+            for i in 0..m.points {
+                let pen = height - x[i].z;
+                if pen > 0.0 {
+                    self.force[i].z += stiffness * pen - damping * v[i].z.min(0.0);
+                }
+            }
+        }
+    }
+
+    /// y = A p with A = M - h D - h^2 K (matrix-free).
+    fn apply(&self, h: f64, p: &[V3], y: &mut [V3]) {
+        let m = &self.model;
+        for i in 0..m.points {
+            y[i] = p[i] * m.mass[i];
+        }
+        let x = &self.state.x;
+        for s in 0..m.a.len() {
+            let (a, b) = (m.a[s] as usize, m.b[s] as usize);
+            let d = x[b] - x[a];
+            let l = d.norm();
+            if l == 0.0 {
+                continue;
+            }
+            let u = d / l;
+            let dp = p[b] - p[a];
+            let along = u.dot(&dp);
+            // -K_s dp = k [ (1 - L0/L)_+ (dp - u u.dp) + u u.dp ];  -D_s dp = c u u.dp
+            let geo = (1.0 - m.rest_length[s] / l).max(0.0);
+            let kd = (dp - u * along) * (m.k[s] * geo) + u * (m.k[s] * along);
+            let t = kd * (h * h) + u * (m.c[s] * along * h);
+            y[a] -= t;
+            y[b] += t;
+        }
+    }
+
+    /// Solves for the velocity change of one implicit step into `self.warm`.
+    fn implicit(&mut self, h: f64, tol: f64, max_it: u32) -> u32 {
+        let n = self.model.points;
+        // rhs = h (f + h K v): K v is -(the stiffness part of apply) on v.
+        let mut kv = vec![V3::zeros(); n];
+        {
+            let m = &self.model;
+            let x = &self.state.x;
+            let v = &self.state.v;
+            for s in 0..m.a.len() {
+                let (a, b) = (m.a[s] as usize, m.b[s] as usize);
+                let d = x[b] - x[a];
+                let l = d.norm();
+                if l == 0.0 {
+                    continue;
+                }
+                let u = d / l;
+                let dv = v[b] - v[a];
+                let along = u.dot(&dv);
+                let geo = (1.0 - m.rest_length[s] / l).max(0.0);
+                let t = (dv - u * along) * (m.k[s] * geo) + u * (m.k[s] * along);
+                kv[a] += t;
+                kv[b] -= t;
+            }
+        }
+        let rhs: Vec<V3> = (0..n).map(|i| (self.force[i] + kv[i] * h) * h).collect();
+        // Jacobi preconditioner: diagonal of A (mass plus spring terms, per point, isotropic bound).
+        let mut diag: Vec<f64> = self.model.mass.clone();
+        for s in 0..self.model.a.len() {
+            let add = self.model.k[s] * h * h + self.model.c[s] * h;
+            diag[self.model.a[s] as usize] += add;
+            diag[self.model.b[s] as usize] += add;
+        }
+        let mut xk = std::mem::take(&mut self.warm);
+        let mut ap = vec![V3::zeros(); n];
+        self.apply(h, &xk, &mut ap);
+        let mut r: Vec<V3> = (0..n).map(|i| rhs[i] - ap[i]).collect();
+        let dot = |a: &[V3], b: &[V3]| a.iter().zip(b).map(|(x, y)| x.dot(y)).sum::<f64>();
+        let bnorm = dot(&rhs, &rhs).sqrt().max(1e-300);
+        let mut z: Vec<V3> = (0..n).map(|i| r[i] / diag[i]).collect();
+        let mut p = z.clone();
+        let mut rz = dot(&r, &z);
+        let mut it = 0;
+        while it < max_it && dot(&r, &r).sqrt() > tol * bnorm {
+            self.apply(h, &p, &mut ap);
+            let pap = dot(&p, &ap);
+            if pap.is_nan() || pap <= 0.0 {
+                break;
+            }
+            let alpha = rz / pap;
+            for i in 0..n {
+                xk[i] += p[i] * alpha;
+                r[i] -= ap[i] * alpha;
+                z[i] = r[i] / diag[i];
+            }
+            let rz2 = dot(&r, &z);
+            let beta = rz2 / rz;
+            rz = rz2;
+            for i in 0..n {
+                p[i] = z[i] + p[i] * beta;
+            }
+            it += 1;
+        }
+        self.warm = xk;
+        it
+    }
+
+    fn contacts(&mut self, loads: &Loads) {
+        if let Some(Ground::Projection { height, restitution }) = loads.ground {
+            for i in 0..self.model.points {
+                if self.state.x[i].z < height {
+                    self.state.x[i].z = height;
+                    if self.state.v[i].z < 0.0 {
+                        self.state.v[i].z *= -restitution;
+                    }
+                }
+            }
+        }
+    }
+
+    /// The outer spring with the largest tensile strain, and that strain.
+    pub fn max_outer_strain(&self) -> (usize, f64) {
+        let m = &self.model;
+        let x = &self.state.x;
+        let mut best = (0, f64::NEG_INFINITY);
+        for s in 0..m.outer_springs {
+            let l = (x[m.b[s] as usize] - x[m.a[s] as usize]).norm();
+            let e = (l - m.rest_length[s]) / m.rest_length[s];
+            if e > best.1 {
+                best = (s, e);
+            }
+        }
+        best
+    }
+
+    /// Kinetic energy, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.state.v.iter().zip(&self.model.mass).map(|(v, m)| 0.5 * m * v.norm_squared()).sum()
+    }
+
+    /// Elastic energy of the springs, J.
+    pub fn elastic_energy(&self) -> f64 {
+        let m = &self.model;
+        let x = &self.state.x;
+        (0..m.a.len())
+            .map(|s| {
+                let l = (x[m.b[s] as usize] - x[m.a[s] as usize]).norm();
+                0.5 * m.k[s] * (l - m.rest_length[s]).powi(2)
+            })
+            .sum()
+    }
+
+    /// Linear momentum, N*s.
+    pub fn momentum(&self) -> V3 {
+        self.state.v.iter().zip(&self.model.mass).map(|(v, m)| v * *m).sum()
+    }
+
+    /// Angular momentum about the origin, N*m*s.
+    pub fn angular_momentum(&self) -> V3 {
+        self.state
+            .x
+            .iter()
+            .zip(&self.state.v)
+            .zip(&self.model.mass)
+            .map(|((x, v), m)| x.coords.cross(&(v * *m)))
+            .sum()
+    }
+
+    /// Springs of one kind.
+    pub fn count(&self, kind: SpringKind) -> usize {
+        self.model.kind.iter().filter(|k| **k == kind).count()
+    }
+}

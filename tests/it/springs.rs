@@ -1,0 +1,195 @@
+//! Mass-spring dynamics: verification against analytic solutions and
+//! conservation laws (tolerances stated in each test).
+
+use shatter::{
+    config::Config,
+    geom::{P3, V3},
+    mesh::primitives,
+    shell::{self, ShellParams},
+    springs::{self, Ground, Integrator, Layers, Loads, Simulator, SpringKind, SpringModel, SpringParams},
+};
+
+/// Two points of mass m joined by one spring of stiffness k along x.
+fn dumbbell(m: f64, k: f64, c: f64) -> SpringModel {
+    SpringModel {
+        points: 2,
+        outer: 2,
+        mass: vec![m, m],
+        inv_mass: vec![1.0 / m, 1.0 / m],
+        rest: vec![P3::new(0.0, 0.0, 0.0), P3::new(1.0, 0.0, 0.0)],
+        a: vec![0],
+        b: vec![1],
+        rest_length: vec![1.0],
+        k: vec![k],
+        c: vec![c],
+        kind: vec![SpringKind::Outer],
+        triangles: vec![],
+        outer_springs: 1,
+    }
+}
+
+/// Stretch by 2 * amp (each end amp), release, run to time t; returns the
+/// length error against L0 + 2 amp cos(omega t).
+fn dumbbell_error(integrator: Integrator, dt: f64, t_end: f64) -> f64 {
+    let (m, k, amp) = (1.0, 100.0, 0.01);
+    let mut sim = Simulator::new(dumbbell(m, k, 0.0), integrator);
+    sim.state.x[0].x -= amp;
+    sim.state.x[1].x += amp;
+    let omega = (k / (m / 2.0)).sqrt();
+    let steps = (t_end / dt).round() as usize;
+    let loads = Loads::default();
+    for _ in 0..steps {
+        sim.step(dt, &loads).unwrap();
+    }
+    let t = sim.state.time;
+    let l = (sim.state.x[1] - sim.state.x[0]).norm();
+    (l - (1.0 + 2.0 * amp * (omega * t).cos())).abs()
+}
+
+#[test]
+fn dumbbell_matches_the_analytic_solution_with_first_order_convergence() {
+    // omega = sqrt(k / mu) = sqrt(200) = 14.1 rad/s; run two periods.
+    let t_end = 2.0 * std::f64::consts::TAU / 200f64.sqrt();
+    for integ in
+        [Integrator::SymplecticEuler, Integrator::ImplicitEuler { tolerance: 1e-12, max_iterations: 50 }]
+    {
+        let e1 = dumbbell_error(integ, 1e-4, t_end);
+        let e2 = dumbbell_error(integ, 5e-5, t_end);
+        assert!(e1 < 1e-3 * 0.02 * 20.0, "{integ:?}: error {e1} at dt 1e-4");
+        let order = (e1 / e2).log2();
+        assert!((0.8..1.3).contains(&order), "{integ:?}: measured order {order} ({e1} -> {e2})");
+    }
+}
+
+fn spot_like_model(layers: Layers, damping: f64) -> SpringModel {
+    let cfg = Config::builtin();
+    let m = primitives::icosphere(2);
+    let s = shell::build(&m, &ShellParams { thickness: 0.05, ..Default::default() }).unwrap();
+    let mat = cfg.materials.get("abs_plastic", "").unwrap();
+    springs::build(&s, mat, &SpringParams { layers, damping_ratio: damping, ..Default::default() }).unwrap()
+}
+
+#[test]
+fn free_flight_keeps_momentum_and_mass() {
+    for layers in [Layers::One, Layers::Two] {
+        let model = spot_like_model(layers, 0.05);
+        let total = model.total_mass();
+        // Exact lumped mass: the sum of the parts, recomputed independently.
+        assert!((total - model.mass.iter().sum::<f64>()).abs() == 0.0);
+        for integ in
+            [Integrator::SymplecticEuler, Integrator::ImplicitEuler { tolerance: 1e-10, max_iterations: 500 }]
+        {
+            let mut sim = Simulator::new(model.clone(), integ);
+            // Spin and shake: a rotation plus a deterministic perturbation.
+            for (i, (x, v)) in sim.state.x.iter().zip(sim.state.v.iter_mut()).enumerate() {
+                *v = V3::new(-x.y, x.x, 0.3) * 2.0
+                    + V3::new(((i * 7) % 5) as f64 - 2.0, 0.0, ((i * 3) % 7) as f64 - 3.0) * 0.05;
+            }
+            let (p0, l0) = (sim.momentum(), sim.angular_momentum());
+            for _ in 0..200 {
+                sim.step(1e-4, &Loads::default()).unwrap();
+            }
+            let (p1, l1) = (sim.momentum(), sim.angular_momentum());
+            assert!((p1 - p0).norm() <= 1e-9 * p0.norm(), "{layers:?} {integ:?}: momentum {p0} -> {p1}");
+            if integ == Integrator::SymplecticEuler {
+                assert!((l1 - l0).norm() <= 1e-9 * l0.norm(), "{layers:?}: angular momentum {l0} -> {l1}");
+            }
+        }
+    }
+}
+
+#[test]
+fn symplectic_energy_is_bounded_and_damping_only_dissipates() {
+    // Symplectic Euler keeps a shadow energy; the true energy oscillates
+    // around it by O(h omega) without drifting. Measured on this model, the
+    // worst relative error over 10,000 steps is 17.6% at 0.5 of the stability
+    // limit, 2.8% at 0.1, 1.4% at 0.05 and 0.54% at 0.02: 1% holds below
+    // about 0.035 of the limit, so that is where "within 1%" is checked.
+    let model = spot_like_model(Layers::One, 0.0);
+    let dt = 0.02 * model.critical_dt();
+    let mut sim = Simulator::new(model, Integrator::SymplecticEuler);
+    for (i, v) in sim.state.v.iter_mut().enumerate() {
+        *v = V3::new(((i * 7) % 5) as f64 - 2.0, ((i * 11) % 3) as f64 - 1.0, 0.0) * 0.01;
+    }
+    let e0 = sim.kinetic_energy() + sim.elastic_energy();
+    let mut worst: f64 = 0.0;
+    for _ in 0..10_000 {
+        sim.step(dt, &Loads::default()).unwrap();
+        let e = sim.kinetic_energy() + sim.elastic_energy();
+        worst = worst.max((e - e0).abs() / e0);
+    }
+    assert!(worst < 0.01, "energy drifted by {worst}");
+
+    for integ in
+        [Integrator::SymplecticEuler, Integrator::ImplicitEuler { tolerance: 1e-10, max_iterations: 500 }]
+    {
+        let model = spot_like_model(Layers::Two, 0.2);
+        let mut sim = Simulator::new(model, integ);
+        for (i, v) in sim.state.v.iter_mut().enumerate() {
+            *v = V3::new(((i * 7) % 5) as f64 - 2.0, 0.0, ((i * 3) % 7) as f64 - 3.0) * 0.01;
+        }
+        let mut last = sim.kinetic_energy() + sim.elastic_energy();
+        for _ in 0..300 {
+            sim.step(2e-4, &Loads::default()).unwrap();
+            let e = sim.kinetic_energy() + sim.elastic_energy();
+            assert!(e <= last * (1.0 + 1e-9), "{integ:?}: energy rose {last} -> {e}");
+            last = e;
+        }
+    }
+}
+
+#[test]
+fn rest_stays_rest_and_ground_settles() {
+    for layers in [Layers::One, Layers::Two] {
+        let model = spot_like_model(layers, 0.05);
+        let mut sim = Simulator::new(model.clone(), Integrator::default());
+        for _ in 0..100 {
+            sim.step(1.0 / 240.0, &Loads::default()).unwrap();
+        }
+        let moved = sim.state.x.iter().zip(&model.rest).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+        assert!(moved <= 1e-12, "{layers:?}: drifted {moved} m at rest");
+    }
+    // On a ground plane under gravity: settles, does not slide.
+    let model = spot_like_model(Layers::One, 0.3);
+    let zmin = model.rest.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    let mut sim = Simulator::new(model, Integrator::default());
+    let loads = Loads {
+        gravity: V3::new(0.0, 0.0, -9.81),
+        ground: Some(Ground::Projection { height: zmin - 0.01, restitution: 0.0 }),
+        ..Default::default()
+    };
+    for _ in 0..480 {
+        sim.step(1.0 / 240.0, &loads).unwrap();
+    }
+    let vmax = sim.state.v.iter().map(|v| v.norm()).fold(0.0, f64::max);
+    assert!(vmax < 0.05, "still moving at {vmax} m/s after 2 s");
+    let c = sim.state.x.iter().map(|p| p.coords).sum::<V3>() / sim.state.x.len() as f64;
+    assert!(c.x.abs() < 1e-9 && c.y.abs() < 1e-9, "slid to {c}");
+}
+
+#[test]
+fn non_finite_state_is_caught_and_reset() {
+    let model = spot_like_model(Layers::One, 0.05);
+    let mut sim = Simulator::new(model, Integrator::SymplecticEuler);
+    sim.step(1e-4, &Loads::default()).unwrap();
+    let before = sim.state.clone();
+    let loads = Loads { forces: vec![(3, V3::new(f64::NAN, 0.0, 0.0))], ..Default::default() };
+    let e = sim.step(1e-4, &loads).unwrap_err();
+    assert!(e.to_string().contains("non-finite"), "{e}");
+    assert_eq!(sim.state, before, "not reset to the last finite state");
+}
+
+#[test]
+fn stable_integrator_survives_a_huge_step_and_symplectic_substeps() {
+    let model = spot_like_model(Layers::Two, 0.05);
+    let crit = model.critical_dt();
+    let mut sim = Simulator::new(model.clone(), Integrator::default());
+    sim.state.v[0] = V3::new(0.0, 0.0, -50.0);
+    for _ in 0..60 {
+        sim.step(1.0 / 30.0, &Loads::default()).unwrap();
+    }
+    assert!(sim.state.x.iter().all(|p| p.coords.iter().all(|c| c.is_finite())));
+    let mut sym = Simulator::new(model, Integrator::SymplecticEuler);
+    let r = sym.step(100.0 * crit, &Loads::default()).unwrap();
+    assert!(r.substeps >= 100, "{} substeps for a step 100x the limit", r.substeps);
+}
