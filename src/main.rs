@@ -112,6 +112,7 @@ enum Command {
 enum AlgorithmArg {
     Front,
     Single,
+    Ccd,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -128,6 +129,12 @@ enum NormalsArg {
 
 #[derive(Debug, Subcommand)]
 enum Bench {
+    /// Spring-integrator throughput on the cow (one and two layers).
+    Springs {
+        /// Steps per measurement.
+        #[arg(long, default_value_t = 2000)]
+        steps: usize,
+    },
     /// Thick-shell construction on cow, spot, a 12k-triangle model and the bunny
     /// (the paper's Table 1 form).
     Shell {
@@ -135,7 +142,7 @@ enum Bench {
         #[arg(long, value_delimiter = ',', default_values_t = [0.01, 0.02, 0.05])]
         eps: Vec<f64>,
         /// Algorithms.
-        #[arg(long, value_enum, value_delimiter = ',', default_values_t = [AlgorithmArg::Front, AlgorithmArg::Single])]
+        #[arg(long, value_enum, value_delimiter = ',', default_values_t = [AlgorithmArg::Front, AlgorithmArg::Single, AlgorithmArg::Ccd])]
         algorithms: Vec<AlgorithmArg>,
         /// Only these models (cow, spot, spot-12k, bunny).
         #[arg(long, value_delimiter = ',')]
@@ -265,6 +272,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 algorithm: match algorithm {
                     AlgorithmArg::Front => shatter::shell::Algorithm::Front,
                     AlgorithmArg::Single => shatter::shell::Algorithm::Single,
+                    AlgorithmArg::Ccd => shatter::shell::Algorithm::Ccd,
                 },
                 iterations,
                 normals: match normals {
@@ -315,6 +323,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 .map(|a| match a {
                     AlgorithmArg::Front => shatter::shell::Algorithm::Front,
                     AlgorithmArg::Single => shatter::shell::Algorithm::Single,
+                    AlgorithmArg::Ccd => shatter::shell::Algorithm::Ccd,
                 })
                 .collect();
             let cells = app::bench::shell(&all, &eps, &algs, variants, runs, tty)?;
@@ -322,6 +331,26 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("{}", json(&cells)?);
             } else {
                 emit!("{}", app::bench::shell_table(&cells));
+            }
+        }
+        Command::Bench { which: Bench::Springs { steps } } => {
+            let cfg = g.config()?;
+            let rows = app::bench::springs(&cfg, steps)?;
+            emitln!("| model | layers | points | springs | integrator | dt s | steps/s | ns/spring/step | CG iterations |");
+            emitln!("|---|---|---|---|---|---|---|---|---|");
+            for r in rows {
+                emitln!(
+                    "| {} | {} | {} | {} | {} | {:.3e} | {:.0} | {:.2} | {:.1} |",
+                    r.model,
+                    r.layers,
+                    r.points,
+                    r.springs,
+                    r.integrator,
+                    r.dt,
+                    r.steps_per_s,
+                    r.ns_per_spring,
+                    r.cg_iterations
+                );
             }
         }
         Command::Assets { out } => {

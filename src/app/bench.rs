@@ -226,3 +226,84 @@ pub fn shell_table(cells: &[ShellCell]) -> String {
     }
     s
 }
+
+/// Throughput of the spring integrators on one model.
+#[derive(Debug, Clone, Serialize)]
+pub struct SpringsBench {
+    /// Model name.
+    pub model: String,
+    /// "one" or "two" layers.
+    pub layers: String,
+    /// Mass points.
+    pub points: usize,
+    /// Springs.
+    pub springs: usize,
+    /// Integrator.
+    pub integrator: String,
+    /// Time step, s (symplectic: at 0.9 of its stability limit, one substep).
+    pub dt: f64,
+    /// Steps per second of wall time.
+    pub steps_per_s: f64,
+    /// Nanoseconds per spring per step.
+    pub ns_per_spring: f64,
+    /// Mean CG iterations per step (implicit).
+    pub cg_iterations: f64,
+}
+
+/// Runs `steps` steps of each integrator on the cow's shell (one and two
+/// layers, porcelain) after a small impulse, and reports the throughput.
+pub fn springs(config: &Config, steps: usize) -> Result<Vec<SpringsBench>, Error> {
+    use crate::springs::{self, Impulse, Integrator, Layers, Loads, Simulator, SpringParams};
+    let dir = crate::app::source_dir().join("tests/data");
+    let s = scene::load(&dir.join("cow.obj"), config)?;
+    let m = mesh::prepare("cow", &s.links[0].mesh, &config.mesh)?.mesh;
+    let sh = crate::shell::build(
+        &m,
+        &crate::shell::ShellParams { thickness: 0.01, relative: true, ..Default::default() },
+    )?;
+    let mat = config.materials.get("porcelain", "")?;
+    let mut out = vec![];
+    for layers in [Layers::One, Layers::Two] {
+        let model = springs::build(&sh, mat, &SpringParams { layers, ..Default::default() })
+            .map_err(|e| Error::Internal(e.to_string()))?;
+        for integ in [Integrator::SymplecticEuler, Integrator::default()] {
+            let dt = match integ {
+                Integrator::SymplecticEuler => 0.9 * 0.9 * model.critical_dt(),
+                _ => 1.0 / 240.0,
+            };
+            let mut sim = Simulator::new(model.clone(), integ);
+            let p = sim.state.x[0];
+            let loads = Loads {
+                impulses: vec![Impulse {
+                    point: [p.x, p.y, p.z],
+                    impulse: [0.0, 0.0, -0.1],
+                    radius: 0.5,
+                    start: 0.0,
+                    duration: 0.0,
+                }],
+                ..Default::default()
+            };
+            let mut cg = 0u64;
+            let t0 = Instant::now();
+            for _ in 0..steps {
+                cg += sim.step(dt, &loads).map_err(|e| Error::Internal(e.to_string()))?.cg_iterations as u64;
+            }
+            let secs = t0.elapsed().as_secs_f64();
+            out.push(SpringsBench {
+                model: "cow".into(),
+                layers: format!("{layers:?}").to_lowercase(),
+                points: model.points,
+                springs: model.a.len(),
+                integrator: match integ {
+                    Integrator::SymplecticEuler => "symplectic_euler".into(),
+                    _ => "implicit_euler".into(),
+                },
+                dt,
+                steps_per_s: steps as f64 / secs,
+                ns_per_spring: secs / steps as f64 / model.a.len() as f64 * 1e9,
+                cg_iterations: cg as f64 / steps as f64,
+            });
+        }
+    }
+    Ok(out)
+}

@@ -5,11 +5,13 @@
 //! Pure functions of their inputs: no I/O, no global state.
 
 mod bvh;
+mod ccd;
 mod grid;
 mod plane;
 mod predicates;
 
 pub use bvh::{Aabb, Bvh};
+pub use ccd::triangles_toi;
 pub use grid::{Grid, Stamps};
 pub use plane::{certainly_apart, Plane};
 pub use predicates::{segment_triangle_intersect, triangle_pair_intersects, triangles_intersect, Shared};

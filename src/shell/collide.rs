@@ -95,6 +95,11 @@ impl Broad {
         }
     }
 
+    /// Calls `f(b)` for every outer triangle whose box meets `q`.
+    pub(crate) fn outer_bvh_query(&self, q: &Aabb, f: impl FnMut(u32)) {
+        self.outer_bvh.query(q, f);
+    }
+
     /// Whether [`Broad::begin_round`] / [`Broad::end_round`] matter.
     pub(crate) fn needs_rounds(&self) -> bool {
         self.kind == BroadPhase::Grid

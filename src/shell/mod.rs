@@ -23,7 +23,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use crate::{
-    geom::{Bvh, P3, V3},
+    geom::{Bvh, Shared, P3, V3},
     mesh::TriMesh,
 };
 use collide::{Broad, Counters, Elements};
@@ -39,6 +39,10 @@ pub enum Algorithm {
     /// Single-vertex propagation (3.2.2): one vertex at a time, halving its
     /// step on collision and retrying at once.
     Single,
+    /// Continuous collision detection (3.2.4, the paper's future work):
+    /// whole moves to the target, limited by the earliest contact of swept
+    /// triangles, then settled like a front round.
+    Ccd,
 }
 
 impl std::fmt::Display for Algorithm {
@@ -46,6 +50,7 @@ impl std::fmt::Display for Algorithm {
         f.write_str(match self {
             Algorithm::Front => "front",
             Algorithm::Single => "single",
+            Algorithm::Ccd => "ccd",
         })
     }
 }
@@ -350,6 +355,11 @@ pub fn build_with_progress(
     match params.algorithm {
         Algorithm::Front => run.front(&mut step, max_rounds, progress),
         Algorithm::Single => run.single(&mut step, max_rounds, progress),
+        Algorithm::Ccd => {
+            // One move to the target; contacts shorten it.
+            step.copy_from_slice(&target);
+            run.ccd(&mut step, max_rounds, progress)
+        }
     }
     timings.propagation_s = t0.elapsed().as_secs_f64();
 
@@ -421,6 +431,42 @@ fn spatial_order(mesh: &TriMesh) -> (Vec<u32>, Vec<u32>) {
         .collect();
     t.sort_unstable();
     (v.into_iter().map(|x| x.1).collect(), t.into_iter().map(|x| x.1).collect())
+}
+
+/// Tentative configuration and bookkeeping of a round.
+struct Scratch {
+    tdepth: Vec<f64>,
+    tinner: Vec<P3>,
+    changed: Vec<bool>,
+    changed_list: Vec<u32>,
+    hit: Vec<bool>,
+    hit_list: Vec<u32>,
+    reverted: Vec<bool>,
+}
+
+impl Scratch {
+    fn new(run: &Run<'_>) -> Scratch {
+        let (nv, ne) = (run.mesh.positions.len(), run.mesh.triangles.len());
+        Scratch {
+            tdepth: run.depth.clone(),
+            tinner: run.inner.clone(),
+            changed: vec![false; ne],
+            changed_list: vec![],
+            hit: vec![false; ne],
+            hit_list: vec![],
+            reverted: vec![false; nv],
+        }
+    }
+
+    /// Marks the elements around vertex `v` as changed.
+    fn mark(&mut self, v: usize, inc: &steps::Incidence) {
+        for &e in inc.of(v) {
+            if !self.changed[e as usize] {
+                self.changed[e as usize] = true;
+                self.changed_list.push(e);
+            }
+        }
+    }
 }
 
 /// The mutable state of one propagation run.
@@ -507,27 +553,10 @@ impl Run<'_> {
         }
     }
 
-    /// Front propagation: move every active vertex, test the elements that
-    /// moved, move back the vertices of colliding elements (and retest what
-    /// that changes, until the configuration is consistent), commit.
+    /// Front propagation: move every active vertex by its step, then settle.
     fn front(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
         let nv = self.mesh.positions.len();
-        let ne = self.mesh.triangles.len();
-        let mut tdepth = self.depth.clone();
-        let mut tinner = self.inner.clone();
-        let mut changed = vec![false; ne];
-        let mut changed_list: Vec<u32> = Vec::new();
-        let mut hit = vec![false; ne];
-        let mut hit_list: Vec<u32> = Vec::new();
-        let mut reverted = vec![false; nv];
-        let mark = |v: usize, changed: &mut [bool], list: &mut Vec<u32>, inc: &steps::Incidence| {
-            for &e in inc.of(v) {
-                if !changed[e as usize] {
-                    changed[e as usize] = true;
-                    list.push(e);
-                }
-            }
-        };
+        let mut sc = Scratch::new(self);
         while self.rounds < max_rounds {
             let moving: Vec<usize> = (0..nv).filter(|&v| self.active(v)).collect();
             if moving.is_empty() {
@@ -536,68 +565,211 @@ impl Run<'_> {
             self.rounds += 1;
             progress(self.rounds, moving.len());
             for &v in &moving {
-                tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
-                tinner[v] = self.position(v, tdepth[v]);
-                reverted[v] = false;
-                mark(v, &mut changed, &mut changed_list, self.incidence);
+                sc.tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
+                sc.tinner[v] = self.position(v, sc.tdepth[v]);
             }
-            let mut first_pass = true;
-            loop {
-                changed_list.sort_unstable();
-                self.refresh(&changed_list, &tinner, &tdepth);
-                if first_pass {
-                    self.broad.begin_round(&self.elems);
-                    first_pass = false;
+            let reverted = self.settle(&moving, &mut sc);
+            for (&v, &r) in moving.iter().zip(&reverted) {
+                if r {
+                    self.reject(v, step);
                 }
-                self.passes += 1;
-                let results = self.test_changed(&changed_list, &changed);
-                for r in results.into_iter().flatten() {
-                    self.counters.add(&r.1.counters);
-                    for &b in r.1.others.iter().chain(r.1.any.then_some(&r.0)) {
-                        if !hit[b as usize] {
-                            hit[b as usize] = true;
-                            hit_list.push(b);
-                        }
+            }
+        }
+    }
+
+    /// Continuous variant (the paper's future work, 3.2.4): every active
+    /// vertex aims at its target in one move; each inner triangle is swept
+    /// from its accepted to its proposed position against the triangles near
+    /// it (`geom::triangles_toi`), and every vertex of a pair that would touch
+    /// at fraction t of the move goes only t / 2 of its way (fronts meet
+    /// half-way and cannot jump over each other). The result is then settled
+    /// exactly like a front round, so consistency never rests on the
+    /// continuous test. A vertex stops when its move falls below epsilon_min.
+    fn ccd(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
+        let nv = self.mesh.positions.len();
+        let ne = self.mesh.triangles.len();
+        let mut sc = Scratch::new(self);
+        let mut frac = vec![1.0f64; nv];
+        while self.rounds < max_rounds {
+            let moving: Vec<usize> = (0..nv).filter(|&v| self.active(v)).collect();
+            if moving.is_empty() {
+                break;
+            }
+            self.rounds += 1;
+            progress(self.rounds, moving.len());
+            let mut touched = vec![false; ne];
+            let mut touched_list: Vec<u32> = Vec::new();
+            for &v in &moving {
+                sc.tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
+                sc.tinner[v] = self.position(v, sc.tdepth[v]);
+                frac[v] = 1.0;
+                for &e in self.incidence.of(v) {
+                    if !touched[e as usize] {
+                        touched[e as usize] = true;
+                        touched_list.push(e);
                     }
                 }
-                for &e in &changed_list {
-                    changed[e as usize] = false;
-                }
-                changed_list.clear();
-                if hit_list.is_empty() {
-                    break;
-                }
-                hit_list.sort_unstable();
-                let mut undone = false;
-                for &e in &hit_list {
-                    hit[e as usize] = false;
-                    for &v in &self.mesh.triangles[e as usize] {
-                        let v = v as usize;
-                        if tdepth[v] != self.depth[v] && !reverted[v] {
-                            reverted[v] = true;
-                            tdepth[v] = self.depth[v];
-                            tinner[v] = self.inner[v];
-                            undone = true;
-                            mark(v, &mut changed, &mut changed_list, self.incidence);
-                        }
+            }
+            touched_list.sort_unstable();
+            // Sweep boxes: the inner BVH over the union of start and end boxes.
+            let start_tri = |e: usize, inner: &[P3]| self.mesh.triangles[e].map(|v| inner[v as usize]);
+            let mut sweep: Vec<crate::geom::Aabb> =
+                (0..ne).map(|e| crate::geom::Aabb::from_points(&start_tri(e, &self.inner))).collect();
+            for &e in &touched_list {
+                let end = start_tri(e as usize, &sc.tinner);
+                sweep[e as usize] = sweep[e as usize].union(&crate::geom::Aabb::from_points(&end));
+            }
+            let sweep_bvh = Bvh::build(&sweep);
+            let outer_box = |e: usize| crate::geom::Aabb::from_points(&self.mesh.corners(e));
+            let ids = |e: usize| self.mesh.triangles[e];
+            let limit = |a: usize, b: usize, t: f64, frac: &mut [f64]| {
+                let f = 0.5 * t;
+                for &v in ids(a).iter().chain(ids(b).iter()) {
+                    let v = v as usize;
+                    if sc.tdepth[v] != self.depth[v] {
+                        frac[v] = frac[v].min(f);
                     }
                 }
-                hit_list.clear();
-                if !undone {
-                    // Only contacts that no move caused remain.
-                    break;
+            };
+            for &a in &touched_list {
+                let a = a as usize;
+                if self.tainted[a] {
+                    continue;
+                }
+                let (a0, a1) = (start_tri(a, &self.inner), start_tri(a, &sc.tinner));
+                let oa = self.mesh.corners(a);
+                // Own outer triangle: a vertex at depth 0 at the start is shared with it.
+                // An inner vertex at depth 0 is its outer vertex: shared with t.
+                // All three at depth 0 means t' starts as t, which is no contact
+                // (settle still tests the element against itself exactly).
+                let own = Shared::of(
+                    &ids(a),
+                    &ids(a).map(|v| if self.depth[v as usize] == 0.0 { v } else { u32::MAX }),
+                );
+                if own != Shared::All {
+                    if let Some(t) = crate::geom::triangles_toi(&oa, &oa, &a0, &a1, own) {
+                        limit(a, a, t, &mut frac);
+                    }
+                }
+                let mut hits: Vec<(usize, f64)> = vec![];
+                sweep_bvh.query(&sweep[a], |b| {
+                    let b = b as usize;
+                    if b == a || self.tainted[b] || (touched[b] && b < a) {
+                        return;
+                    }
+                    let (b0, b1) = (start_tri(b, &self.inner), start_tri(b, &sc.tinner));
+                    if let Some(t) =
+                        crate::geom::triangles_toi(&a0, &a1, &b0, &b1, Shared::of(&ids(a), &ids(b)))
+                    {
+                        hits.push((b, t));
+                    }
+                });
+                self.broad.outer_bvh_query(&sweep[a], |b| {
+                    let b = b as usize;
+                    if b == a || self.tainted[b] {
+                        return;
+                    }
+                    let ob = self.mesh.corners(b);
+                    if !outer_box(b).overlaps(&sweep[a]) {
+                        return;
+                    }
+                    let sh = ids(b).map(|v| if self.depth[v as usize] == 0.0 { v } else { u32::MAX });
+                    if let Some(t) = crate::geom::triangles_toi(&a0, &a1, &ob, &ob, Shared::of(&ids(a), &sh))
+                    {
+                        hits.push((b, t));
+                    }
+                });
+                for (b, t) in hits {
+                    limit(a, b, t, &mut frac);
                 }
             }
             for &v in &moving {
-                if reverted[v] {
-                    self.reject(v, step);
-                } else {
-                    self.depth[v] = tdepth[v];
-                    self.inner[v] = tinner[v];
+                if frac[v] < 1.0 {
+                    sc.tdepth[v] = self.depth[v] + frac[v] * (sc.tdepth[v] - self.depth[v]);
+                    sc.tinner[v] = self.position(v, sc.tdepth[v]);
                 }
             }
-            self.broad.end_round(&self.elems);
+            let before: Vec<f64> = moving.iter().map(|&v| self.depth[v]).collect();
+            let reverted = self.settle(&moving, &mut sc);
+            for ((&v, &r), d0) in moving.iter().zip(&reverted).zip(before) {
+                if r {
+                    self.reject(v, step);
+                } else if self.depth[v] < self.target[v] && self.depth[v] - d0 < self.min_step {
+                    self.stopped[v] = true; // no room left worth a round
+                }
+            }
         }
+    }
+
+    /// Settles a round: the vertices `moving` are at their proposed depths in
+    /// `sc`. Tests the elements that moved, takes back the vertices of
+    /// colliding elements (and retests what that changes, until the
+    /// configuration is consistent), commits the rest. Returns, per moving
+    /// vertex, whether its move was taken back.
+    fn settle(&mut self, moving: &[usize], sc: &mut Scratch) -> Vec<bool> {
+        for &v in moving {
+            sc.reverted[v] = false;
+            sc.mark(v, self.incidence);
+        }
+        let mut first_pass = true;
+        loop {
+            sc.changed_list.sort_unstable();
+            self.refresh(&sc.changed_list, &sc.tinner, &sc.tdepth);
+            if first_pass {
+                self.broad.begin_round(&self.elems);
+                first_pass = false;
+            }
+            self.passes += 1;
+            let results = self.test_changed(&sc.changed_list, &sc.changed);
+            for r in results.into_iter().flatten() {
+                self.counters.add(&r.1.counters);
+                for &b in r.1.others.iter().chain(r.1.any.then_some(&r.0)) {
+                    if !sc.hit[b as usize] {
+                        sc.hit[b as usize] = true;
+                        sc.hit_list.push(b);
+                    }
+                }
+            }
+            for &e in &sc.changed_list {
+                sc.changed[e as usize] = false;
+            }
+            sc.changed_list.clear();
+            if sc.hit_list.is_empty() {
+                break;
+            }
+            sc.hit_list.sort_unstable();
+            let mut undone = false;
+            let hits = std::mem::take(&mut sc.hit_list);
+            for &e in &hits {
+                sc.hit[e as usize] = false;
+                for &v in &self.mesh.triangles[e as usize] {
+                    let v = v as usize;
+                    if sc.tdepth[v] != self.depth[v] && !sc.reverted[v] {
+                        sc.reverted[v] = true;
+                        sc.tdepth[v] = self.depth[v];
+                        sc.tinner[v] = self.inner[v];
+                        undone = true;
+                        sc.mark(v, self.incidence);
+                    }
+                }
+            }
+            sc.hit_list = hits;
+            sc.hit_list.clear();
+            if !undone {
+                // Only contacts that no move caused remain.
+                break;
+            }
+        }
+        let mut out = Vec::with_capacity(moving.len());
+        for &v in moving {
+            out.push(sc.reverted[v]);
+            if !sc.reverted[v] {
+                self.depth[v] = sc.tdepth[v];
+                self.inner[v] = sc.tinner[v];
+            }
+        }
+        self.broad.end_round(&self.elems);
+        out
     }
 
     /// Single-vertex propagation: each vertex in turn takes its step; on a

@@ -141,7 +141,7 @@ fn load(file: &str) -> TriMesh {
 #[test]
 fn sphere_gets_the_full_thickness_everywhere() {
     let m = primitives::icosphere(4);
-    for alg in [Algorithm::Front, Algorithm::Single] {
+    for alg in [Algorithm::Front, Algorithm::Single, Algorithm::Ccd] {
         let s = shell::build(&m, &params(0.3, alg)).unwrap();
         for (i, d) in s.depth.iter().enumerate() {
             assert!((d - 0.3).abs() <= 1e-9, "{alg}: vertex {i} depth {d}");
@@ -156,7 +156,7 @@ fn sphere_gets_the_full_thickness_everywhere() {
 fn thin_slab_never_exceeds_half_its_thickness() {
     let t = primitives::Tessellation { max_edge: Some(0.05), ..Default::default() };
     let slab = clean(&primitives::cuboid([1.0, 1.0, 0.002], &t).unwrap());
-    for alg in [Algorithm::Front, Algorithm::Single] {
+    for alg in [Algorithm::Front, Algorithm::Single, Algorithm::Ccd] {
         let s = shell::build(&slab, &params(0.005, alg)).unwrap();
         let max = s.depth.iter().copied().fold(0.0, f64::max);
         assert!(max <= 0.001, "{alg}: depth {max} exceeds half the slab");
@@ -210,9 +210,13 @@ fn torus_and_open_hemisphere_are_consistent() {
 
 #[test]
 fn real_meshes_are_consistent() {
-    for (file, eps) in [("spot.obj", 0.02), ("stanford-bunny.obj", 0.01)] {
+    for (file, eps, algorithm) in [
+        ("spot.obj", 0.02, Algorithm::Front),
+        ("spot.obj", 0.05, Algorithm::Ccd),
+        ("stanford-bunny.obj", 0.01, Algorithm::Front),
+    ] {
         let m = load(file);
-        let p = ShellParams { thickness: eps, relative: true, ..Default::default() };
+        let p = ShellParams { thickness: eps, relative: true, algorithm, ..Default::default() };
         let s = shell::build(&m, &p).unwrap();
         let hits = shell_intersections(&s);
         assert!(
