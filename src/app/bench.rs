@@ -116,7 +116,7 @@ pub struct ShellCell {
 }
 
 /// The models of the shell benchmark: cow, spot, the bunny, and spot refined
-/// to about 12k triangles (the paper's castle size), from tests/data.
+/// to 12,174 triangles ("spot-12k", the paper's castle size), from tests/data.
 pub fn shell_models(config: &Config) -> Result<Vec<(String, mesh::TriMesh)>, Error> {
     let dir = crate::app::source_dir().join("tests/data");
     let mut out = vec![];
@@ -125,8 +125,9 @@ pub fn shell_models(config: &Config) -> Result<Vec<(String, mesh::TriMesh)>, Err
         out.push((name.to_string(), mesh::prepare(name, &s.links[0].mesh, &config.mesh)?.mesh));
     }
     let spot = out[1].1.clone();
-    let fine = mesh::subdivide(&spot, 0.058);
-    out.insert(2, (format!("spot-{}k", fine.triangles.len() / 1000), fine));
+    // Longest-edge bisection of spot to 12,174 triangles (the paper's castle has 12k).
+    let fine = mesh::subdivide(&spot, 0.056);
+    out.insert(2, ("spot-12k".to_string(), fine));
     Ok(out)
 }
 
