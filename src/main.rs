@@ -129,6 +129,15 @@ enum NormalsArg {
 
 #[derive(Debug, Subcommand)]
 enum Bench {
+    /// Run time against error of the spring integrators; writes a CSV and a Pareto plot.
+    Accuracy {
+        /// Simulated time per run, s.
+        #[arg(long, default_value_t = 1.0 / 30.0)]
+        duration: f64,
+        /// Output directory.
+        #[arg(long, default_value_os_t = app::source_dir().join("bench"))]
+        out: PathBuf,
+    },
     /// Spring-integrator throughput on the cow (one and two layers).
     Springs {
         /// Steps per measurement.
@@ -352,6 +361,17 @@ fn run(cli: Cli) -> Result<(), Error> {
                     r.cg_iterations
                 );
             }
+        }
+        Command::Bench { which: Bench::Accuracy { duration, out } } => {
+            let cfg = g.config()?;
+            let models = app::accuracy::models(&cfg)?;
+            let rows = app::accuracy::run(&models, duration, tty)?;
+            let csv = out.join("accuracy.csv");
+            let png = out.join("accuracy.png");
+            app::output::write_atomic(&csv, app::accuracy::csv(&rows).as_bytes())?;
+            app::accuracy::plot(&rows, &png)?;
+            emit!("{}", app::accuracy::csv(&rows));
+            emitln!("wrote {} and {}", csv.display(), png.display());
         }
         Command::Assets { out } => {
             for p in app::assets::write_all(&out)? {

@@ -2,10 +2,12 @@
 //! tests can call them. Each takes a typed options struct and returns a
 //! typed result; printing happens in the binary or in the `print_*` helpers.
 
+pub mod accuracy;
 pub mod assets;
 pub mod bench;
 pub mod inspect;
 pub mod output;
+pub mod plot;
 pub mod shell;
 
 use std::path::PathBuf;

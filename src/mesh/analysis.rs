@@ -147,29 +147,12 @@ pub fn self_intersections_with(mesh: &TriMesh, bvh: &Bvh, boxes: &[Aabb]) -> Vec
 
 fn non_manifold_vertices(mesh: &TriMesh) -> usize {
     let nv = mesh.positions.len();
-    // CSR vertex -> triangles.
-    let mut start = vec![0u32; nv + 1];
-    for t in &mesh.triangles {
-        for &v in t {
-            start[v as usize + 1] += 1;
-        }
-    }
-    for i in 0..nv {
-        start[i + 1] += start[i];
-    }
-    let mut fill = start.clone();
-    let mut inc = vec![0u32; start[nv] as usize];
-    for (ti, t) in mesh.triangles.iter().enumerate() {
-        for &v in t {
-            inc[fill[v as usize] as usize] = ti as u32;
-            fill[v as usize] += 1;
-        }
-    }
+    let incidence = super::Incidence::new(mesh);
     let mut count = 0;
     let mut parent: Vec<usize> = Vec::new();
     let mut other: Vec<(u32, usize)> = Vec::new();
     for v in 0..nv {
-        let tris = &inc[start[v] as usize..start[v + 1] as usize];
+        let tris = incidence.of(v);
         if tris.len() <= 1 {
             continue;
         }

@@ -158,6 +158,44 @@ pub enum MeshError {
     },
 }
 
+/// Triangles incident to each vertex (CSR).
+#[derive(Debug, Clone)]
+pub struct Incidence {
+    start: Vec<u32>,
+    tris: Vec<u32>,
+}
+
+impl Incidence {
+    /// The incidence of `mesh`.
+    pub fn new(mesh: &TriMesh) -> Incidence {
+        let nv = mesh.positions.len();
+        let mut start = vec![0u32; nv + 1];
+        for t in &mesh.triangles {
+            for &v in t {
+                start[v as usize + 1] += 1;
+            }
+        }
+        for i in 0..nv {
+            start[i + 1] += start[i];
+        }
+        let mut fill = start.clone();
+        let mut tris = vec![0u32; start[nv] as usize];
+        for (ti, t) in mesh.triangles.iter().enumerate() {
+            for &v in t {
+                tris[fill[v as usize] as usize] = ti as u32;
+                fill[v as usize] += 1;
+            }
+        }
+        Incidence { start, tris }
+    }
+
+    /// Triangles using vertex `v`, ascending.
+    #[inline]
+    pub fn of(&self, v: usize) -> &[u32] {
+        &self.tris[self.start[v] as usize..self.start[v + 1] as usize]
+    }
+}
+
 /// Number of edges used by more than two triangles.
 pub fn count_non_manifold_edges(mesh: &TriMesh) -> usize {
     let e = clean::Edges::new(&mesh.triangles);

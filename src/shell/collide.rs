@@ -120,18 +120,10 @@ impl Broad {
         e: usize,
         elems: &Elements,
         stamps: &mut Stamps,
-        mut f: impl FnMut(usize),
+        f: impl FnMut(usize),
     ) {
-        let q = &elems.inner_box[e];
-        let mut g = |b: u32| {
-            if b as usize != e {
-                f(b as usize)
-            }
-        };
-        match &self.inner_grid {
-            Some(grid) if self.kind == BroadPhase::Grid => grid.query(q, stamps, &mut g),
-            _ => self.inner_bvh.query(q, &mut g),
-        }
+        let grid = self.inner_grid.as_ref().filter(|_| self.kind == BroadPhase::Grid);
+        near(grid, &self.inner_bvh, &elems.inner_box[e], e, stamps, f);
     }
 
     /// Calls `f(b)` for every other element whose outer triangle's box meets
@@ -142,18 +134,30 @@ impl Broad {
         e: usize,
         elems: &Elements,
         stamps: &mut Stamps,
-        mut f: impl FnMut(usize),
+        f: impl FnMut(usize),
     ) {
-        let q = &elems.inner_box[e];
-        let mut g = |b: u32| {
-            if b as usize != e {
-                f(b as usize)
-            }
-        };
-        match &self.outer_grid {
-            Some(grid) => grid.query(q, stamps, &mut g),
-            None => self.outer_bvh.query(q, &mut g),
+        near(self.outer_grid.as_ref(), &self.outer_bvh, &elems.inner_box[e], e, stamps, f);
+    }
+}
+
+/// Items of `grid` (or else `bvh`) whose boxes meet `q`, except `skip`.
+#[inline]
+fn near(
+    grid: Option<&Grid>,
+    bvh: &Bvh,
+    q: &Aabb,
+    skip: usize,
+    stamps: &mut Stamps,
+    mut f: impl FnMut(usize),
+) {
+    let mut g = |b: u32| {
+        if b as usize != skip {
+            f(b as usize)
         }
+    };
+    match grid {
+        Some(grid) => grid.query(q, stamps, &mut g),
+        None => bvh.query(q, &mut g),
     }
 }
 

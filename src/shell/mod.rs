@@ -300,7 +300,7 @@ pub fn build_with_progress(
     // 2. Targets and steps.
     let t0 = Instant::now();
     let surface_bvh = Bvh::build(&steps::triangle_boxes(mesh));
-    let incidence = steps::Incidence::new(mesh);
+    let incidence = crate::mesh::Incidence::new(mesh);
     let mut cap: Vec<f64> = (0..nv)
         .map(|i| {
             let limit = max_depth.get(i).copied().unwrap_or(f64::INFINITY).max(0.0);
@@ -459,7 +459,7 @@ impl Scratch {
     }
 
     /// Marks the elements around vertex `v` as changed.
-    fn mark(&mut self, v: usize, inc: &steps::Incidence) {
+    fn mark(&mut self, v: usize, inc: &crate::mesh::Incidence) {
         for &e in inc.of(v) {
             if !self.changed[e as usize] {
                 self.changed[e as usize] = true;
@@ -473,7 +473,7 @@ impl Scratch {
 struct Run<'a> {
     mesh: &'a TriMesh,
     normals: &'a [V3],
-    incidence: &'a steps::Incidence,
+    incidence: &'a crate::mesh::Incidence,
     /// Elements exempt from collisions (input self-intersections).
     tainted: &'a [bool],
     /// Triangles and boxes of the tentative configuration.
@@ -553,17 +553,25 @@ impl Run<'_> {
         }
     }
 
+    /// Starts a round: the vertices still moving, or `None` when there are
+    /// none or the round cap is reached.
+    fn next_round(&mut self, max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) -> Option<Vec<usize>> {
+        if self.rounds >= max_rounds {
+            return None;
+        }
+        let moving: Vec<usize> = (0..self.mesh.positions.len()).filter(|&v| self.active(v)).collect();
+        if moving.is_empty() {
+            return None;
+        }
+        self.rounds += 1;
+        progress(self.rounds, moving.len());
+        Some(moving)
+    }
+
     /// Front propagation: move every active vertex by its step, then settle.
     fn front(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
-        let nv = self.mesh.positions.len();
         let mut sc = Scratch::new(self);
-        while self.rounds < max_rounds {
-            let moving: Vec<usize> = (0..nv).filter(|&v| self.active(v)).collect();
-            if moving.is_empty() {
-                break;
-            }
-            self.rounds += 1;
-            progress(self.rounds, moving.len());
+        while let Some(moving) = self.next_round(max_rounds, progress) {
             for &v in &moving {
                 sc.tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
                 sc.tinner[v] = self.position(v, sc.tdepth[v]);
@@ -590,13 +598,7 @@ impl Run<'_> {
         let ne = self.mesh.triangles.len();
         let mut sc = Scratch::new(self);
         let mut frac = vec![1.0f64; nv];
-        while self.rounds < max_rounds {
-            let moving: Vec<usize> = (0..nv).filter(|&v| self.active(v)).collect();
-            if moving.is_empty() {
-                break;
-            }
-            self.rounds += 1;
-            progress(self.rounds, moving.len());
+        while let Some(moving) = self.next_round(max_rounds, progress) {
             let mut touched = vec![false; ne];
             let mut touched_list: Vec<u32> = Vec::new();
             for &v in &moving {

@@ -60,7 +60,7 @@ pub(crate) fn first_hits(
     normals: &[V3],
     eps: &[f64],
     bvh: &Bvh,
-    incident: &Incidence,
+    incident: &crate::mesh::Incidence,
     face_rays: bool,
 ) -> Vec<f64> {
     let mut out = Vec::with_capacity(mesh.positions.len());
@@ -97,43 +97,6 @@ pub(crate) fn first_hits(
         out.push(best);
     }
     out
-}
-
-/// Triangles incident to each vertex (CSR).
-#[derive(Debug, Clone)]
-pub(crate) struct Incidence {
-    start: Vec<u32>,
-    tris: Vec<u32>,
-}
-
-impl Incidence {
-    pub(crate) fn new(mesh: &TriMesh) -> Incidence {
-        let nv = mesh.positions.len();
-        let mut start = vec![0u32; nv + 1];
-        for t in &mesh.triangles {
-            for &v in t {
-                start[v as usize + 1] += 1;
-            }
-        }
-        for i in 0..nv {
-            start[i + 1] += start[i];
-        }
-        let mut fill = start.clone();
-        let mut tris = vec![0u32; start[nv] as usize];
-        for (ti, t) in mesh.triangles.iter().enumerate() {
-            for &v in t {
-                tris[fill[v as usize] as usize] = ti as u32;
-                fill[v as usize] += 1;
-            }
-        }
-        Incidence { start, tris }
-    }
-
-    /// Triangles using vertex `v`, ascending.
-    #[inline]
-    pub(crate) fn of(&self, v: usize) -> &[u32] {
-        &self.tris[self.start[v] as usize..self.start[v + 1] as usize]
-    }
 }
 
 /// Bounding boxes of the surface triangles.

@@ -291,8 +291,28 @@ impl SpringModel {
         sum.iter().zip(&self.inv_mass).map(|(k, im)| 2.0 * k * im).fold(0.0, f64::max).sqrt()
     }
 
-    /// Largest stable time step of symplectic Euler, s: 2 / omega_max.
+    /// Largest stable time step of symplectic Euler, s. For a damped
+    /// oscillator x'' + 2 zeta omega x' + omega^2 x = 0 the method is stable
+    /// for h omega <= 2 (sqrt(1 + zeta^2) - zeta) (2 / omega undamped; 74% of
+    /// that at zeta = 0.3). Per point, omega_i^2 = 2 sum k / m_i and
+    /// 2 zeta_i omega_i = 2 sum c / m_i (Gershgorin bounds of M^-1 K and
+    /// M^-1 C); the smallest step over the points.
     pub fn critical_dt(&self) -> f64 {
-        2.0 / self.omega_max()
+        let mut k = vec![0.0; self.points];
+        let mut c = vec![0.0; self.points];
+        for s in 0..self.a.len() {
+            for p in [self.a[s] as usize, self.b[s] as usize] {
+                k[p] += self.k[s];
+                c[p] += self.c[s];
+            }
+        }
+        (0..self.points)
+            .filter(|&i| k[i] > 0.0)
+            .map(|i| {
+                let w = (2.0 * k[i] * self.inv_mass[i]).sqrt();
+                let zeta = c[i] * self.inv_mass[i] / w;
+                2.0 / w * ((1.0 + zeta * zeta).sqrt() - zeta)
+            })
+            .fold(f64::INFINITY, f64::min)
     }
 }

@@ -61,12 +61,16 @@ pub enum Ground {
         damping: f64,
     },
     /// Points below are projected onto the plane; the normal velocity is
-    /// reflected with `restitution` (0 = inelastic), tangential kept.
+    /// reflected with `restitution` (0 = inelastic), and Coulomb friction
+    /// takes up to `friction` times the normal velocity change off the
+    /// tangential velocity (sticking when that is enough).
     Projection {
         /// Plane height, m.
         height: f64,
         /// Coefficient of restitution, unitless in [0, 1].
         restitution: f64,
+        /// Coulomb friction coefficient, unitless (>= 0).
+        friction: f64,
     },
 }
 
@@ -114,9 +118,17 @@ pub enum Integrator {
     },
 }
 
+/// The default is symplectic Euler, chosen by `shatter bench accuracy`
+/// (BENCHMARKS.md): the fracture criterion reads spring strains, and only the
+/// explicit integrator gets them right at a usable cost. At its stability
+/// limit its largest-strain error on the cow was 4e-10 (of 2.4e-6), while
+/// implicit Euler at 1/240 s underestimated that strain by 70% (a fracture
+/// would be missed) and at 1/30 s on a ceramic wall overestimated it 1,600-fold
+/// (a spurious fracture), with CG at its iteration cap. Implicit Euler stays
+/// available for long, quiet phases where only stability matters.
 impl Default for Integrator {
     fn default() -> Self {
-        Integrator::ImplicitEuler { tolerance: 1e-6, max_iterations: 200 }
+        Integrator::SymplecticEuler
     }
 }
 
@@ -312,12 +324,13 @@ impl Simulator {
         }
     }
 
-    /// y = A p with A = M - h D - h^2 K (matrix-free).
-    fn apply(&self, h: f64, p: &[V3], y: &mut [V3]) {
+    /// Adds, for every spring, `kc` times its stiffness product and `cc`
+    /// times its damping product on `p` into `out` (point a gets +, point b
+    /// -): out += kc (-K p) + cc (-D p), i.e. the spring Jacobians applied to
+    /// `p` with their sign flipped. The compressive part of the stiffness
+    /// (1 - L0/L < 0) is dropped, so -K is positive semidefinite.
+    fn add_jacobian_product(&self, p: &[V3], kc: f64, cc: f64, out: &mut [V3]) {
         let m = &self.model;
-        for i in 0..m.points {
-            y[i] = p[i] * m.mass[i];
-        }
         let x = &self.state.x;
         for s in 0..m.a.len() {
             let (a, b) = (m.a[s] as usize, m.b[s] as usize);
@@ -329,41 +342,29 @@ impl Simulator {
             let u = d / l;
             let dp = p[b] - p[a];
             let along = u.dot(&dp);
-            // -K_s dp = k [ (1 - L0/L)_+ (dp - u u.dp) + u u.dp ];  -D_s dp = c u u.dp
             let geo = (1.0 - m.rest_length[s] / l).max(0.0);
             let kd = (dp - u * along) * (m.k[s] * geo) + u * (m.k[s] * along);
-            let t = kd * (h * h) + u * (m.c[s] * along * h);
-            y[a] -= t;
-            y[b] += t;
+            let t = kd * kc + u * (m.c[s] * along * cc);
+            out[a] -= t;
+            out[b] += t;
         }
+    }
+
+    /// y = A p with A = M - h D - h^2 K (matrix-free).
+    fn apply(&self, h: f64, p: &[V3], y: &mut [V3]) {
+        for i in 0..self.model.points {
+            y[i] = p[i] * self.model.mass[i];
+        }
+        self.add_jacobian_product(p, h * h, h, y);
     }
 
     /// Solves for the velocity change of one implicit step into `self.warm`.
     fn implicit(&mut self, h: f64, tol: f64, max_it: u32) -> u32 {
         let n = self.model.points;
-        // rhs = h (f + h K v): K v is -(the stiffness part of apply) on v.
-        let mut kv = vec![V3::zeros(); n];
-        {
-            let m = &self.model;
-            let x = &self.state.x;
-            let v = &self.state.v;
-            for s in 0..m.a.len() {
-                let (a, b) = (m.a[s] as usize, m.b[s] as usize);
-                let d = x[b] - x[a];
-                let l = d.norm();
-                if l == 0.0 {
-                    continue;
-                }
-                let u = d / l;
-                let dv = v[b] - v[a];
-                let along = u.dot(&dv);
-                let geo = (1.0 - m.rest_length[s] / l).max(0.0);
-                let t = (dv - u * along) * (m.k[s] * geo) + u * (m.k[s] * along);
-                kv[a] += t;
-                kv[b] -= t;
-            }
-        }
-        let rhs: Vec<V3> = (0..n).map(|i| (self.force[i] + kv[i] * h) * h).collect();
+        // rhs = h (f + h K v); K v = -(the stiffness product of v).
+        let mut minus_kv = vec![V3::zeros(); n];
+        self.add_jacobian_product(&self.state.v.clone(), 1.0, 0.0, &mut minus_kv);
+        let rhs: Vec<V3> = (0..n).map(|i| (self.force[i] - minus_kv[i] * h) * h).collect();
         // Jacobi preconditioner: diagonal of A (mass plus spring terms, per point, isotropic bound).
         let mut diag: Vec<f64> = self.model.mass.clone();
         for s in 0..self.model.a.len() {
@@ -406,12 +407,20 @@ impl Simulator {
     }
 
     fn contacts(&mut self, loads: &Loads) {
-        if let Some(Ground::Projection { height, restitution }) = loads.ground {
+        if let Some(Ground::Projection { height, restitution, friction }) = loads.ground {
             for i in 0..self.model.points {
                 if self.state.x[i].z < height {
                     self.state.x[i].z = height;
-                    if self.state.v[i].z < 0.0 {
-                        self.state.v[i].z *= -restitution;
+                    let v = &mut self.state.v[i];
+                    if v.z < 0.0 {
+                        let dvn = -v.z * (1.0 + restitution);
+                        v.z *= -restitution;
+                        let vt = (v.x * v.x + v.y * v.y).sqrt();
+                        if vt > 0.0 {
+                            let keep = (1.0 - friction * dvn / vt).max(0.0);
+                            v.x *= keep;
+                            v.y *= keep;
+                        }
                     }
                 }
             }

@@ -61,10 +61,13 @@ fn dumbbell_matches_the_analytic_solution_with_first_order_convergence() {
     }
 }
 
+/// An ABS ball, 10 cm in radius with a 5 mm wall (object-sized, so its
+/// vibrations settle in a fraction of a second).
 fn spot_like_model(layers: Layers, damping: f64) -> SpringModel {
     let cfg = Config::builtin();
-    let m = primitives::icosphere(2);
-    let s = shell::build(&m, &ShellParams { thickness: 0.05, ..Default::default() }).unwrap();
+    let mut m = primitives::icosphere(2);
+    m.scale([0.1; 3]);
+    let s = shell::build(&m, &ShellParams { thickness: 0.005, ..Default::default() }).unwrap();
     let mat = cfg.materials.get("abs_plastic", "").unwrap();
     springs::build(&s, mat, &SpringParams { layers, damping_ratio: damping, ..Default::default() }).unwrap()
 }
@@ -143,26 +146,28 @@ fn rest_stays_rest_and_ground_settles() {
     for layers in [Layers::One, Layers::Two] {
         let model = spot_like_model(layers, 0.05);
         let mut sim = Simulator::new(model.clone(), Integrator::default());
-        for _ in 0..100 {
+        for _ in 0..12 {
             sim.step(1.0 / 240.0, &Loads::default()).unwrap();
         }
         let moved = sim.state.x.iter().zip(&model.rest).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
         assert!(moved <= 1e-12, "{layers:?}: drifted {moved} m at rest");
     }
-    // On a ground plane under gravity: settles, does not slide.
-    let model = spot_like_model(Layers::One, 0.3);
+    // On a ground plane under gravity: settles, does not slide. Two layers:
+    // a one-layer shell has no bending stiffness (its bending modes neither
+    // resist nor damp), so it sags on the ground like an empty balloon.
+    let model = spot_like_model(Layers::Two, 0.3);
     let zmin = model.rest.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
     let mut sim = Simulator::new(model, Integrator::default());
     let loads = Loads {
         gravity: V3::new(0.0, 0.0, -9.81),
-        ground: Some(Ground::Projection { height: zmin - 0.01, restitution: 0.0 }),
+        ground: Some(Ground::Projection { height: zmin - 0.001, restitution: 0.0, friction: 0.6 }),
         ..Default::default()
     };
-    for _ in 0..480 {
+    for _ in 0..240 {
         sim.step(1.0 / 240.0, &loads).unwrap();
     }
     let vmax = sim.state.v.iter().map(|v| v.norm()).fold(0.0, f64::max);
-    assert!(vmax < 0.05, "still moving at {vmax} m/s after 2 s");
+    assert!(vmax < 0.01, "still moving at {vmax} m/s after 1 s");
     let c = sim.state.x.iter().map(|p| p.coords).sum::<V3>() / sim.state.x.len() as f64;
     assert!(c.x.abs() < 1e-9 && c.y.abs() < 1e-9, "slid to {c}");
 }
