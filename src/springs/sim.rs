@@ -74,6 +74,85 @@ pub enum Ground {
     },
 }
 
+/// A rigid obstacle moving at a prescribed, constant velocity (a pusher, a
+/// projectile): points that enter it are projected back onto its surface and
+/// their velocity relative to it loses its inward normal part (times
+/// 1 + restitution) and, by Coulomb friction, up to `friction` times that
+/// change of its tangential part. Infinite mass: it is not slowed down.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(tag = "shape", rename_all = "lowercase")]
+pub enum Obstacle {
+    /// Half-space behind a plane through `point` (at t = 0) with outward `normal`.
+    Plane {
+        /// A point of the plane at time 0, m.
+        point: [f64; 3],
+        /// Outward normal (normalised on use).
+        normal: [f64; 3],
+        /// Velocity, m/s.
+        velocity: [f64; 3],
+        /// Coefficient of restitution, unitless.
+        restitution: f64,
+        /// Coulomb friction coefficient, unitless.
+        friction: f64,
+    },
+    /// A ball.
+    Sphere {
+        /// Centre at time 0, m.
+        center: [f64; 3],
+        /// Radius, m.
+        radius: f64,
+        /// Velocity, m/s.
+        velocity: [f64; 3],
+        /// Coefficient of restitution, unitless.
+        restitution: f64,
+        /// Coulomb friction coefficient, unitless.
+        friction: f64,
+    },
+}
+
+impl Obstacle {
+    /// At time `t`: for point `x`, the penetration depth (> 0 inside), the
+    /// outward normal there, the obstacle's velocity, restitution, friction.
+    fn probe(&self, x: &P3, t: f64) -> (f64, V3, V3, f64, f64) {
+        match *self {
+            Obstacle::Plane { point, normal, velocity, restitution, friction } => {
+                let v = V3::from(velocity);
+                let n = V3::from(normal).try_normalize(0.0).unwrap_or(V3::z());
+                let p = P3::from(point) + v * t;
+                (-(x - p).dot(&n), n, v, restitution, friction)
+            }
+            Obstacle::Sphere { center, radius, velocity, restitution, friction } => {
+                let v = V3::from(velocity);
+                let c = P3::from(center) + v * t;
+                let d = x - c;
+                let r = d.norm();
+                let n = if r > 0.0 { d / r } else { V3::z() };
+                (radius - r, n, v, restitution, friction)
+            }
+        }
+    }
+}
+
+/// Projects a point out of a surface with normal `n` moving at `vo` and
+/// applies restitution and Coulomb friction to its relative velocity.
+#[inline]
+fn collide_point(x: &mut P3, v: &mut V3, depth: f64, n: V3, vo: V3, restitution: f64, friction: f64) {
+    *x += n * depth;
+    let rel = *v - vo;
+    let vn = rel.dot(&n);
+    if vn < 0.0 {
+        let dvn = -vn * (1.0 + restitution);
+        let mut rel2 = rel + n * dvn;
+        let vt = rel2 - n * rel2.dot(&n);
+        let t = vt.norm();
+        if t > 0.0 {
+            let keep = (1.0 - friction * dvn / t).max(0.0);
+            rel2 -= vt * (1.0 - keep);
+        }
+        *v = vo + rel2;
+    }
+}
+
 /// An impulse (N*s) applied at a point over a radius and a duration.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 pub struct Impulse {
@@ -101,6 +180,8 @@ pub struct Loads {
     pub impulses: Vec<Impulse>,
     /// Constant point forces: (point index, force in N).
     pub forces: Vec<(usize, V3)>,
+    /// Rigid obstacles at prescribed velocities.
+    pub obstacles: Vec<Obstacle>,
 }
 
 /// Which integrator.
@@ -409,19 +490,19 @@ impl Simulator {
     fn contacts(&mut self, loads: &Loads) {
         if let Some(Ground::Projection { height, restitution, friction }) = loads.ground {
             for i in 0..self.model.points {
-                if self.state.x[i].z < height {
-                    self.state.x[i].z = height;
-                    let v = &mut self.state.v[i];
-                    if v.z < 0.0 {
-                        let dvn = -v.z * (1.0 + restitution);
-                        v.z *= -restitution;
-                        let vt = (v.x * v.x + v.y * v.y).sqrt();
-                        if vt > 0.0 {
-                            let keep = (1.0 - friction * dvn / vt).max(0.0);
-                            v.x *= keep;
-                            v.y *= keep;
-                        }
-                    }
+                let depth = height - self.state.x[i].z;
+                if depth > 0.0 {
+                    let (x, v) = (&mut self.state.x[i], &mut self.state.v[i]);
+                    collide_point(x, v, depth, V3::z(), V3::zeros(), restitution, friction);
+                }
+            }
+        }
+        let t = self.state.time;
+        for o in &loads.obstacles {
+            for i in 0..self.model.points {
+                let (depth, n, vo, e, mu) = o.probe(&self.state.x[i], t);
+                if depth > 0.0 {
+                    collide_point(&mut self.state.x[i], &mut self.state.v[i], depth, n, vo, e, mu);
                 }
             }
         }

@@ -198,3 +198,58 @@ fn stable_integrator_survives_a_huge_step_and_symplectic_substeps() {
     let r = sym.step(100.0 * crit, &Loads::default()).unwrap();
     assert!(r.substeps >= 100, "{} substeps for a step 100x the limit", r.substeps);
 }
+
+#[test]
+fn a_projectile_pushes_the_shell_and_a_moving_plane_carries_it() {
+    use shatter::springs::Obstacle;
+    // A steel ball (5 cm radius) at 2 m/s along +x hits the 10 cm ABS ball.
+    let model = spot_like_model(Layers::One, 0.05);
+    let mass = model.total_mass();
+    let mut sim = Simulator::new(model, Integrator::SymplecticEuler);
+    let loads = Loads {
+        obstacles: vec![Obstacle::Sphere {
+            center: [-0.16, 0.0, 0.0],
+            radius: 0.05,
+            velocity: [2.0, 0.0, 0.0],
+            restitution: 0.0,
+            friction: 0.2,
+        }],
+        ..Default::default()
+    };
+    let mut peak: f64 = 0.0;
+    for _ in 0..40 {
+        let r = sim.step(1e-3, &loads).unwrap();
+        peak = peak.max(r.max_strain);
+    }
+    let p = sim.momentum();
+    assert!(p.x > 0.1 * mass, "the ball was not pushed: p = {p}");
+    assert!(p.y.abs() < 1e-6 * p.x && p.z.abs() < 1e-6 * p.x, "off-axis push: {p}");
+    assert!(peak > 0.0, "the impact strained nothing");
+    // No point ends inside the projectile.
+    let c = V3::new(-0.16 + 2.0 * sim.state.time, 0.0, 0.0);
+    assert!(sim.state.x.iter().all(|x| (x.coords - c).norm() >= 0.05 - 1e-12));
+
+    // A plane rising at 0.5 m/s strikes a resting shell (no gravity): the
+    // shell leaves at between the plane's speed (perfectly inelastic) and
+    // twice it (elastic rebound off an infinite mass), never behind the plane.
+    let model = spot_like_model(Layers::Two, 0.2);
+    let zmin = model.rest.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    let mut sim = Simulator::new(model, Integrator::SymplecticEuler);
+    let loads = Loads {
+        obstacles: vec![Obstacle::Plane {
+            point: [0.0, 0.0, zmin],
+            normal: [0.0, 0.0, 1.0],
+            velocity: [0.0, 0.0, 0.5],
+            restitution: 0.0,
+            friction: 0.5,
+        }],
+        ..Default::default()
+    };
+    for _ in 0..50 {
+        sim.step(1e-3, &loads).unwrap();
+    }
+    let vz = sim.momentum().z / sim.model.total_mass();
+    assert!((0.5 - 1e-9..=1.0 + 1e-9).contains(&vz), "left at {vz} m/s, outside [0.5, 1.0]");
+    let plane = zmin + 0.5 * sim.state.time;
+    assert!(sim.state.x.iter().all(|x| x.z >= plane - 1e-12), "a point behind the plane");
+}
