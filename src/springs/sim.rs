@@ -231,7 +231,8 @@ pub struct PhaseTimes {
 /// What one [`Simulator::step`] did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct StepReport {
-    /// Substeps taken (symplectic).
+    /// Substeps taken (symplectic below its stability limit; implicit where
+    /// a step had to be halved to keep the energy balance).
     pub substeps: u32,
     /// CG iterations (implicit, summed over substeps).
     pub cg_iterations: u32,
@@ -255,6 +256,8 @@ pub struct Simulator {
     last_finite: State,
     warm: Vec<V3>,
     force: Vec<V3>,
+    /// The external part of `force` (gravity, point forces, impulses, penalty ground), N.
+    external: Vec<V3>,
 }
 
 impl Simulator {
@@ -270,6 +273,7 @@ impl Simulator {
             times: PhaseTimes::default(),
             warm: vec![V3::zeros(); n],
             force: vec![V3::zeros(); n],
+            external: vec![V3::zeros(); n],
         }
     }
 
@@ -285,35 +289,28 @@ impl Simulator {
         };
         let h = dt / sub as f64;
         for _ in 0..sub {
-            let t0 = Instant::now();
-            self.forces(loads, h);
-            let t1 = Instant::now();
-            self.times.forces_s += (t1 - t0).as_secs_f64();
             match self.integrator {
                 Integrator::SymplecticEuler => {
+                    let t0 = Instant::now();
+                    self.forces(loads, h);
+                    let t1 = Instant::now();
+                    self.times.forces_s += (t1 - t0).as_secs_f64();
                     for i in 0..self.model.points {
                         self.state.v[i] += self.force[i] * (h * self.model.inv_mass[i]);
                         self.state.x[i] += self.state.v[i] * h;
                     }
                     self.times.integrate_s += t1.elapsed().as_secs_f64();
+                    let t3 = Instant::now();
+                    self.contacts(loads);
+                    self.times.contacts_s += t3.elapsed().as_secs_f64();
+                    self.state.time += h;
+                    rep.substeps += 1;
                 }
                 Integrator::ImplicitEuler { tolerance, max_iterations } => {
-                    rep.cg_iterations += self.implicit(h, tolerance, max_iterations);
-                    let t2 = Instant::now();
-                    self.times.solve_s += (t2 - t1).as_secs_f64();
-                    for i in 0..self.model.points {
-                        self.state.v[i] += self.warm[i];
-                        self.state.x[i] += self.state.v[i] * h;
-                    }
-                    self.times.integrate_s += t2.elapsed().as_secs_f64();
+                    self.implicit_interval(h, tolerance, max_iterations, loads, 0, &mut rep);
                 }
             }
-            let t3 = Instant::now();
-            self.contacts(loads);
-            self.times.contacts_s += t3.elapsed().as_secs_f64();
-            self.state.time += h;
         }
-        rep.substeps = sub;
         let t4 = Instant::now();
         let bad = self.state.first_non_finite();
         if let Some(point) = bad {
@@ -331,12 +328,64 @@ impl Simulator {
         Ok(rep)
     }
 
+    /// One implicit step of `h` seconds, guarded against energy from nowhere:
+    /// if kinetic plus elastic energy rises by more than the work of the
+    /// external forces (and 1e-9 of the energy), the step is taken back and
+    /// done as two half steps (recursively, at most 2^12 pieces). The
+    /// linearised step can overshoot when springs turn far within one step;
+    /// halving restores the energy balance.
+    fn implicit_interval(
+        &mut self,
+        h: f64,
+        tol: f64,
+        max_it: u32,
+        loads: &Loads,
+        depth: u32,
+        rep: &mut StepReport,
+    ) {
+        let (x0, v0, w0, t) =
+            (self.state.x.clone(), self.state.v.clone(), self.warm.clone(), self.state.time);
+        let e0 = self.kinetic_energy() + self.elastic_energy();
+        let t0 = Instant::now();
+        self.forces(loads, h);
+        let ext = self.external.clone();
+        let t1 = Instant::now();
+        self.times.forces_s += (t1 - t0).as_secs_f64();
+        let its = self.implicit(h, tol, max_it);
+        let t2 = Instant::now();
+        self.times.solve_s += (t2 - t1).as_secs_f64();
+        for i in 0..self.model.points {
+            self.state.v[i] += self.warm[i];
+            self.state.x[i] += self.state.v[i] * h;
+        }
+        self.times.integrate_s += t2.elapsed().as_secs_f64();
+        let e1 = self.kinetic_energy() + self.elastic_energy();
+        let work: f64 = (0..self.model.points).map(|i| ext[i].dot(&(self.state.x[i] - x0[i]))).sum();
+        if depth < 12 && e1.is_finite() && e1 > e0 + work + 1e-9 * e0.abs().max(1e-300) {
+            self.state.x = x0;
+            self.state.v = v0;
+            self.warm = w0;
+            self.state.time = t;
+            for _ in 0..2 {
+                self.implicit_interval(0.5 * h, tol, max_it, loads, depth + 1, rep);
+            }
+            return;
+        }
+        rep.cg_iterations += its;
+        rep.substeps += 1;
+        let t3 = Instant::now();
+        self.contacts(loads);
+        self.times.contacts_s += t3.elapsed().as_secs_f64();
+        self.state.time = t + h;
+    }
+
     /// Spring, damping, gravity and load forces at the current state, N.
     fn forces(&mut self, loads: &Loads, h: f64) {
         let m = &self.model;
         let (x, v) = (&self.state.x, &self.state.v);
         for i in 0..m.points {
-            self.force[i] = loads.gravity * m.mass[i];
+            self.external[i] = loads.gravity * m.mass[i];
+            self.force[i] = V3::zeros();
         }
         for s in 0..m.a.len() {
             let (a, b) = (m.a[s] as usize, m.b[s] as usize);
@@ -352,7 +401,7 @@ impl Simulator {
         }
         for &(i, f) in &loads.forces {
             if i < m.points {
-                self.force[i] += f;
+                self.external[i] += f;
             }
         }
         let t = self.state.time;
@@ -392,16 +441,19 @@ impl Simulator {
             let total: f64 = weights.iter().map(|w| w.1).sum();
             for (i, w) in weights {
                 // An impulse J over h is a force J / h.
-                self.force[i] += j * (w / total / h);
+                self.external[i] += j * (w / total / h);
             }
         }
         if let Some(Ground::Penalty { height, stiffness, damping }) = loads.ground {
             for i in 0..m.points {
                 let pen = height - x[i].z;
                 if pen > 0.0 {
-                    self.force[i].z += stiffness * pen - damping * v[i].z.min(0.0);
+                    self.external[i].z += stiffness * pen - damping * v[i].z.min(0.0);
                 }
             }
+        }
+        for i in 0..m.points {
+            self.force[i] += self.external[i];
         }
     }
 

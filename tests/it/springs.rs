@@ -253,3 +253,68 @@ fn a_projectile_pushes_the_shell_and_a_moving_plane_carries_it() {
     let plane = zmin + 0.5 * sim.state.time;
     assert!(sim.state.x.iter().all(|x| x.z >= plane - 1e-12), "a point behind the plane");
 }
+
+/// The stress matrix, reduced: stiffness (ABS x 1e-6 and x 1), time step
+/// (1e-4 s, 1/30 s), impact speed (0.1, 100 m/s on five points), mesh
+/// quality (good, slivers, 1:1000 edge ratio), one and two layers, both
+/// integrators, 0.02 s each. Everything stays finite; the implicit integrator
+/// never ends above the input energy (+1%); the symplectic one substeps.
+/// (At its stability limit symplectic Euler's energy oscillates by O(h omega)
+/// and overshoots by up to 2.5x in the extreme cells; that is reported in
+/// BENCHMARKS.md, not hidden here.)
+#[test]
+fn reduced_stress_matrix() {
+    use shatter::mesh::{self, TriMesh};
+    let cfg = Config::builtin();
+    let mat = cfg.materials.get("abs_plastic", "").unwrap();
+    let mut good = primitives::icosphere(1);
+    good.scale([0.05; 3]);
+    let slivers = primitives::cuboid([0.1, 0.1, 0.0001], &Default::default()).unwrap();
+    let t = primitives::Tessellation { max_edge: Some(0.025), ..Default::default() };
+    let ratio = primitives::cuboid([0.1, 0.0001, 0.1], &t).unwrap();
+    let meshes: [(&str, TriMesh); 3] = [("good", good), ("slivers", slivers), ("1:1000", ratio)];
+    let mut cells = 0;
+    for (name, m) in meshes {
+        let m = mesh::prepare(name, &m, &cfg.mesh).unwrap().mesh;
+        let s = shell::build(&m, &ShellParams { thickness: 0.002, ..Default::default() }).unwrap();
+        for layers in [Layers::One, Layers::Two] {
+            let base = springs::build(&s, mat, &SpringParams { layers, ..Default::default() }).unwrap();
+            for kscale in [1e-6, 1.0] {
+                let mut model = base.clone();
+                for i in 0..model.k.len() {
+                    model.k[i] *= kscale;
+                    model.c[i] *= kscale.sqrt();
+                }
+                for speed in [0.1, 100.0] {
+                    for dt in [1e-4f64, 1.0 / 30.0] {
+                        for integ in [
+                            Integrator::SymplecticEuler,
+                            Integrator::ImplicitEuler { tolerance: 1e-6, max_iterations: 200 },
+                        ] {
+                            let mut sim = Simulator::new(model.clone(), integ);
+                            for i in 0..model.outer.min(5) {
+                                sim.state.v[i] = V3::new(0.0, 0.0, -speed);
+                            }
+                            let e0 = sim.kinetic_energy();
+                            let steps = ((0.02 / dt).round() as usize).max(1);
+                            let mut emax = e0;
+                            for _ in 0..steps {
+                                let r = sim.step(dt, &Loads::default());
+                                assert!(
+                                    r.is_ok(),
+                                    "{name} {layers:?} k x{kscale} v {speed} dt {dt} {integ:?}: {r:?}"
+                                );
+                                emax = emax.max(sim.kinetic_energy() + sim.elastic_energy());
+                            }
+                            if matches!(integ, Integrator::ImplicitEuler { .. }) {
+                                assert!(emax <= 1.01 * e0, "{name} {layers:?} k x{kscale} v {speed} dt {dt}: energy {emax} from {e0}");
+                            }
+                            cells += 1;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(cells, 96);
+}
