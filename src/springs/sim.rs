@@ -203,10 +203,10 @@ pub enum Integrator {
 /// (BENCHMARKS.md): the fracture criterion reads spring strains, and only the
 /// explicit integrator gets them right at a usable cost. At its stability
 /// limit its largest-strain error on the cow was 4e-10 (of 2.4e-6), while
-/// implicit Euler at 1/240 s underestimated that strain by 70% (a fracture
-/// would be missed) and at 1/30 s on a ceramic wall overestimated it 1,600-fold
-/// (a spurious fracture), with CG at its iteration cap. Implicit Euler stays
-/// available for long, quiet phases where only stability matters.
+/// implicit Euler underestimated the largest strain by 27-95% on the cow and
+/// a ceramic wall for steps from 1e-4 to 1/30 s (a fracture would be
+/// missed), with CG at its iteration cap. Implicit Euler stays available for
+/// long, quiet phases where only stability matters.
 impl Default for Integrator {
     fn default() -> Self {
         Integrator::SymplecticEuler
