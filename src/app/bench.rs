@@ -267,7 +267,9 @@ pub fn springs(config: &Config, steps: usize) -> Result<Vec<SpringsBench>, Error
     for layers in [Layers::One, Layers::Two] {
         let model = springs::build(&sh, mat, &SpringParams { layers, ..Default::default() })
             .map_err(|e| Error::Internal(e.to_string()))?;
-        for integ in [Integrator::SymplecticEuler, Integrator::default()] {
+        for integ in
+            [Integrator::SymplecticEuler, Integrator::ImplicitEuler { tolerance: 1e-6, max_iterations: 200 }]
+        {
             let dt = match integ {
                 Integrator::SymplecticEuler => 0.9 * 0.9 * model.critical_dt(),
                 _ => 1.0 / 240.0,
