@@ -166,14 +166,8 @@ impl Bvh {
         self.leaf_boxes[k] = b;
         let mut n = self.leaf_of_slot[k] as usize;
         loop {
-            let node = self.nodes[n];
-            let bounds = if node.count > 0 {
-                let s = node.start_or_right as usize;
-                self.leaf_boxes[s..s + node.count as usize].iter().fold(Aabb::EMPTY, |a, b| a.union(b))
-            } else {
-                self.nodes[n + 1].bounds.union(&self.nodes[node.start_or_right as usize].bounds)
-            };
-            if bounds == node.bounds {
+            let bounds = self.node_bounds(n);
+            if bounds == self.nodes[n].bounds {
                 break; // nothing above changes either
             }
             self.nodes[n].bounds = bounds;
@@ -190,13 +184,19 @@ impl Bvh {
             self.leaf_boxes[k] = boxes[it as usize];
         }
         for n in (0..self.nodes.len()).rev() {
-            let node = self.nodes[n];
-            self.nodes[n].bounds = if node.count > 0 {
-                let s = node.start_or_right as usize;
-                self.leaf_boxes[s..s + node.count as usize].iter().fold(Aabb::EMPTY, |a, b| a.union(b))
-            } else {
-                self.nodes[n + 1].bounds.union(&self.nodes[node.start_or_right as usize].bounds)
-            };
+            self.nodes[n].bounds = self.node_bounds(n);
+        }
+    }
+
+    /// Bounds of node `n` from its leaf boxes or its children's bounds.
+    #[inline]
+    fn node_bounds(&self, n: usize) -> Aabb {
+        let node = self.nodes[n];
+        if node.count > 0 {
+            let s = node.start_or_right as usize;
+            self.leaf_boxes[s..s + node.count as usize].iter().fold(Aabb::EMPTY, |a, b| a.union(b))
+        } else {
+            self.nodes[n + 1].bounds.union(&self.nodes[node.start_or_right as usize].bounds)
         }
     }
 
@@ -370,8 +370,12 @@ mod tests {
     fn query_matches_brute_force() {
         let boxes: Vec<Aabb> = (0..200).map(|i| unit_box(((i * 37) % 101) as f64 * 0.5)).collect();
         let bvh = Bvh::build(&boxes);
-        for q in 0..50 {
-            let qb = unit_box(q as f64 * 1.1).inflated(0.05);
+        assert_exact(&bvh, &boxes, (0..50).map(|q| unit_box(q as f64 * 1.1).inflated(0.05)));
+    }
+
+    /// Every query returns exactly the boxes that overlap it.
+    fn assert_exact(bvh: &Bvh, boxes: &[Aabb], queries: impl Iterator<Item = Aabb>) {
+        for qb in queries {
             let mut got = vec![];
             bvh.query(&qb, |i| got.push(i));
             got.sort();
@@ -390,15 +394,7 @@ mod tests {
             bvh.update(i as u32, boxes[i]);
         }
         let check = |bvh: &Bvh, boxes: &[Aabb]| {
-            for q in 0..60 {
-                let qb = unit_box(q as f64 * 0.9 - 3.0).inflated(0.01);
-                let mut got = vec![];
-                bvh.query(&qb, |i| got.push(i));
-                got.sort();
-                let want: Vec<u32> =
-                    (0..boxes.len() as u32).filter(|&i| boxes[i as usize].overlaps(&qb)).collect();
-                assert_eq!(got, want);
-            }
+            assert_exact(bvh, boxes, (0..60).map(|q| unit_box(q as f64 * 0.9 - 3.0).inflated(0.01)));
         };
         check(&bvh, &boxes);
         for (i, b) in boxes.iter_mut().enumerate() {

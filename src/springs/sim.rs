@@ -133,6 +133,16 @@ impl Obstacle {
     }
 }
 
+/// Spring `s` at positions `x`: its ends, its length (m) and the unit vector
+/// from its first end to its second; `None` for a spring of zero length.
+#[inline]
+fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64, V3)> {
+    let (a, b) = (m.a[s] as usize, m.b[s] as usize);
+    let d = x[b] - x[a];
+    let l = d.norm();
+    (l > 0.0).then(|| (a, b, l, d / l))
+}
+
 /// Projects a point out of a surface with normal `n` moving at `vo` and
 /// applies restitution and Coulomb friction to its relative velocity.
 #[inline]
@@ -388,13 +398,7 @@ impl Simulator {
             self.force[i] = V3::zeros();
         }
         for s in 0..m.a.len() {
-            let (a, b) = (m.a[s] as usize, m.b[s] as usize);
-            let d = x[b] - x[a];
-            let l = d.norm();
-            if l == 0.0 {
-                continue;
-            }
-            let u = d / l;
+            let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
             let f = m.k[s] * (l - m.rest_length[s]) + m.c[s] * (v[b] - v[a]).dot(&u);
             self.force[a] += u * f;
             self.force[b] -= u * f;
@@ -466,13 +470,7 @@ impl Simulator {
         let m = &self.model;
         let x = &self.state.x;
         for s in 0..m.a.len() {
-            let (a, b) = (m.a[s] as usize, m.b[s] as usize);
-            let d = x[b] - x[a];
-            let l = d.norm();
-            if l == 0.0 {
-                continue;
-            }
-            let u = d / l;
+            let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
             let dp = p[b] - p[a];
             let along = u.dot(&dp);
             let geo = (1.0 - m.rest_length[s] / l).max(0.0);
