@@ -3,7 +3,10 @@
 
 use std::path::PathBuf;
 
-use crate::{config::ConfigError, mesh::MeshError, scene::SceneError, shell::ShellError};
+use crate::{
+    config::ConfigError, fracture::FractureError, mesh::MeshError, scene::SceneError, shell::ShellError,
+    springs::SpringError,
+};
 
 /// Any error `shatter` reports to a user.
 #[derive(Debug, thiserror::Error)]
@@ -20,6 +23,12 @@ pub enum Error {
     /// Thick-shell construction refused its input or parameters.
     #[error(transparent)]
     Shell(#[from] ShellError),
+    /// The spring model refused its input, or its state became non-finite.
+    #[error(transparent)]
+    Springs(#[from] SpringError),
+    /// The fracture stage refused its input, or an invariant broke.
+    #[error(transparent)]
+    Fracture(#[from] FractureError),
     /// Writing an output file failed.
     #[error("cannot write {}: {source}", path.display())]
     Output {
@@ -38,7 +47,12 @@ impl Error {
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Config(_) | Error::Scene(_) | Error::Mesh(_) | Error::Shell(_) => 2,
-            Error::Output { .. } | Error::Internal(_) => 1,
+            Error::Springs(SpringError::Model(_) | SpringError::Input(_)) => 2,
+            Error::Fracture(FractureError::Input(_)) => 2,
+            Error::Springs(SpringError::NonFinite { .. })
+            | Error::Fracture(FractureError::Invariant { .. })
+            | Error::Output { .. }
+            | Error::Internal(_) => 1,
         }
     }
 }

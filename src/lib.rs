@@ -20,8 +20,11 @@
 pub mod app;
 pub mod config;
 pub mod error;
+pub mod fracture;
+pub mod fragments;
 pub mod geom;
 pub mod mesh;
+pub mod pipeline;
 pub mod scene;
 pub mod shell;
 pub mod springs;

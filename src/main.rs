@@ -95,6 +95,56 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Break one object with an impulse; write DIR/fracture.json and DIR/fragment_NNN.obj.
+    Fracture {
+        /// A URDF (its first breakable link, or --link) or a mesh file (.stl, .obj, .dae).
+        scene: PathBuf,
+        /// The URDF link to break.
+        #[arg(long)]
+        link: Option<String>,
+        /// Material name (default: the link's, or the config's default_material).
+        #[arg(long)]
+        material: Option<String>,
+        /// Shell thickness, m (default: the link's, or the material's default).
+        #[arg(long)]
+        thickness: Option<f64>,
+        /// Impulse X,Y,Z, N*s.
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, value_name = "X,Y,Z")]
+        impulse: [f64; 3],
+        /// Applied at the surface point nearest to X,Y,Z, m (world frame).
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, value_name = "X,Y,Z")]
+        at: [f64; 3],
+        /// Radius the impulse is spread over, m (0: one point).
+        #[arg(long, default_value_t = 0.0)]
+        radius: f64,
+        /// Duration the impulse is spread over, s (0: one substep).
+        #[arg(long, default_value_t = 0.0)]
+        duration: f64,
+        /// Fracture type.
+        #[arg(long, value_enum, default_value_t = shatter::fracture::Mode::Coarse)]
+        mode: shatter::fracture::Mode,
+        /// Seed of the random choices.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Simulated time, s.
+        #[arg(long, default_value_t = 0.01)]
+        time: f64,
+        /// Spring layers (default: one for brittle materials, two for ductile).
+        #[arg(long, value_enum)]
+        layers: Option<LayersArg>,
+        /// Split edges longer than this before fracture, m (default: automatic).
+        #[arg(long)]
+        max_edge: Option<f64>,
+        /// At most this many cracks initiated per substep (0: no limit).
+        #[arg(long)]
+        max_splits: Option<usize>,
+        /// Output directory.
+        #[arg(long)]
+        out: PathBuf,
+        /// Print the report as JSON instead of one line.
+        #[arg(long)]
+        json: bool,
+    },
     /// Benchmarks (figures for BENCHMARKS.md).
     Bench {
         #[command(subcommand)]
@@ -113,6 +163,12 @@ enum AlgorithmArg {
     Front,
     Single,
     Ccd,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+enum LayersArg {
+    One,
+    Two,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -177,6 +233,19 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Parses "X,Y,Z" into three finite numbers.
+fn parse_vec3(s: &str) -> Result<[f64; 3], String> {
+    let v: Vec<f64> = s
+        .split(',')
+        .map(|c| c.trim().parse::<f64>().map_err(|e| format!("'{c}': {e}")))
+        .collect::<Result<_, _>>()?;
+    match v[..] {
+        [x, y, z] if v.iter().all(|c| c.is_finite()) => Ok([x, y, z]),
+        [_, _, _] => Err("components must be finite".into()),
+        _ => Err(format!("expected X,Y,Z (three numbers), got {} in '{s}'", v.len())),
+    }
 }
 
 /// Writes to stdout; a closed pipe (`shatter ... | head`) ends the program
@@ -259,6 +328,52 @@ fn run(cli: Cli) -> Result<(), Error> {
                     b.load_clean_min_s * 1e3,
                     b.analyze_median_s * 1e3
                 );
+            }
+        }
+        Command::Fracture {
+            scene,
+            link,
+            material,
+            thickness,
+            impulse,
+            at,
+            radius,
+            duration,
+            mode,
+            seed,
+            time,
+            layers,
+            max_edge,
+            max_splits,
+            out,
+            json: as_json,
+        } => {
+            let cfg = g.config()?;
+            let opts = app::fracture::FractureOptions {
+                scene,
+                link,
+                material,
+                thickness,
+                impulse,
+                at,
+                radius,
+                duration,
+                mode,
+                seed,
+                time,
+                layers: layers.map(|l| match l {
+                    LayersArg::One => shatter::springs::Layers::One,
+                    LayersArg::Two => shatter::springs::Layers::Two,
+                }),
+                max_edge,
+                max_splits,
+                out,
+            };
+            let r = app::fracture::run(&opts, &cfg, std::io::stderr().is_terminal())?;
+            if as_json {
+                emitln!("{}", json(&r)?);
+            } else {
+                emitln!("{}", app::fracture::summary(&r));
             }
         }
         Command::Shell {

@@ -5,6 +5,7 @@
 pub mod accuracy;
 pub mod assets;
 pub mod bench;
+pub mod fracture;
 pub mod inspect;
 pub mod output;
 pub mod plot;

@@ -110,6 +110,36 @@ pub fn sphere(radius: f64, t: &Tessellation) -> Result<TriMesh, MeshError> {
     Ok(m)
 }
 
+/// An open rectangular plate in the plane z = 0, `size` metres, centred at
+/// the origin, `divisions` cells along x and y, each cell two triangles
+/// with alternating diagonals; normal +z. A thin plate (a tile, a pane, a
+/// wall) is a thick shell of this mid- or top surface.
+pub fn plate(size: [f64; 2], divisions: [u32; 2]) -> Result<TriMesh, MeshError> {
+    check_len("plate", size[0])?;
+    check_len("plate", size[1])?;
+    let [nx, ny] = divisions.map(|d| d.max(1));
+    let mut m = TriMesh::default();
+    for j in 0..=ny {
+        for i in 0..=nx {
+            let x = -0.5 * size[0] + size[0] * i as f64 / nx as f64;
+            let y = -0.5 * size[1] + size[1] * j as f64 / ny as f64;
+            m.positions.push(P3::new(x, y, 0.0));
+        }
+    }
+    for j in 0..ny {
+        for i in 0..nx {
+            let a = j * (nx + 1) + i;
+            let (b, c, d) = (a + 1, a + nx + 2, a + nx + 1);
+            if (i + j) % 2 == 0 {
+                m.triangles.extend([[a, b, c], [a, c, d]]);
+            } else {
+                m.triangles.extend([[a, b, d], [b, c, d]]);
+            }
+        }
+    }
+    Ok(m)
+}
+
 /// A unit icosphere with `level` subdivisions.
 pub fn icosphere(level: u32) -> TriMesh {
     let g = (1.0 + 5f64.sqrt()) / 2.0;

@@ -103,8 +103,13 @@ pub struct SpringModel {
     pub kind: Vec<SpringKind>,
     /// Triangles of S (for loads and fracture), indices of points.
     pub triangles: Vec<[u32; 3]>,
-    /// Springs on S, in spring order: `a[s]`, `b[s]` for s < outer_springs.
+    /// Springs on S as built: `a[s]`, `b[s]` for s < outer_springs are outer
+    /// springs (fracture may append more later; `kind` is authoritative).
     pub outer_springs: usize,
+    /// Per point: whether it is a vertex of S (the surface impulses reach).
+    pub surface: Vec<bool>,
+    /// Damping ratio zeta every spring's damping was made with, unitless.
+    pub damping_ratio: f64,
 }
 
 /// Everything the spring stage can refuse.
@@ -224,6 +229,8 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         kind: vec![],
         triangles: m.triangles.clone(),
         outer_springs: 0,
+        surface: (0..points).map(|i| i < n).collect(),
+        damping_ratio: params.damping_ratio,
     };
     let zeta = params.damping_ratio;
     let push = |model: &mut SpringModel, a: u32, b: u32, k: f64, kind: SpringKind| {
@@ -240,9 +247,18 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         model.c.push(2.0 * zeta * (k * reduced).sqrt());
         model.kind.push(kind);
     };
+    // Thickness of the strip an edge stands for: the harmonic mean of its
+    // ends' depths, so a thin end (an edge or corner of a solid, where the
+    // shell pinches) does not get the stiffness of its thick neighbour
+    // while keeping its own small mass (that would shrink the stability
+    // limit for nothing).
+    let strip = |p: u32, q: u32| {
+        let (dp, dq) = (depth[p as usize], depth[q as usize]);
+        2.0 * dp * dq / (dp + dq)
+    };
     for &((p, q), a, _) in &merged {
         let l = (m.positions[p as usize] - m.positions[q as usize]).norm();
-        let h = 0.5 * (depth[p as usize] + depth[q as usize]);
+        let h = strip(p, q);
         push(&mut model, p, q, e_mod * h * a / (l * l) / 2.0, SpringKind::Outer);
     }
     model.outer_springs = model.a.len();
@@ -250,7 +266,7 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         let nn = n as u32;
         for &((p, q), _, a2) in &merged {
             let l = (model.rest[(p + nn) as usize] - model.rest[(q + nn) as usize]).norm();
-            let h = 0.5 * (depth[p as usize] + depth[q as usize]);
+            let h = strip(p, q);
             push(&mut model, p + nn, q + nn, e_mod * h * a2 / (l * l) / 2.0, SpringKind::Inner);
         }
         for i in 0..n {
@@ -275,6 +291,13 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
 }
 
 impl SpringModel {
+    /// Damping coefficient (N*s/m) of a spring of stiffness `k` (N/m) between
+    /// points `a` and `b`: 2 zeta sqrt(k m_ab), m_ab their reduced mass.
+    pub fn damping_for(&self, k: f64, a: usize, b: usize) -> f64 {
+        let (ma, mb) = (self.mass[a], self.mass[b]);
+        2.0 * self.damping_ratio * (k * ma * mb / (ma + mb)).sqrt()
+    }
+
     /// Total mass, kg.
     pub fn total_mass(&self) -> f64 {
         self.mass.iter().sum()

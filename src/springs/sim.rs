@@ -263,6 +263,12 @@ pub struct Simulator {
     pub integrator: Integrator,
     /// Accumulated time per phase.
     pub times: PhaseTimes,
+    /// Whether [`Simulator::step`] reports the largest outer strain (one
+    /// more pass over the springs; the fracture stage scans its own list).
+    pub track_strain: bool,
+    /// The model's damped stability limit, s (cached; reset by
+    /// [`Simulator::topology_changed`]).
+    critical: Option<f64>,
     last_finite: State,
     warm: Vec<V3>,
     force: Vec<V3>,
@@ -281,10 +287,31 @@ impl Simulator {
             model,
             integrator,
             times: PhaseTimes::default(),
+            track_strain: true,
+            critical: None,
             warm: vec![V3::zeros(); n],
             force: vec![V3::zeros(); n],
             external: vec![V3::zeros(); n],
         }
+    }
+
+    /// To be called after points or springs were added to `model` and
+    /// `state` (fracture): resizes the work buffers and takes the current
+    /// state as the last finite one.
+    pub fn topology_changed(&mut self) {
+        let n = self.model.points;
+        debug_assert_eq!(self.state.x.len(), n);
+        debug_assert_eq!(self.state.v.len(), n);
+        self.warm.resize(n, V3::zeros());
+        self.force.resize(n, V3::zeros());
+        self.external.resize(n, V3::zeros());
+        self.last_finite.clone_from(&self.state);
+        self.critical = None;
+    }
+
+    /// The model's damped stability limit of symplectic Euler, s (cached).
+    pub fn critical_dt(&mut self) -> f64 {
+        *self.critical.get_or_insert_with(|| self.model.critical_dt())
     }
 
     /// Advances by `dt` seconds under `loads`.
@@ -294,7 +321,7 @@ impl Simulator {
         }
         let mut rep = StepReport::default();
         let sub = match self.integrator {
-            Integrator::SymplecticEuler => (dt / (0.9 * self.model.critical_dt())).ceil().max(1.0) as u32,
+            Integrator::SymplecticEuler => (dt / (0.9 * self.critical_dt())).ceil().max(1.0) as u32,
             Integrator::ImplicitEuler { .. } => 1,
         };
         let h = dt / sub as f64;
@@ -331,9 +358,11 @@ impl Simulator {
             return Err(SpringError::NonFinite { time, point });
         }
         self.last_finite.clone_from(&self.state);
-        let (s, e) = self.max_outer_strain();
-        rep.max_strain = e;
-        rep.max_strain_spring = s;
+        if self.track_strain {
+            let (s, e) = self.max_outer_strain();
+            rep.max_strain = e;
+            rep.max_strain_spring = s;
+        }
         self.times.check_s += t4.elapsed().as_secs_f64();
         Ok(rep)
     }
@@ -425,7 +454,8 @@ impl Simulator {
             let p = P3::from(imp.point);
             let j = V3::from(imp.impulse) * frac;
             let weights: Vec<(usize, f64)> = if imp.radius > 0.0 {
-                (0..m.outer)
+                (0..m.points)
+                    .filter(|&i| m.surface[i])
                     .filter_map(|i| {
                         let r = (x[i] - p).norm();
                         (r < imp.radius).then(|| (i, (1.0 - r / imp.radius) * m.mass[i]))
@@ -435,7 +465,8 @@ impl Simulator {
                 vec![]
             };
             let weights = if weights.is_empty() {
-                let near = (0..m.outer)
+                let near = (0..m.points)
+                    .filter(|&i| m.surface[i])
                     .min_by(|&i, &k| (x[i] - p).norm().total_cmp(&(x[k] - p).norm()))
                     .unwrap_or(0);
                 vec![(near, 1.0)]
@@ -563,7 +594,10 @@ impl Simulator {
         let m = &self.model;
         let x = &self.state.x;
         let mut best = (0, f64::NEG_INFINITY);
-        for s in 0..m.outer_springs {
+        for s in 0..m.a.len() {
+            if m.kind[s] != SpringKind::Outer {
+                continue;
+            }
             let l = (x[m.b[s] as usize] - x[m.a[s] as usize]).norm();
             let e = (l - m.rest_length[s]) / m.rest_length[s];
             if e > best.1 {

@@ -4,6 +4,7 @@ mod assets;
 mod bad_input;
 mod cli;
 mod common;
+mod fracture;
 mod meshes;
 mod scene_urdf;
 mod shell;

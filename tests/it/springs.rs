@@ -25,6 +25,8 @@ fn dumbbell(m: f64, k: f64, c: f64) -> SpringModel {
         kind: vec![SpringKind::Outer],
         triangles: vec![],
         outer_springs: 1,
+        surface: vec![true, true],
+        damping_ratio: 0.0,
     }
 }
 

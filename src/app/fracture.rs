@@ -1,0 +1,320 @@
+//! `shatter fracture`: one object, one impulse, the fragments it breaks into.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use super::output;
+use crate::{
+    config::Config,
+    fracture::Mode,
+    fragments::Fragment,
+    geom::P3,
+    mesh::TriMesh,
+    pipeline::{Breakable, Resolution, Setup, StageTimes},
+    shell::ShellParams,
+    springs::{Impulse, Layers, Loads},
+    Error,
+};
+
+/// Options of `shatter fracture`.
+#[derive(Debug, Clone)]
+pub struct FractureOptions {
+    /// A URDF (its first breakable link, or `link`) or a mesh file.
+    pub scene: PathBuf,
+    /// Which breakable link of a URDF.
+    pub link: Option<String>,
+    /// Material name (default: the link's, or the config's default).
+    pub material: Option<String>,
+    /// Shell thickness, m (default: the link's, or the material's).
+    pub thickness: Option<f64>,
+    /// Impulse, N*s.
+    pub impulse: [f64; 3],
+    /// Where it is applied: the surface point nearest to this, m (world frame).
+    pub at: [f64; 3],
+    /// Radius it is spread over, m (0: one point).
+    pub radius: f64,
+    /// Duration it is spread over, s (0: one substep).
+    pub duration: f64,
+    /// Fracture type.
+    pub mode: Mode,
+    /// Seed.
+    pub seed: u64,
+    /// Simulated time, s.
+    pub time: f64,
+    /// Spring layers (default: from the material).
+    pub layers: Option<Layers>,
+    /// Resolution preprocessing: longest edge, m (default: automatic).
+    pub max_edge: Option<f64>,
+    /// Crack frequency limit per substep (default: the fracture default).
+    pub max_splits: Option<usize>,
+    /// Output directory.
+    pub out: PathBuf,
+}
+
+/// One fragment in `fracture.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct FragmentEntry {
+    /// Index, largest mass first.
+    pub id: u32,
+    /// Mass of its spring points, kg.
+    pub mass: f64,
+    /// Centre of mass, m.
+    pub centroid: [f64; 3],
+    /// Volume of its closed surface, m^3 (0 when it encloses none).
+    pub volume: f64,
+    /// Triangles of its closed surface.
+    pub triangles: usize,
+    /// Linear velocity of the centre of mass, m/s.
+    pub linear_velocity: [f64; 3],
+    /// Angular velocity, rad/s.
+    pub angular_velocity: [f64; 3],
+    /// Axis-aligned bounding box (min, max), m.
+    pub bbox: [[f64; 3]; 2],
+    /// Output file.
+    pub file: String,
+}
+
+/// What `shatter fracture` did (also `fracture.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct FractureReport {
+    /// Object (link or file stem).
+    pub object: String,
+    /// Material.
+    pub material: String,
+    /// Fracture type.
+    pub mode: Mode,
+    /// Seed.
+    pub seed: u64,
+    /// Spring layers.
+    pub layers: Layers,
+    /// Shell vertices and triangles after preprocessing.
+    pub vertices: usize,
+    /// Triangles of S.
+    pub shell_triangles: usize,
+    /// Total mass, kg.
+    pub mass: f64,
+    /// Impulse, N*s, and where it was applied (the surface point nearest to `at`), m.
+    pub impulse: [f64; 3],
+    /// The surface point the impulse was applied at, m.
+    pub applied_at: [f64; 3],
+    /// Simulated time, s.
+    pub simulated_s: f64,
+    /// Substeps.
+    pub steps: u64,
+    /// Vertex splits (all / initiated / crack extensions).
+    pub splits: usize,
+    /// Splits initiated by the criterion.
+    pub initiated: usize,
+    /// Crack-extension splits (large-fragment mode).
+    pub extended: usize,
+    /// Largest outer-spring strain seen, unitless, and the failure strain.
+    pub max_strain: f64,
+    /// Tensile failure strain of the material, unitless.
+    pub failure_strain: f64,
+    /// Stability limit of the spring model before and after, s (splits
+    /// leave smaller masses, so it can only shrink).
+    pub critical_dt: [f64; 2],
+    /// Fragments, largest first.
+    pub fragments: Vec<FragmentEntry>,
+    /// Wall time per stage, s.
+    pub times: StageTimes,
+    /// Wall time in all, s.
+    pub wall_s: f64,
+}
+
+/// Loads the object named by `link` (default: the first breakable link with
+/// geometry) as a world-frame mesh, with its material name and thickness.
+/// Primitives are tessellated at the fracture resolution (unless the config
+/// sets `tessellation.max_edge`), so that flat faces get well-shaped
+/// triangles instead of the slivers that subdividing two big triangles
+/// would leave (slivers set a tiny stability limit).
+pub fn load_object(
+    scene: &Path,
+    link: Option<&str>,
+    config: &Config,
+) -> Result<(String, TriMesh, String, f64), Error> {
+    let first = load_object_with(scene, link, config)?;
+    if config.tessellation.max_edge.is_some() {
+        return Ok(first);
+    }
+    let target = crate::pipeline::auto_resolution(first.1.aabb().diagonal(), first.3);
+    let mut cfg = config.clone();
+    cfg.tessellation.max_edge = Some(target / 1.5);
+    load_object_with(scene, link, &cfg)
+}
+
+fn load_object_with(
+    scene: &Path,
+    link: Option<&str>,
+    config: &Config,
+) -> Result<(String, TriMesh, String, f64), Error> {
+    let sc = crate::scene::load(scene, config)?;
+    let chosen = match link {
+        Some(name) => sc.links.iter().find(|l| l.name == name).ok_or_else(|| {
+            Error::Scene(crate::scene::SceneError::Urdf {
+                path: scene.to_path_buf(),
+                line: None,
+                message: format!(
+                    "no link '{name}'; links: {}",
+                    sc.links.iter().map(|l| l.name.as_str()).collect::<Vec<_>>().join(", ")
+                ),
+            })
+        })?,
+        None => sc.breakables().find(|l| !l.mesh.triangles.is_empty()).ok_or_else(|| {
+            Error::Scene(crate::scene::SceneError::Urdf {
+                path: scene.to_path_buf(),
+                line: None,
+                message: "no breakable link with geometry (tag one with <shatter/> or name it in the config)"
+                    .into(),
+            })
+        })?,
+    };
+    let mut mesh = crate::mesh::prepare(&format!("link '{}'", chosen.name), &chosen.mesh, &config.mesh)?.mesh;
+    mesh.transform(&chosen.world_pose);
+    let (material, thickness) = match &chosen.breakable {
+        Some(b) => (b.material.clone(), b.thickness),
+        None => {
+            let m = config.materials.get(&config.default_material, "the config's default_material")?;
+            (m.name.clone(), m.default_thickness)
+        }
+    };
+    Ok((chosen.name.clone(), mesh, material, thickness))
+}
+
+/// Runs `shatter fracture`.
+pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<FractureReport, Error> {
+    let t0 = std::time::Instant::now();
+    if !(opts.time.is_finite() && opts.time > 0.0) {
+        return Err(Error::Springs(crate::springs::SpringError::Input(format!(
+            "--time must be positive, got {} s",
+            opts.time
+        ))));
+    }
+    let (object, mesh, link_material, link_thickness) =
+        load_object(&opts.scene, opts.link.as_deref(), config)?;
+    let name = opts.material.clone().unwrap_or(link_material);
+    let material = config.materials.get(&name, "--material")?.clone();
+    let thickness = opts.thickness.unwrap_or(if opts.material.is_some() {
+        material.default_thickness
+    } else {
+        link_thickness
+    });
+    let mut setup = Setup {
+        resolution: opts.max_edge.map(Resolution::MaxEdge).unwrap_or_default(),
+        shell: ShellParams { thickness, ..Default::default() },
+        layers: opts.layers,
+        ..Default::default()
+    };
+    setup.fracture.mode = opts.mode;
+    setup.fracture.seed = opts.seed;
+    if let Some(n) = opts.max_splits {
+        setup.fracture.max_splits_per_step = n;
+    }
+    let bar = if progress { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
+    bar.set_message(format!("thick shell and springs of '{object}'"));
+    let mut obj = Breakable::new(&mesh, &material, &setup)?;
+    let dt0 = obj.sim.critical_dt();
+    let at = P3::from(opts.at);
+    let x = &obj.sim.state.x;
+    let near = (0..obj.sim.model.points)
+        .filter(|&i| obj.sim.model.surface[i])
+        .min_by(|&i, &k| (x[i] - at).norm().total_cmp(&(x[k] - at).norm()))
+        .unwrap_or(0);
+    let applied = x[near];
+    let loads = Loads {
+        impulses: vec![Impulse {
+            point: applied.into(),
+            impulse: opts.impulse,
+            radius: opts.radius,
+            start: 0.0,
+            duration: opts.duration,
+        }],
+        ..Default::default()
+    };
+    let frames = (opts.time * 600.0).ceil().max(1.0) as usize;
+    let dt = opts.time / frames as f64;
+    bar.set_length(frames as u64);
+    let mut max_strain = f64::NEG_INFINITY;
+    if progress {
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{msg} {bar:30} {pos}/{len} frames")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+    }
+    bar.set_message(format!("simulating '{object}'"));
+    for _ in 0..frames {
+        let r = obj.advance(dt, &loads)?;
+        max_strain = max_strain.max(r.max_strain);
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    let frags = obj.fragments();
+    let mut entries = vec![];
+    for f in &frags {
+        let file = format!("fragment_{:03}.obj", f.id);
+        let header = format!(
+            "fragment {} of '{}' ({}, {:.6e} kg, world frame, m)",
+            f.id, object, material.name, f.mass
+        );
+        output::write_atomic(&opts.out.join(&file), output::obj_text(&f.surface, &header).as_bytes())?;
+        entries.push(entry(f, file));
+    }
+    let report = FractureReport {
+        object,
+        material: material.name.clone(),
+        mode: opts.mode,
+        seed: opts.seed,
+        layers: obj.layers,
+        vertices: obj.shell.outer.positions.len(),
+        shell_triangles: obj.shell.outer.triangles.len(),
+        mass: obj.sim.model.total_mass(),
+        impulse: opts.impulse,
+        applied_at: applied.into(),
+        simulated_s: obj.sim.state.time,
+        steps: obj.substeps,
+        splits: obj.fracture.stats.splits,
+        initiated: obj.fracture.stats.initiated,
+        extended: obj.fracture.stats.extended,
+        max_strain,
+        failure_strain: obj.fracture.tensile_strain,
+        critical_dt: [dt0, obj.sim.critical_dt()],
+        fragments: entries,
+        times: obj.times,
+        wall_s: t0.elapsed().as_secs_f64(),
+    };
+    let text = serde_json::to_string_pretty(&report).map_err(|e| Error::Internal(e.to_string()))?;
+    output::write_atomic(&opts.out.join("fracture.json"), text.as_bytes())?;
+    Ok(report)
+}
+
+fn entry(f: &Fragment, file: String) -> FragmentEntry {
+    let bb = f.surface.aabb();
+    FragmentEntry {
+        id: f.id,
+        mass: f.mass,
+        centroid: f.motion.com.into(),
+        volume: f.solid.map(|s| s.volume).unwrap_or(0.0),
+        triangles: f.surface.triangles.len(),
+        linear_velocity: f.motion.linear.into(),
+        angular_velocity: f.motion.angular.into(),
+        bbox: [bb.min, bb.max],
+        file,
+    }
+}
+
+/// The one-line summary printed on stdout.
+pub fn summary(r: &FractureReport) -> String {
+    let largest = r.fragments.first().map(|f| f.mass / r.mass * 100.0).unwrap_or(0.0);
+    format!(
+        "{}: {} fragments ({} splits, largest {:.1}% of {:.4} kg) after {} s simulated in {} steps, {:.2} s wall",
+        r.object,
+        r.fragments.len(),
+        r.splits,
+        largest,
+        r.mass,
+        r.simulated_s,
+        r.steps,
+        r.wall_s
+    )
+}

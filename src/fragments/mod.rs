@@ -1,0 +1,143 @@
+//! Fragments stage: the connected components of a cracking shell as closed
+//! surfaces with their mass and motion. Pure: no I/O.
+//!
+//! Entry point: [`extract`]. Each fragment's surface is closed: its
+//! triangles of S, the matching triangles of S' (wound the other way), and
+//! a side quad between S and S' on every boundary edge of its part of S:
+//! the crack faces, and the rim of an open input mesh. Brittle fragments are
+//! placed rigidly (their rest shape moved by the least-squares rigid fit of
+//! their mass points, paper 4.2.4); ductile ones show the deformed points.
+//! [`mass`] computes exact mass properties and the rigid fit.
+
+pub mod mass;
+
+use nalgebra::Isometry3;
+use serde::Serialize;
+
+use crate::{
+    fracture::{Fracture, NONE},
+    geom::P3,
+    mesh::TriMesh,
+    springs::Simulator,
+};
+
+pub use mass::{best_fit_pose, obb_pca, of_closed_surface, rigid_fit, MassProperties, Obb, RigidMotion};
+
+/// How a fragment's surface is placed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+pub enum Placement {
+    /// The rest shape moved by the rigid fit of the points (brittle).
+    #[default]
+    Rigid,
+    /// The deformed points themselves (ductile; one layer: S' follows S
+    /// with the fitted rotation).
+    Deformed,
+}
+
+/// One fragment.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fragment {
+    /// Index among the fragments, largest mass first.
+    pub id: u32,
+    /// Triangles of S it holds (indices into the model's triangles).
+    pub triangles: Vec<u32>,
+    /// Its mass points (outer and inner).
+    pub points: Vec<u32>,
+    /// Sum of its points' masses, kg.
+    pub mass: f64,
+    /// Rigid motion fitted to its points (velocities m/s, rad/s).
+    pub motion: RigidMotion,
+    /// Rigid transform from the rest shape to the current placement.
+    pub pose: Isometry3<f64>,
+    /// Closed surface in the current placement, m.
+    pub surface: TriMesh,
+    /// Number of side faces (crack faces and rim), triangles.
+    pub side_triangles: usize,
+    /// Mass properties of the closed surface with the material density
+    /// (`None` if the surface encloses no positive volume, e.g. zero depth).
+    pub solid: Option<MassProperties>,
+}
+
+/// The fragments of the shell simulated by `sim` and cracked by `fr`, with
+/// material density `density` (kg/m^3), largest mass first.
+pub fn extract(fr: &Fracture, sim: &Simulator, density: f64, placement: Placement) -> Vec<Fragment> {
+    let m = &sim.model;
+    let groups = fr.components.groups();
+    let mut out: Vec<Fragment> = Vec::with_capacity(groups.len());
+    for tris in groups {
+        if tris.is_empty() {
+            continue;
+        }
+        // Outer vertices of the piece, in first-use order made canonical by sorting.
+        let mut outer: Vec<u32> = tris.iter().flat_map(|&t| m.triangles[t as usize]).collect();
+        outer.sort_unstable();
+        outer.dedup();
+        let mut points = outer.clone();
+        points.extend(outer.iter().map(|&p| fr.partner[p as usize]).filter(|&q| q != NONE));
+        let pm: Vec<f64> = points.iter().map(|&p| m.mass[p as usize]).collect();
+        let px: Vec<P3> = points.iter().map(|&p| sim.state.x[p as usize]).collect();
+        let pv: Vec<_> = points.iter().map(|&p| sim.state.v[p as usize]).collect();
+        let prest: Vec<P3> = points
+            .iter()
+            .map(|&p| if m.surface[p as usize] { m.rest[p as usize] } else { fr.inner_rest[p as usize] })
+            .collect();
+        let motion = rigid_fit(&pm, &px, &pv);
+        let pose = best_fit_pose(&prest, &px, &pm);
+        // Local indices: outer vertex i -> i, its inner position -> n + i.
+        let n = outer.len();
+        let local = |p: u32| outer.binary_search(&p).map(|i| i as u32).unwrap_or(0);
+        let mut positions = Vec::with_capacity(2 * n);
+        for &p in &outer {
+            positions.push(match placement {
+                Placement::Rigid => pose * m.rest[p as usize],
+                Placement::Deformed => sim.state.x[p as usize],
+            });
+        }
+        for &p in &outer {
+            let q = fr.partner[p as usize];
+            positions.push(match placement {
+                Placement::Rigid => pose * fr.inner_rest[p as usize],
+                Placement::Deformed if q != NONE => sim.state.x[q as usize],
+                Placement::Deformed => {
+                    sim.state.x[p as usize] + pose.rotation * (fr.inner_rest[p as usize] - m.rest[p as usize])
+                }
+            });
+        }
+        let mut triangles = Vec::with_capacity(2 * tris.len() + 16);
+        let mut directed: Vec<(u32, u32)> = Vec::with_capacity(3 * tris.len());
+        for &t in &tris {
+            let [a, b, c] = m.triangles[t as usize].map(local);
+            triangles.push([a, b, c]);
+            triangles.push([c + n as u32, b + n as u32, a + n as u32]);
+            directed.extend([(a, b), (b, c), (c, a)]);
+        }
+        directed.sort_unstable();
+        let mut side = 0;
+        for &(a, b) in &directed {
+            if directed.binary_search(&(b, a)).is_err() {
+                let (ai, bi) = (a + n as u32, b + n as u32);
+                triangles.push([a, ai, bi]);
+                triangles.push([a, bi, b]);
+                side += 2;
+            }
+        }
+        let surface = TriMesh { positions, triangles, colors: vec![] };
+        let solid = of_closed_surface(&surface.positions, &surface.triangles, density).ok();
+        out.push(Fragment {
+            id: 0,
+            triangles: tris,
+            points,
+            mass: pm.iter().sum(),
+            motion,
+            pose,
+            surface,
+            side_triangles: side,
+            solid,
+        });
+    }
+    out.sort_by(|a, b| b.mass.total_cmp(&a.mass).then(a.triangles[0].cmp(&b.triangles[0])));
+    for (i, f) in out.iter_mut().enumerate() {
+        f.id = i as u32;
+    }
+    out
+}

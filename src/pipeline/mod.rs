@@ -1,0 +1,229 @@
+//! One breakable object through the core stages, step by step.
+//!
+//! [`Breakable::new`] runs the preparation stages once (resolution
+//! preprocessing, thick shell, spring model, fracture state) and
+//! [`Breakable::advance`] is the simulation step: a short list of named,
+//! timed stage calls per substep (springs, then fracture), with non-finite
+//! state caught by the spring stage (reset to the last finite state and
+//! reported as an error, never propagated). Pure: no I/O.
+
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    config::{Behaviour, Material},
+    fracture::{Fracture, FractureParams},
+    fragments::{self, Fragment, Placement},
+    mesh::{subdivide, TriMesh},
+    shell::{self, Shell, ShellParams},
+    springs::{self, Layers, Loads, Simulator, SpringParams},
+    Error,
+};
+
+/// Edge-length target of the preprocessing that lets flat regions crack
+/// (paper 4.2.1, its reference [8]).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Resolution {
+    /// max(diagonal / 40, 2 * thickness): about 40 edges across the object,
+    /// never much finer than the shell is thick, m.
+    #[default]
+    Auto,
+    /// Split edges longer than this, m.
+    MaxEdge(f64),
+    /// Keep the input tessellation.
+    Input,
+}
+
+/// The automatic edge-length target, m, of an object of bounding-box
+/// diagonal `diagonal` and shell thickness `thickness` (m):
+/// max(diagonal / 40, 2 * thickness).
+pub fn auto_resolution(diagonal: f64, thickness: f64) -> f64 {
+    (diagonal / 40.0).max(2.0 * thickness)
+}
+
+/// Everything that sets up one object's simulation (config struct, not a
+/// list of flags).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Setup {
+    /// Resolution preprocessing.
+    pub resolution: Resolution,
+    /// Thick-shell parameters (thickness in m unless relative).
+    pub shell: ShellParams,
+    /// Spring-model parameters; `layers` None: from the material (one layer
+    /// for brittle, two for ductile).
+    pub springs: SpringParams,
+    /// Override of the layer choice.
+    pub layers: Option<Layers>,
+    /// Fracture parameters.
+    pub fracture: FractureParams,
+    /// Safety factor on the symplectic stability limit, unitless (< 1).
+    pub stability_fraction: f64,
+}
+
+impl Default for Setup {
+    fn default() -> Self {
+        Setup {
+            resolution: Resolution::Auto,
+            shell: ShellParams::default(),
+            springs: SpringParams::default(),
+            layers: None,
+            fracture: FractureParams::default(),
+            stability_fraction: 0.9,
+        }
+    }
+}
+
+/// Seconds spent per stage, accumulated.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StageTimes {
+    /// Resolution preprocessing (subdivision), s.
+    pub preprocess_s: f64,
+    /// Thick shell, s.
+    pub shell_s: f64,
+    /// Spring model construction, s.
+    pub springs_build_s: f64,
+    /// Spring dynamics (all substeps), s.
+    pub springs_s: f64,
+    /// Fracture (criterion, splits, components), s.
+    pub fracture_s: f64,
+    /// Fragment extraction, s.
+    pub fragments_s: f64,
+}
+
+/// What one [`Breakable::advance`] did.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct AdvanceReport {
+    /// Substeps taken (each a spring step and a fracture pass).
+    pub substeps: u32,
+    /// Vertex splits.
+    pub splits: usize,
+    /// Largest outer-spring strain seen, unitless.
+    pub max_strain: f64,
+}
+
+/// One breakable object: its shell, spring simulation and fracture state.
+#[derive(Debug, Clone)]
+pub struct Breakable {
+    /// The material.
+    pub material: Material,
+    /// The thick shell (of the preprocessed mesh).
+    pub shell: Shell,
+    /// Spring dynamics.
+    pub sim: Simulator,
+    /// Fracture state.
+    pub fracture: Fracture,
+    /// The layer count used.
+    pub layers: Layers,
+    /// Safety factor on the stability limit.
+    pub stability_fraction: f64,
+    /// Time per stage.
+    pub times: StageTimes,
+    /// Substeps taken so far.
+    pub substeps: u64,
+}
+
+impl Breakable {
+    /// Prepares `mesh` (clean, oriented, m) in `material`.
+    pub fn new(mesh: &TriMesh, material: &Material, setup: &Setup) -> Result<Breakable, Error> {
+        let mut times = StageTimes::default();
+        let t0 = Instant::now();
+        let diag = mesh.aabb().diagonal();
+        let thickness =
+            if setup.shell.relative { setup.shell.thickness * diag } else { setup.shell.thickness };
+        let target = match setup.resolution {
+            Resolution::Auto => Some(auto_resolution(diag, thickness)),
+            Resolution::MaxEdge(l) if l > 0.0 && l.is_finite() => Some(l),
+            Resolution::MaxEdge(l) => {
+                return Err(Error::Shell(shell::ShellError::Params(format!(
+                    "resolution edge length must be positive, got {l} m"
+                ))))
+            }
+            Resolution::Input => None,
+        };
+        let fine = match target {
+            Some(l) => subdivide(mesh, l),
+            None => mesh.clone(),
+        };
+        times.preprocess_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let shell = shell::build(&fine, &setup.shell)?;
+        times.shell_s = t1.elapsed().as_secs_f64();
+        let t2 = Instant::now();
+        let layers = setup.layers.unwrap_or(match material.behaviour {
+            Behaviour::Brittle => Layers::One,
+            Behaviour::Ductile => Layers::Two,
+        });
+        let params = SpringParams { layers, ..setup.springs.clone() };
+        let model = springs::build(&shell, material, &params)?;
+        let mut sim = Simulator::new(model, springs::Integrator::SymplecticEuler);
+        sim.track_strain = false;
+        let fracture = Fracture::new(&sim, &shell, material, &setup.fracture)?;
+        times.springs_build_s = t2.elapsed().as_secs_f64();
+        if !(setup.stability_fraction > 0.0 && setup.stability_fraction <= 1.0) {
+            return Err(Error::Springs(springs::SpringError::Input(format!(
+                "stability fraction must be in (0, 1], got {}",
+                setup.stability_fraction
+            ))));
+        }
+        Ok(Breakable {
+            material: material.clone(),
+            shell,
+            sim,
+            fracture,
+            layers,
+            stability_fraction: setup.stability_fraction,
+            times,
+            substeps: 0,
+        })
+    }
+
+    /// The largest substep the stability limit allows now, s.
+    pub fn max_substep(&mut self) -> f64 {
+        self.stability_fraction * self.sim.critical_dt()
+    }
+
+    /// Advances by `dt` seconds under `loads`: substeps below the stability
+    /// limit (which splits can lower), each the spring stage then the
+    /// fracture stage.
+    pub fn advance(&mut self, dt: f64, loads: &Loads) -> Result<AdvanceReport, Error> {
+        let mut rep = AdvanceReport { max_strain: f64::NEG_INFINITY, ..Default::default() };
+        let end = self.sim.state.time + dt;
+        while self.sim.state.time < end {
+            let left = end - self.sim.state.time;
+            // Avoid a sliver substep at the end.
+            let hmax = self.max_substep();
+            let h = if left <= hmax * 1.000001 { left } else { hmax.min(left / (left / hmax).ceil()) };
+            if h.is_nan() || h <= 0.0 || h < 1e-15 * end.abs().max(1.0) {
+                break;
+            }
+            let t0 = Instant::now();
+            self.sim.step(h, loads)?;
+            let t1 = Instant::now();
+            let f = self.fracture.apply(&mut self.sim)?;
+            let t2 = Instant::now();
+            self.times.springs_s += (t1 - t0).as_secs_f64();
+            self.times.fracture_s += (t2 - t1).as_secs_f64();
+            rep.substeps += 1;
+            rep.splits += f.splits;
+            rep.max_strain = rep.max_strain.max(f.max_strain);
+            self.substeps += 1;
+        }
+        Ok(rep)
+    }
+
+    /// The fragments now (brittle: rigidly placed rest shapes; ductile: the
+    /// deformed shell).
+    pub fn fragments(&mut self) -> Vec<Fragment> {
+        let t0 = Instant::now();
+        let placement = match self.material.behaviour {
+            Behaviour::Brittle => Placement::Rigid,
+            Behaviour::Ductile => Placement::Deformed,
+        };
+        let f = fragments::extract(&self.fracture, &self.sim, self.material.density, placement);
+        self.times.fragments_s += t0.elapsed().as_secs_f64();
+        f
+    }
+}

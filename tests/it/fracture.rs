@@ -1,0 +1,354 @@
+//! Fracture stage: vertex-split invariants (property tests with random split
+//! sequences), mass and momentum through splits, determinism, the thickness
+//! effect, and the `shatter fracture` command.
+
+use proptest::prelude::*;
+use shatter::{
+    config::{Config, Material},
+    fracture::{components::Components, split, Fracture, FractureParams, Mode},
+    fragments,
+    geom::{P3, V3},
+    mesh::{primitives, TriMesh},
+    pipeline::{Breakable, Resolution, Setup},
+    shell::{self, ShellParams},
+    springs::{self, Impulse, Layers, Loads, Simulator, SpringParams},
+};
+
+use crate::common::{run, shatter};
+
+fn material(name: &str) -> Material {
+    Config::builtin().materials.get(name, "test").unwrap().clone()
+}
+
+/// A small LCG for test randomness (seeded).
+struct Lcg(u64);
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn unit(&mut self) -> V3 {
+        loop {
+            let v = V3::new(2.0 * self.next() - 1.0, 2.0 * self.next() - 1.0, 2.0 * self.next() - 1.0);
+            let n = v.norm();
+            if n > 0.1 && n <= 1.0 {
+                return v / n;
+            }
+        }
+    }
+}
+
+fn object(mesh: &TriMesh, thickness: f64, layers: Layers, mode: Mode) -> (Simulator, Fracture) {
+    let sh = shell::build(mesh, &ShellParams { thickness, ..Default::default() }).unwrap();
+    let mat = material("porcelain");
+    let model = springs::build(&sh, &mat, &SpringParams { layers, ..Default::default() }).unwrap();
+    let sim = Simulator::new(model, Default::default());
+    let params = FractureParams { mode, check_invariants: true, ..Default::default() };
+    let fr = Fracture::new(&sim, &sh, &mat, &params).unwrap();
+    (sim, fr)
+}
+
+/// Same partition of the triangles (labels may differ).
+fn same_partition(a: &Components, b: &Components) -> bool {
+    if a.count != b.count || a.label.len() != b.label.len() {
+        return false;
+    }
+    let mut map = vec![u32::MAX; a.count as usize];
+    for (la, lb) in a.label.iter().zip(&b.label) {
+        let m = &mut map[*la as usize];
+        if *m == u32::MAX {
+            *m = *lb;
+        } else if *m != *lb {
+            return false;
+        }
+    }
+    true
+}
+
+fn momentum(sim: &Simulator) -> (V3, f64) {
+    let mut p = V3::zeros();
+    let mut scale = 0.0;
+    for i in 0..sim.model.points {
+        p += sim.state.v[i] * sim.model.mass[i];
+        scale += sim.state.v[i].norm() * sim.model.mass[i];
+    }
+    (p, scale)
+}
+
+fn random_split_sequence(mesh: &TriMesh, layers: Layers, seed: u64, splits: usize) {
+    let (mut sim, mut fr) = object(mesh, 0.004, layers, Mode::Fine);
+    let mut rng = Lcg(seed);
+    for v in sim.state.v.iter_mut() {
+        *v = rng.unit() * 3.0;
+    }
+    let m0 = sim.model.total_mass();
+    let (p0, scale) = momentum(&sim);
+    let mut done = 0;
+    for _ in 0..4 * splits {
+        if done == splits {
+            break;
+        }
+        let outer: Vec<u32> =
+            (0..sim.model.points as u32).filter(|&p| sim.model.surface[p as usize]).collect();
+        let v = outer[(rng.next() * outer.len() as f64) as usize % outer.len()];
+        let n = rng.unit();
+        if split::split_vertex(&mut fr, &mut sim, v, n).is_none() {
+            continue;
+        }
+        done += 1;
+        sim.topology_changed();
+        fr.check(&sim).unwrap_or_else(|e| panic!("after split {done}: {e}"));
+        let m = sim.model.total_mass();
+        assert!((m - m0).abs() <= 1e-12 * m0, "mass {m} vs {m0}");
+        let (p, _) = momentum(&sim);
+        assert!((p - p0).norm() <= 1e-12 * scale, "momentum drift {:e}", (p - p0).norm());
+        // Components kept incrementally agree with a fresh labelling.
+        let fresh = Components::new(&sim.model.triangles, &incidence(&sim));
+        assert!(same_partition(&fr.components, &fresh), "components differ after split {done}");
+    }
+    assert!(done > splits / 2, "only {done} splits were possible");
+    // Every fragment is a closed surface whose masses add up.
+    let frags = fragments::extract(&fr, &sim, 2400.0, fragments::Placement::Rigid);
+    let total: f64 = frags.iter().map(|f| f.mass).sum();
+    assert!((total - m0).abs() <= 1e-12 * m0);
+    for f in &frags {
+        assert!(f.solid.is_some(), "fragment {} is not a closed solid", f.id);
+    }
+}
+
+fn incidence(sim: &Simulator) -> Vec<Vec<u32>> {
+    let mut vt = vec![vec![]; sim.model.points];
+    for (t, tri) in sim.model.triangles.iter().enumerate() {
+        for &v in tri {
+            vt[v as usize].push(t as u32);
+        }
+    }
+    vt
+}
+
+fn sphere() -> TriMesh {
+    let mut m = primitives::icosphere(2);
+    for p in &mut m.positions {
+        *p = P3::from(p.coords * 0.05);
+    }
+    m
+}
+
+fn plate(n: u32) -> TriMesh {
+    primitives::plate([0.2, 0.2], [n, n]).unwrap()
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig { cases: 24, ..ProptestConfig::default() })]
+
+    /// Random split sequences keep the mesh manifold, the S/S' pairing, the
+    /// total mass and momentum, and the component labels.
+    #[test]
+    fn random_splits_keep_invariants(seed in any::<u64>(), closed in any::<bool>(), two in any::<bool>()) {
+        let mesh = if closed { sphere() } else { plate(6) };
+        let layers = if two { Layers::Two } else { Layers::One };
+        random_split_sequence(&mesh, layers, seed, 60);
+    }
+}
+
+/// Splitting every vertex until no vertex can be split leaves one fragment
+/// per triangle, each closed.
+#[test]
+fn exhaustive_splits_give_single_triangles() {
+    let (mut sim, mut fr) = object(&plate(3), 0.004, Layers::Two, Mode::Fine);
+    let mut rng = Lcg(7);
+    loop {
+        let mut any = false;
+        for v in 0..sim.model.points as u32 {
+            if sim.model.surface[v as usize]
+                && split::split_vertex(&mut fr, &mut sim, v, rng.unit()).is_some()
+            {
+                any = true;
+            }
+        }
+        if !any {
+            break;
+        }
+    }
+    sim.topology_changed();
+    fr.check(&sim).unwrap();
+    assert_eq!(fr.components.count as usize, sim.model.triangles.len());
+    let frags = fragments::extract(&fr, &sim, 2400.0, fragments::Placement::Rigid);
+    assert_eq!(frags.len(), 18);
+    for f in &frags {
+        // A triangular prism: 2 caps + 3 side quads.
+        assert_eq!(f.surface.triangles.len(), 8);
+        let s = f.solid.expect("closed prism");
+        assert!(s.volume > 0.0);
+    }
+}
+
+fn tile_setup(thickness: f64, mode: Mode, seed: u64) -> Setup {
+    let mut s = Setup {
+        resolution: Resolution::Input,
+        shell: ShellParams { thickness, ..Default::default() },
+        ..Default::default()
+    };
+    s.fracture.mode = mode;
+    s.fracture.seed = seed;
+    s.fracture.check_invariants = true;
+    s
+}
+
+fn hit(j: f64) -> Loads {
+    Loads {
+        impulses: vec![Impulse {
+            point: [0.0, 0.0, 0.0],
+            impulse: [0.0, 0.0, -j],
+            radius: 0.0,
+            start: 0.0,
+            duration: 0.0,
+        }],
+        ..Default::default()
+    }
+}
+
+/// Runs a fracture of the 20 cm plate; checks mass and momentum through
+/// every fracture pass; returns the object.
+fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
+    let mat = material("ceramic_tile");
+    let mut obj = Breakable::new(mesh, &mat, setup).unwrap();
+    let m0 = obj.sim.model.total_mass();
+    let loads = hit(j);
+    while obj.sim.state.time < time {
+        let h = obj.max_substep();
+        obj.sim.step(h, &loads).unwrap();
+        let (p0, scale) = momentum(&obj.sim);
+        obj.fracture.apply(&mut obj.sim).unwrap();
+        let (p1, _) = momentum(&obj.sim);
+        assert!((p1 - p0).norm() <= 1e-12 * scale.max(1e-300), "momentum changed by a split");
+        let m = obj.sim.model.total_mass();
+        assert!((m - m0).abs() <= 1e-12 * m0);
+        assert!(obj.sim.state.x.iter().all(|x| x.coords.iter().all(|c| c.is_finite())));
+    }
+    obj
+}
+
+#[test]
+fn plate_breaks_with_invariants_in_every_mode() {
+    let mesh = plate(12);
+    for mode in [Mode::Fine, Mode::Coarse, Mode::Large] {
+        let mut obj = run_plate(&mesh, &tile_setup(0.008, mode, 3), 2.0, 0.002);
+        let frags = obj.fragments();
+        assert!(obj.fracture.stats.splits > 0, "{mode:?}: no split");
+        assert!(frags.len() > 1, "{mode:?}: did not break");
+        if mode == Mode::Large {
+            assert!(obj.fracture.stats.extended > 0, "large mode extended no crack");
+        }
+        let total: f64 = frags.iter().map(|f| f.mass).sum();
+        assert!((total - obj.sim.model.total_mass()).abs() < 1e-12 * total);
+    }
+}
+
+#[test]
+fn same_seed_same_fragments_other_seed_other_cracks() {
+    let mesh = plate(12);
+    let go = |seed| {
+        let mut o = run_plate(&mesh, &tile_setup(0.008, Mode::Coarse, seed), 0.5, 0.002);
+        let f = o.fragments();
+        let masses: Vec<u64> = f.iter().map(|f| f.mass.to_bits()).collect();
+        let events: Vec<(u32, u32, u64)> =
+            o.fracture.events.iter().map(|e| (e.vertex, e.spring, e.normal[0].to_bits())).collect();
+        let xs: Vec<u64> = o.sim.state.x.iter().flat_map(|x| x.coords.iter().map(|c| c.to_bits())).collect();
+        (masses, events, xs)
+    };
+    let a = go(11);
+    let b = go(11);
+    assert_eq!(a, b, "same seed must give bit-identical results");
+    let c = go(12);
+    assert_ne!(a.1, c.1, "another seed must give other cracks");
+}
+
+/// The smallest impulse (N*s) that makes any split within `time`, by bisection.
+fn breaking_impulse(mesh: &TriMesh, thickness: f64, time: f64) -> f64 {
+    let mat = material("ceramic_tile");
+    let breaks = |j: f64| {
+        let mut setup = tile_setup(thickness, Mode::Coarse, 1);
+        setup.fracture.check_invariants = false;
+        let mut obj = Breakable::new(mesh, &mat, &setup).unwrap();
+        let loads = hit(j);
+        while obj.sim.state.time < time {
+            let r = obj.advance(time / 20.0, &loads).unwrap();
+            if r.splits > 0 {
+                return true;
+            }
+        }
+        false
+    };
+    let (mut lo, mut hi) = (1e-4, 1e-4);
+    while !breaks(hi) {
+        lo = hi;
+        hi *= 2.0;
+        assert!(hi < 1e3, "never breaks");
+    }
+    for _ in 0..10 {
+        let mid = (lo * hi).sqrt();
+        if breaks(mid) {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    hi
+}
+
+/// Paper 4.1, Figure 3: a thicker shell of the same material needs a larger
+/// impulse to break.
+#[test]
+fn thicker_shells_need_larger_impulses() {
+    let mesh = plate(8);
+    let thin = breaking_impulse(&mesh, 0.004, 0.001);
+    let thick = breaking_impulse(&mesh, 0.008, 0.001);
+    assert!(thick > 1.3 * thin, "thin {thin} N*s, thick {thick} N*s");
+}
+
+#[test]
+fn fracture_command_writes_fragments() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("plate.obj");
+    std::fs::write(&obj, shatter::app::output::obj_text(&plate(10), "test plate")).unwrap();
+    let out = dir.path().join("out");
+    let mut c = shatter();
+    c.args(["fracture", obj.to_str().unwrap(), "--material", "ceramic_tile", "--thickness", "0.008"]);
+    c.args(["--impulse", "0,0,-0.5", "--at", "0,0,0.01", "--time", "0.002", "--mode", "fine", "--seed", "4"]);
+    c.args(["--out", out.to_str().unwrap()]);
+    let (code, stdout, stderr) = run(c);
+    assert_eq!(code, 0, "{stderr}");
+    assert_eq!(stdout.lines().count(), 1, "one line of summary: {stdout}");
+    assert!(stdout.contains("fragments"), "{stdout}");
+    let r: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fracture.json")).unwrap()).unwrap();
+    let frags = r["fragments"].as_array().unwrap();
+    assert!(frags.len() > 1, "{stdout}");
+    let total: f64 = frags.iter().map(|f| f["mass"].as_f64().unwrap()).sum();
+    let mass = r["mass"].as_f64().unwrap();
+    assert!((total - mass).abs() < 1e-12 * mass);
+    for f in frags {
+        assert!(out.join(f["file"].as_str().unwrap()).is_file());
+        for k in ["centroid", "linear_velocity", "angular_velocity", "bbox", "volume", "triangles"] {
+            assert!(!f[k].is_null(), "missing {k}");
+        }
+    }
+    assert!(r["splits"].as_u64().unwrap() > 0);
+    assert!(r["times"]["springs_s"].as_f64().unwrap() > 0.0);
+}
+
+#[test]
+fn fracture_command_rejects_unknown_material() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("plate.obj");
+    std::fs::write(&obj, shatter::app::output::obj_text(&plate(2), "test plate")).unwrap();
+    let mut c = shatter();
+    c.args(["fracture", obj.to_str().unwrap(), "--material", "unobtainium", "--impulse", "0,0,-1"]);
+    c.args(["--at", "0,0,0", "--out", dir.path().join("o").to_str().unwrap()]);
+    let (code, _, stderr) = run(c);
+    assert_eq!(code, 2, "{stderr}");
+    assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
+    assert!(stderr.contains("unobtainium") && stderr.contains("porcelain"), "{stderr}");
+    assert!(!dir.path().join("o").exists(), "nothing written");
+}
