@@ -19,6 +19,7 @@
 //! is called after every change.
 
 pub mod components;
+pub mod remesh;
 pub mod split;
 
 use rand::{Rng, SeedableRng};
@@ -68,6 +69,11 @@ pub struct FractureParams {
     /// Large-fragment mode: the splitting plane's normal is tilted by a
     /// random angle of at most this at each new vertex, rad.
     pub bumpiness: f64,
+    /// Local re-meshing before each split (4.2.3): elements the splitting
+    /// plane cuts are split so that cracks run straight.
+    pub remesh: bool,
+    /// Smallest angle a re-meshed triangle may have, rad.
+    pub remesh_min_angle: f64,
     /// Seed of the random choices (endpoint when crack tips do not decide,
     /// plane perturbations).
     pub seed: u64,
@@ -84,6 +90,8 @@ impl Default for FractureParams {
             compressive: false,
             crack_extension: 0.0,
             bumpiness: 0.15,
+            remesh: true,
+            remesh_min_angle: 20f64.to_radians(),
             seed: 1,
             check_invariants: cfg!(debug_assertions),
         }
@@ -120,6 +128,8 @@ pub struct FractureStats {
     pub initiated: usize,
     /// Of them, crack extensions (large-fragment mode).
     pub extended: usize,
+    /// Vertices inserted by local re-meshing.
+    pub remeshed: usize,
     /// Over-stretched springs whose two ends could not be split (a single
     /// shell element, or a non-manifold fan); they are not tried again.
     pub unsplittable: usize,
@@ -565,11 +575,27 @@ impl Fracture {
             if !self.point_springs[a].contains(&(s as u32)) || !self.point_springs[b].contains(&(s as u32)) {
                 return Err(format!("spring {s} missing from its ends' incidence"));
             }
+            if m.kind[s] == SpringKind::Outer && self.two_layers == (self.partner[a] == NONE) {
+                return Err(format!("outer spring {s} at an inner point"));
+            }
             if m.kind[s] == SpringKind::Outer {
                 // An outer spring lies on an edge of a triangle it shares.
                 let shared = self.vert_tris[a].iter().any(|&t| m.triangles[t as usize].contains(&(b as u32)));
                 if !shared {
                     return Err(format!("outer spring {s} ({a}, {b}) is on no triangle edge"));
+                }
+            }
+        }
+        // Every edge of S has its outer spring.
+        for (t, tri) in m.triangles.iter().enumerate() {
+            for k in 0..3 {
+                let (p, q) = (tri[k], tri[(k + 1) % 3]);
+                let has = self.point_springs[p as usize].iter().any(|&s| {
+                    let (a, b) = (m.a[s as usize], m.b[s as usize]);
+                    m.kind[s as usize] == SpringKind::Outer && ((a == p && b == q) || (a == q && b == p))
+                });
+                if !has {
+                    return Err(format!("edge ({p}, {q}) of triangle {t} has no outer spring"));
                 }
             }
         }

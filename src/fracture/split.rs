@@ -121,6 +121,9 @@ pub fn split_vertex(fr: &mut Fracture, sim: &mut Simulator, v: u32, normal: V3) 
     if fr.irregular[v as usize] {
         return None;
     }
+    if fr.params.remesh {
+        super::remesh::cut_fan(fr, sim, v, normal);
+    }
     let fs = fans(&sim.model.triangles, &fr.vert_tris[v as usize], v)?;
     let xv = sim.state.x[v as usize];
     let score = |t: u32| {

@@ -75,8 +75,10 @@ fn momentum(sim: &Simulator) -> (V3, f64) {
     (p, scale)
 }
 
-fn random_split_sequence(mesh: &TriMesh, layers: Layers, seed: u64, splits: usize) {
+fn random_split_sequence(mesh: &TriMesh, layers: Layers, seed: u64, splits: usize, remesh: bool) {
     let (mut sim, mut fr) = object(mesh, 0.004, layers, Mode::Fine);
+    fr.params.remesh = remesh;
+    let tris0 = sim.model.triangles.len();
     let mut rng = Lcg(seed);
     for v in sim.state.v.iter_mut() {
         *v = rng.unit() * 3.0;
@@ -107,6 +109,14 @@ fn random_split_sequence(mesh: &TriMesh, layers: Layers, seed: u64, splits: usiz
         assert!(same_partition(&fr.components, &fresh), "components differ after split {done}");
     }
     assert!(done > splits / 2, "only {done} splits were possible");
+    if remesh {
+        assert!(
+            fr.stats.remeshed > 0 && sim.model.triangles.len() > tris0,
+            "re-meshing never cut an element"
+        );
+    } else {
+        assert_eq!(sim.model.triangles.len(), tris0);
+    }
     // Every fragment is a closed surface whose masses add up.
     let frags = fragments::extract(&fr, &sim, 2400.0, fragments::Placement::Rigid);
     let total: f64 = frags.iter().map(|f| f.mass).sum();
@@ -147,7 +157,8 @@ proptest! {
     fn random_splits_keep_invariants(seed in any::<u64>(), closed in any::<bool>(), two in any::<bool>()) {
         let mesh = if closed { sphere() } else { plate(6) };
         let layers = if two { Layers::Two } else { Layers::One };
-        random_split_sequence(&mesh, layers, seed, 60);
+        random_split_sequence(&mesh, layers, seed, 60, true);
+        random_split_sequence(&mesh, layers, seed, 60, false);
     }
 }
 
@@ -156,6 +167,8 @@ proptest! {
 #[test]
 fn exhaustive_splits_give_single_triangles() {
     let (mut sim, mut fr) = object(&plate(3), 0.004, Layers::Two, Mode::Fine);
+    // Without re-meshing: every split then only divides existing elements.
+    fr.params.remesh = false;
     let mut rng = Lcg(7);
     loop {
         let mut any = false;
@@ -351,4 +364,48 @@ fn fracture_command_rejects_unknown_material() {
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(stderr.contains("unobtainium") && stderr.contains("porcelain"), "{stderr}");
     assert!(!dir.path().join("o").exists(), "nothing written");
+}
+
+/// Mean distance (m) from the splitting plane of the vertices a crack runs
+/// through, walking it from the plate's centre along a plane not aligned
+/// with the tessellation.
+fn crack_deviation(remesh: bool) -> (f64, usize) {
+    let (mut sim, mut fr) = object(&plate(12), 0.004, Layers::One, Mode::Large);
+    fr.params.remesh = remesh;
+    let n = V3::new(1.0, 0.37, 0.0).normalize();
+    let x0 = P3::origin();
+    let v0 = (0..sim.model.points as u32)
+        .min_by(|&a, &b| {
+            (sim.state.x[a as usize] - x0).norm().total_cmp(&(sim.state.x[b as usize] - x0).norm())
+        })
+        .unwrap();
+    let first = split::split_vertex(&mut fr, &mut sim, v0, n).unwrap();
+    let mut crack = vec![v0];
+    for &tip in &first.crack_ends[..first.ends] {
+        let mut w = tip;
+        for _ in 0..40 {
+            crack.push(w);
+            let Some(r) = split::split_vertex(&mut fr, &mut sim, w, n) else { break };
+            let Some(&next) = r.crack_ends[..r.ends].first() else { break };
+            w = next;
+        }
+    }
+    sim.topology_changed();
+    fr.check(&sim).unwrap();
+    let dev =
+        crack.iter().map(|&c| (sim.state.x[c as usize] - x0).dot(&n).abs()).sum::<f64>() / crack.len() as f64;
+    (dev, crack.len())
+}
+
+/// Local re-meshing (paper 4.2.3): cracks follow the splitting plane in a
+/// straight line instead of zig-zagging along the tessellation.
+#[test]
+fn remeshing_makes_cracks_straight() {
+    let (plain, n_plain) = crack_deviation(false);
+    let (straight, n_straight) = crack_deviation(true);
+    let cell = 0.2 / 12.0;
+    assert!(n_plain > 8 && n_straight > 8, "cracks too short: {n_plain}, {n_straight}");
+    eprintln!("plain {plain} m ({n_plain} vertices), re-meshed {straight} m ({n_straight})");
+    assert!(straight < 0.25 * cell, "re-meshed crack strays {straight} m from its plane");
+    assert!(plain > 3.0 * straight, "plain {plain} m vs re-meshed {straight} m");
 }
