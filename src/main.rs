@@ -222,6 +222,41 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// The paper's Table 2: frames/s of fine, coarse and large-fragment fracture
+    /// on a wall, the cow and an 11k-vertex cow (one spring layer, 1/60 s frames).
+    Fracture {
+        /// Frames per cell.
+        #[arg(long, default_value_t = 2)]
+        frames: usize,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Breaking-impulse convergence: the 20 x 20 cm x 8 mm ceramic tile hit at
+    /// its centre, over mesh resolution and time step.
+    Convergence {
+        /// Spring layers.
+        #[arg(long, value_enum, default_value_t = LayersArg::Two)]
+        layers: LayersArg,
+        /// Cells per side of the tile meshes.
+        #[arg(long, value_delimiter = ',', default_values_t = [8u32, 16, 32, 64])]
+        cells: Vec<u32>,
+        /// Radius the impulse is spread over, m.
+        #[arg(long, default_value_t = 0.01)]
+        radius: f64,
+        /// What counts as breaking: the first crack, or two pieces of 1% of the mass.
+        #[arg(long, value_enum, default_value_t = app::fracture_bench::Criterion::Crack)]
+        criterion: app::fracture_bench::Criterion,
+        /// Contact time the impulse is spread over, s.
+        #[arg(long, default_value_t = 1e-4)]
+        contact: f64,
+        /// Simulated time per trial, s.
+        #[arg(long, default_value_t = 0.002)]
+        time: f64,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Loading and cleaning a mesh (default: the Stanford bunny from tests/data).
     Load {
         /// Mesh file.
@@ -455,6 +490,37 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("{}", json(&cells)?);
             } else {
                 emit!("{}", app::bench::shell_table(&cells));
+            }
+        }
+        Command::Bench { which: Bench::Fracture { frames, json: as_json } } => {
+            let cfg = g.config()?;
+            let rows = app::fracture_bench::table2(&cfg, frames, tty)?;
+            if as_json {
+                emitln!("{}", json(&rows)?);
+            } else {
+                emit!("{}", app::fracture_bench::table2_table(&rows));
+            }
+        }
+        Command::Bench {
+            which: Bench::Convergence { layers, cells, radius, criterion, contact, time, json: as_json },
+        } => {
+            let cfg = g.config()?;
+            let layers = match layers {
+                LayersArg::One => shatter::springs::Layers::One,
+                LayersArg::Two => shatter::springs::Layers::Two,
+            };
+            let rows = app::fracture_bench::convergence(
+                &cfg,
+                layers,
+                &cells,
+                (radius, contact, criterion),
+                time,
+                tty,
+            )?;
+            if as_json {
+                emitln!("{}", json(&rows)?);
+            } else {
+                emit!("{}", app::fracture_bench::convergence_table(&rows));
             }
         }
         Command::Bench { which: Bench::Springs { steps } } => {

@@ -6,6 +6,7 @@ pub mod accuracy;
 pub mod assets;
 pub mod bench;
 pub mod fracture;
+pub mod fracture_bench;
 pub mod inspect;
 pub mod output;
 pub mod plot;

@@ -57,8 +57,9 @@ pub enum Mode {
 pub struct FractureParams {
     /// Fracture type.
     pub mode: Mode,
-    /// Crack frequency limit: at most this many cracks are initiated per
-    /// step, largest strain first (0: no limit).
+    /// Crack frequency limit: at most this many splits per step, largest
+    /// strain first (0: no limit). In large-fragment mode the splits that
+    /// extend a crack count too, but a crack once started is finished.
     pub max_splits_per_step: usize,
     /// Also split springs compressed beyond the compressive failure strain.
     pub compressive: bool,
@@ -211,6 +212,10 @@ pub struct Fracture {
     pub stats: FractureStats,
     /// Object size: bounding-box diagonal of the rest shape, m.
     pub diagonal: f64,
+    /// Shortest edge local re-meshing may create, m: a quarter of the
+    /// input's median outer edge (re-meshing never refines below the
+    /// resolution the object was prepared at, so the stability limit holds).
+    pub min_edge: f64,
     pub(crate) rng: Pcg64,
     two_layers: bool,
 }
@@ -275,7 +280,11 @@ impl Fracture {
             point_springs[m.a[s] as usize].push(s as u32);
             point_springs[m.b[s] as usize].push(s as u32);
         }
-        let live = (0..m.a.len() as u32).filter(|&s| m.kind[s as usize] == SpringKind::Outer).collect();
+        let live: Vec<u32> =
+            (0..m.a.len() as u32).filter(|&s| m.kind[s as usize] == SpringKind::Outer).collect();
+        let mut lengths: Vec<f64> = live.iter().map(|&s| m.rest_length[s as usize]).collect();
+        lengths.sort_unstable_by(f64::total_cmp);
+        let min_edge = 0.25 * lengths.get(lengths.len() / 2).copied().unwrap_or(0.0);
         let components = components::Components::new(&m.triangles, &vert_tris);
         let irregular = (0..points)
             .map(|v| {
@@ -302,6 +311,7 @@ impl Fracture {
             events: vec![],
             stats: FractureStats::default(),
             diagonal: shell.outer.aabb().diagonal(),
+            min_edge,
             rng: Pcg64::seed_from_u64(params.seed),
             two_layers: two,
         })
@@ -381,10 +391,14 @@ impl Fracture {
                 self.stats.split_s += t1.elapsed().as_secs_f64();
                 if let Some(res) = res {
                     self.after_split(sim, s, v, &res, normal, e, false)?;
-                    initiated += 1;
                     rep.splits += 1;
+                    initiated += 1;
                     if self.params.mode == Mode::Large {
-                        rep.splits += self.extend(sim, s, &res, normal)?;
+                        // Extensions count against the crack frequency limit
+                        // (a crack, once started, is still finished).
+                        let ext = self.extend(sim, s, &res, normal)?;
+                        rep.splits += ext;
+                        initiated += ext;
                     }
                     done = true;
                     break;

@@ -4,9 +4,10 @@
 //! new vertex on the cut edge, in both layers, together with the element
 //! across that edge, so that the crack follows the plane in a straight line
 //! instead of zig-zagging along existing edges. Only done when the four new
-//! triangles are well shaped (smallest angle at least `remesh_min_angle`),
-//! so no slivers enter the spring model (slivers would shrink the stability
-//! limit).
+//! triangles are well shaped (smallest angle at least `remesh_min_angle`)
+//! and no new edge is shorter than [`Fracture::min_edge`], so neither
+//! slivers nor ever smaller elements enter the spring model (either would
+//! shrink the stability limit).
 //!
 //! Conservation: the new vertex takes its mass from the edge's two ends in
 //! the ratio (1 - t) : t of its position a + t (b - a), so the centre of
@@ -114,10 +115,16 @@ pub(crate) fn cut_fan(fr: &mut Fracture, sim: &mut Simulator, v: u32, n: V3) -> 
         let r = &sim.model.rest;
         let rm = lerp(r[a as usize], r[b as usize], tt);
         let (rv, ra, rb) = (r[v as usize], r[a as usize], r[b as usize]);
-        let mut ok = min_angle([rv, ra, rm]) >= limit && min_angle([rv, rm, rb]) >= limit;
+        let short = fr.min_edge;
+        let long_enough = |p: P3| (p - rm).norm() >= short;
+        let mut ok = min_angle([rv, ra, rm]) >= limit
+            && min_angle([rv, rm, rb]) >= limit
+            && long_enough(ra)
+            && long_enough(rb)
+            && long_enough(rv);
         if let Some(c) = c {
             let rc = r[c as usize];
-            ok &= min_angle([rb, rm, rc]) >= limit && min_angle([rm, ra, rc]) >= limit;
+            ok &= min_angle([rb, rm, rc]) >= limit && min_angle([rm, ra, rc]) >= limit && long_enough(rc);
         }
         if !ok {
             continue;
