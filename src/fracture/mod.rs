@@ -317,6 +317,16 @@ impl Fracture {
         })
     }
 
+    /// The strain watch the spring stage needs so that [`Fracture::apply`]
+    /// reads its list instead of scanning the springs again (set it with
+    /// `sim.strain_watch = Some(fracture.watch())`).
+    pub fn watch(&self) -> crate::springs::StrainWatch {
+        crate::springs::StrainWatch {
+            tension: self.tensile_strain,
+            compression: self.compressive_strain.unwrap_or(f64::INFINITY),
+        }
+    }
+
     /// Whether the model has two layers of springs.
     pub fn two_layers(&self) -> bool {
         self.two_layers
@@ -337,21 +347,37 @@ impl Fracture {
         let (te, ce) = (self.tensile_strain, self.compressive_strain);
         let mut over: Vec<(f64, u32)> = vec![];
         let mut best = f64::NEG_INFINITY;
-        for &s in &self.live {
-            if coarse && !self.can_initiate[s as usize] {
-                continue;
-            }
-            let e = Self::strain(sim, s as usize);
-            best = best.max(e);
-            // Severity relative to the threshold, so tension and compression compare.
-            let sev = if e > te {
-                e / te
-            } else if let Some(c) = ce.filter(|&c| e < -c) {
-                -e / c
+        // Severity relative to the threshold, so tension and compression compare.
+        let severity = |e: f64| {
+            if e > te {
+                Some(e / te)
             } else {
-                continue;
-            };
-            over.push((sev, s));
+                ce.filter(|&c| e < -c).map(|c| -e / c)
+            }
+        };
+        let watched = sim.strain_watch == Some(self.watch());
+        if watched {
+            // The spring stage listed them during its force evaluation.
+            best = sim.watched_max_strain;
+            for &(s, e) in &sim.over {
+                if self.spent[s as usize] || (coarse && !self.can_initiate[s as usize]) {
+                    continue;
+                }
+                if let Some(sev) = severity(e) {
+                    over.push((sev, s));
+                }
+            }
+        } else {
+            for &s in &self.live {
+                if coarse && !self.can_initiate[s as usize] {
+                    continue;
+                }
+                let e = Self::strain(sim, s as usize);
+                best = best.max(e);
+                if let Some(sev) = severity(e) {
+                    over.push((sev, s));
+                }
+            }
         }
         rep.max_strain = best;
         rep.over = over.len();

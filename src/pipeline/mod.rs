@@ -161,6 +161,7 @@ impl Breakable {
         let mut sim = Simulator::new(model, springs::Integrator::SymplecticEuler);
         sim.track_strain = false;
         let fracture = Fracture::new(&sim, &shell, material, &setup.fracture)?;
+        sim.strain_watch = Some(fracture.watch());
         times.springs_build_s = t2.elapsed().as_secs_f64();
         if !(setup.stability_fraction > 0.0 && setup.stability_fraction <= 1.0) {
             return Err(Error::Springs(springs::SpringError::Input(format!(

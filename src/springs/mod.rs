@@ -12,4 +12,6 @@ pub mod model;
 pub mod sim;
 
 pub use model::{build, Layers, SpringError, SpringKind, SpringModel, SpringParams};
-pub use sim::{Ground, Impulse, Integrator, Loads, Obstacle, PhaseTimes, Simulator, State, StepReport};
+pub use sim::{
+    Ground, Impulse, Integrator, Loads, Obstacle, PhaseTimes, Simulator, State, StepReport, StrainWatch,
+};

@@ -223,6 +223,16 @@ impl Default for Integrator {
     }
 }
 
+/// Strain thresholds of [`Simulator::strain_watch`], unitless.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct StrainWatch {
+    /// Tensile strain beyond which a spring is listed.
+    pub tension: f64,
+    /// Compressive strain (positive) beyond which a spring is listed
+    /// (infinity: never).
+    pub compression: f64,
+}
+
 /// Seconds per phase, accumulated.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct PhaseTimes {
@@ -266,6 +276,15 @@ pub struct Simulator {
     /// Whether [`Simulator::step`] reports the largest outer strain (one
     /// more pass over the springs; the fracture stage scans its own list).
     pub track_strain: bool,
+    /// Thresholds of the strain watch: with it set, every force evaluation
+    /// also lists the outer springs beyond them in `over` (at the positions
+    /// the evaluation used: the start of the last substep).
+    pub strain_watch: Option<StrainWatch>,
+    /// Outer springs beyond the watch thresholds at the last force
+    /// evaluation, with their strains, in spring order.
+    pub over: Vec<(u32, f64)>,
+    /// Largest outer strain at the last watched force evaluation, unitless.
+    pub watched_max_strain: f64,
     /// The model's damped stability limit, s (cached; reset by
     /// [`Simulator::topology_changed`]).
     critical: Option<f64>,
@@ -288,6 +307,9 @@ impl Simulator {
             integrator,
             times: PhaseTimes::default(),
             track_strain: true,
+            strain_watch: None,
+            over: vec![],
+            watched_max_strain: f64::NEG_INFINITY,
             critical: None,
             warm: vec![V3::zeros(); n],
             force: vec![V3::zeros(); n],
@@ -426,11 +448,33 @@ impl Simulator {
             self.external[i] = loads.gravity * m.mass[i];
             self.force[i] = V3::zeros();
         }
-        for s in 0..m.a.len() {
-            let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
-            let f = m.k[s] * (l - m.rest_length[s]) + m.c[s] * (v[b] - v[a]).dot(&u);
-            self.force[a] += u * f;
-            self.force[b] -= u * f;
+        if let Some(w) = self.strain_watch {
+            // The same loop, also collecting the outer springs beyond the
+            // thresholds (the fracture criterion reads them: no second pass).
+            self.over.clear();
+            let mut best = f64::NEG_INFINITY;
+            for s in 0..m.a.len() {
+                let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
+                let l0 = m.rest_length[s];
+                let f = m.k[s] * (l - l0) + m.c[s] * (v[b] - v[a]).dot(&u);
+                self.force[a] += u * f;
+                self.force[b] -= u * f;
+                if m.kind[s] == SpringKind::Outer {
+                    let e = (l - l0) / l0;
+                    best = best.max(e);
+                    if e > w.tension || e < -w.compression {
+                        self.over.push((s as u32, e));
+                    }
+                }
+            }
+            self.watched_max_strain = best;
+        } else {
+            for s in 0..m.a.len() {
+                let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
+                let f = m.k[s] * (l - m.rest_length[s]) + m.c[s] * (v[b] - v[a]).dot(&u);
+                self.force[a] += u * f;
+                self.force[b] -= u * f;
+            }
         }
         for &(i, f) in &loads.forces {
             if i < m.points {
