@@ -92,7 +92,8 @@ pub(crate) fn cut_fan(fr: &mut Fracture, sim: &mut Simulator, v: u32, n: V3) -> 
             continue;
         }
         let tt = sa / (sa - sb);
-        if !(0.05..=0.95).contains(&tt) {
+        // Near an end the crack can run through that end: no short edge.
+        if !(0.2..=0.8).contains(&tt) {
             continue;
         }
         // The element across (a, b), wound b -> a.
@@ -197,8 +198,10 @@ fn insert_on_edge(
         fr.vert_tris[p as usize].iter().map(|&u| tri_area(sim.model.triangles[u as usize], sim)).sum::<f64>()
     };
     let (sa, sb) = (share(a, sim), share(b, sim));
-    let mut mm = sim.model.mass[a as usize] * (1.0 - tt) * (a1 + a2) / (3.0 * sa)
-        + sim.model.mass[b as usize] * tt * (a1 + a2) / (3.0 * sb);
+    // An end's mass is spread over a third of its triangles' area; the new
+    // vertex takes (1 - t) (A1 + A2) / 3 of a's area and t (A1 + A2) / 3 of b's.
+    let mut mm = sim.model.mass[a as usize] * (1.0 - tt) * (a1 + a2) / sa
+        + sim.model.mass[b as usize] * tt * (a1 + a2) / sb;
     // Never take more than half of an end's mass.
     mm = mm.min(0.5 * sim.model.mass[a as usize] / (1.0 - tt)).min(0.5 * sim.model.mass[b as usize] / tt);
     let m = new_point(fr, sim, a, b, tt, mm);

@@ -13,11 +13,13 @@ mod analysis;
 mod clean;
 mod parse;
 pub mod primitives;
+pub mod regularize;
 mod subdivide;
 
 pub use analysis::{analyze, self_intersections_of, self_intersections_with, MeshReport};
 pub use clean::{clean, CleanOptions, CleanReport};
 pub use parse::{parse, MeshFormat};
+pub use regularize::regularize;
 pub use subdivide::subdivide;
 
 use serde::Serialize;

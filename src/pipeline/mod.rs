@@ -15,14 +15,16 @@ use crate::{
     config::{Behaviour, Material},
     fracture::{Fracture, FractureParams},
     fragments::{self, Fragment, Placement},
-    mesh::{subdivide, TriMesh},
+    mesh::{regularize, TriMesh},
     shell::{self, Shell, ShellParams},
     springs::{self, Layers, Loads, Simulator, SpringParams},
     Error,
 };
 
 /// Edge-length target of the preprocessing that lets flat regions crack
-/// (paper 4.2.1, its reference [8]).
+/// (paper 4.2.1, its reference [8]): edges longer than it are split, and
+/// edges shorter than 0.3 times it collapsed where the shape allows
+/// ([`crate::mesh::regularize`]).
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Resolution {
@@ -30,7 +32,7 @@ pub enum Resolution {
     /// never much finer than the shell is thick, m.
     #[default]
     Auto,
-    /// Split edges longer than this, m.
+    /// No edge longer than this, m.
     MaxEdge(f64),
     /// Keep the input tessellation.
     Input,
@@ -143,8 +145,10 @@ impl Breakable {
             }
             Resolution::Input => None,
         };
+        // No edge longer than the target, and none much shorter (the
+        // stable step follows the shortest edge): see `mesh::regularize`.
         let fine = match target {
-            Some(l) => subdivide(mesh, l),
+            Some(l) => regularize(mesh, 0.75 * l, 5),
             None => mesh.clone(),
         };
         times.preprocess_s = t0.elapsed().as_secs_f64();
