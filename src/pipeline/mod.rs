@@ -166,6 +166,9 @@ impl Breakable {
         sim.track_strain = false;
         let fracture = Fracture::new(&sim, &shell, material, &setup.fracture)?;
         sim.strain_watch = Some(fracture.watch());
+        // One substep per call: a checkpoint every 32 substeps (a state copy
+        // per substep would cost about a tenth of the step).
+        sim.checkpoint_every = 32;
         times.springs_build_s = t2.elapsed().as_secs_f64();
         if !(setup.stability_fraction > 0.0 && setup.stability_fraction <= 1.0) {
             return Err(Error::Springs(springs::SpringError::Input(format!(

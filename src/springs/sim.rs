@@ -285,6 +285,10 @@ pub struct Simulator {
     pub over: Vec<(u32, f64)>,
     /// Largest outer strain at the last watched force evaluation, unitless.
     pub watched_max_strain: f64,
+    /// Steps between checkpoints of the state (a non-finite state is reset
+    /// to the last checkpoint, at most this many steps old); 1: every step.
+    pub checkpoint_every: u32,
+    steps_since_checkpoint: u32,
     /// The model's damped stability limit, s (cached; reset by
     /// [`Simulator::topology_changed`]).
     critical: Option<f64>,
@@ -308,6 +312,8 @@ impl Simulator {
             times: PhaseTimes::default(),
             track_strain: true,
             strain_watch: None,
+            checkpoint_every: 1,
+            steps_since_checkpoint: 0,
             over: vec![],
             watched_max_strain: f64::NEG_INFINITY,
             critical: None,
@@ -328,6 +334,7 @@ impl Simulator {
         self.force.resize(n, V3::zeros());
         self.external.resize(n, V3::zeros());
         self.last_finite.clone_from(&self.state);
+        self.steps_since_checkpoint = 0;
         self.critical = None;
     }
 
@@ -379,7 +386,11 @@ impl Simulator {
             self.times.check_s += t4.elapsed().as_secs_f64();
             return Err(SpringError::NonFinite { time, point });
         }
-        self.last_finite.clone_from(&self.state);
+        self.steps_since_checkpoint += 1;
+        if self.steps_since_checkpoint >= self.checkpoint_every.max(1) {
+            self.last_finite.clone_from(&self.state);
+            self.steps_since_checkpoint = 0;
+        }
         if self.track_strain {
             let (s, e) = self.max_outer_strain();
             rep.max_strain = e;
