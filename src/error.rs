@@ -4,8 +4,8 @@
 use std::path::PathBuf;
 
 use crate::{
-    config::ConfigError, fracture::FractureError, mesh::MeshError, scene::SceneError, shell::ShellError,
-    springs::SpringError,
+    config::ConfigError, fracture::FractureError, mesh::MeshError, rigid::RigidError, scene::SceneError,
+    shell::ShellError, springs::SpringError,
 };
 
 /// Any error `shatter` reports to a user.
@@ -29,6 +29,10 @@ pub enum Error {
     /// The fracture stage refused its input, or an invariant broke.
     #[error(transparent)]
     Fracture(#[from] FractureError),
+    /// The rigid-body stage refused its input or parameters, or froze a
+    /// non-finite body.
+    #[error(transparent)]
+    Rigid(#[from] RigidError),
     /// Writing an output file failed.
     #[error("cannot write {}: {source}", path.display())]
     Output {
@@ -49,6 +53,8 @@ impl Error {
             Error::Config(_) | Error::Scene(_) | Error::Mesh(_) | Error::Shell(_) => 2,
             Error::Springs(SpringError::Model(_) | SpringError::Input(_)) => 2,
             Error::Fracture(FractureError::Input(_)) => 2,
+            Error::Rigid(RigidError::Params(_) | RigidError::Mass { .. } | RigidError::Static { .. }) => 2,
+            Error::Rigid(RigidError::NonFinite { .. }) => 1,
             Error::Springs(SpringError::NonFinite { .. })
             | Error::Fracture(FractureError::Invariant { .. })
             | Error::Output { .. }

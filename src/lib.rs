@@ -25,6 +25,7 @@ pub mod fragments;
 pub mod geom;
 pub mod mesh;
 pub mod pipeline;
+pub mod rigid;
 pub mod scene;
 pub mod shell;
 pub mod springs;

@@ -6,6 +6,7 @@ mod cli;
 mod common;
 mod fracture;
 mod meshes;
+mod rigid;
 mod scene_urdf;
 mod shell;
 mod springs;

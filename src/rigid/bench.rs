@@ -1,0 +1,246 @@
+//! Benchmark of the rigid stage: `n` pebble-like fragments (stretched,
+//! radially jittered icospheres of 1 to 2.4 cm, 42 vertices, convex-hull
+//! colliders) dropped 5 cm onto a fixed table, stepped at the default dt
+//! (1/240 s). Measures the conversion of fragments into bodies and the
+//! stepping rate, over all steps and over the busy ones (more than half the
+//! bodies awake). Wall-clock figures: run it on an idle machine.
+
+use std::time::Instant;
+
+use nalgebra::{Isometry3, Rotation3};
+use serde::Serialize;
+
+use super::{RigidParams, RigidWorld, StaticShape};
+use crate::{
+    fragments::{of_closed_surface, Fragment, RigidMotion},
+    geom::{P3, V3},
+    mesh::{primitives, TriMesh},
+};
+
+/// One benchmark result.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct BenchRow {
+    /// Fragments.
+    pub n: usize,
+    /// Steps simulated.
+    pub steps: usize,
+    /// Time step, s.
+    pub dt: f64,
+    /// Time to turn the `n` fragments into bodies (one `add_fragments`), ms.
+    pub convert_ms: f64,
+    /// Wall time of all steps, s.
+    pub step_s: f64,
+    /// Steps per second of wall time.
+    pub steps_per_s: f64,
+    /// Steps after which more than half the bodies were awake.
+    pub busy_steps: usize,
+    /// Busy steps per second of their wall time.
+    pub busy_steps_per_s: f64,
+    /// Bodies asleep at the end.
+    pub sleeping: usize,
+}
+
+/// How the fragments start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Layout {
+    /// One layer, a square grid 3 cm apart, on a table just large enough.
+    Spread,
+    /// Layers of at most 10 x 10, 3 cm apart, on a 33 cm table: a pile
+    /// (most of a 1000 fall off the table onto the ground).
+    Pile,
+}
+
+/// A small seeded generator (Knuth's MMIX LCG).
+struct Lcg(u64);
+
+impl Lcg {
+    fn next(&mut self) -> f64 {
+        self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+        (self.0 >> 11) as f64 / (1u64 << 53) as f64
+    }
+    fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.next()
+    }
+}
+
+/// A fragment at rest with closed surface `surface` (world frame, m) and
+/// density `density` (kg/m^3), without spring points; `None` if the surface
+/// encloses no volume.
+pub fn resting_fragment(id: u32, surface: TriMesh, density: f64) -> Option<Fragment> {
+    let solid = of_closed_surface(&surface.positions, &surface.triangles, density).ok()?;
+    Some(Fragment {
+        id,
+        triangles: Vec::new(),
+        points: Vec::new(),
+        mass: solid.mass,
+        motion: RigidMotion {
+            mass: solid.mass,
+            com: solid.com,
+            linear: V3::zeros(),
+            angular: V3::zeros(),
+            momentum: V3::zeros(),
+            angular_momentum: V3::zeros(),
+        },
+        pose: Isometry3::identity(),
+        surface,
+        side_triangles: 0,
+        solid: Some(solid),
+    })
+}
+
+/// `n` pebble-like fragments in a grid of at most 10 x 10 per layer, 3 cm
+/// apart, the lowest layer `z0` (m) high, centred on x = y = 0.
+pub fn pebbles(n: usize, z0: f64, seed: u64) -> Vec<Fragment> {
+    pebble_grid(n, 10, z0, seed)
+}
+
+/// `n` pebble-like fragments in layers of at most `per_row` x `per_row`,
+/// 3 cm apart, the lowest layer `z0` (m) high, centred on x = y = 0.
+pub fn pebble_grid(n: usize, per_row: usize, z0: f64, seed: u64) -> Vec<Fragment> {
+    let mut rng = Lcg(seed);
+    let base = primitives::icosphere(1);
+    let k = ((n as f64).sqrt().ceil() as usize).clamp(1, per_row.max(1));
+    let spacing = 0.03;
+    let mut out = Vec::with_capacity(n);
+    for i in 0..n {
+        let (layer, cell) = (i / (k * k), i % (k * k));
+        let centre = V3::new(
+            (cell % k) as f64 * spacing - (k - 1) as f64 * spacing / 2.0,
+            (cell / k) as f64 * spacing - (k - 1) as f64 * spacing / 2.0,
+            z0 + layer as f64 * spacing,
+        );
+        let rot =
+            Rotation3::from_euler_angles(rng.range(-3.0, 3.0), rng.range(-3.0, 3.0), rng.range(-3.0, 3.0));
+        let stretch = V3::new(rng.range(0.008, 0.012), rng.range(0.006, 0.01), rng.range(0.005, 0.008));
+        let mut m = base.clone();
+        for p in &mut m.positions {
+            let jitter = 1.0 + rng.range(-0.1, 0.1);
+            *p = P3::from(centre + rot * p.coords.component_mul(&stretch) * jitter);
+        }
+        if let Some(f) = resting_fragment(i as u32, m, 2400.0) {
+            out.push(f);
+        }
+    }
+    out
+}
+
+/// Drops `n` fragments onto a table ([`Layout::Spread`]) and steps
+/// `steps` times at 1/240 s.
+pub fn bench(n: usize, steps: usize) -> BenchRow {
+    bench_layout(n, steps, Layout::Spread)
+}
+
+/// [`bench()`] with a choice of layout.
+pub fn bench_layout(n: usize, steps: usize, layout: Layout) -> BenchRow {
+    let params =
+        RigidParams { max_fragments: n.max(1), max_fragments_per_object: n.max(1), ..RigidParams::default() };
+    let mut world = RigidWorld::new(&params).expect("default parameters are valid");
+    let per_row = match layout {
+        Layout::Spread => (n as f64).sqrt().ceil() as usize,
+        Layout::Pile => 10,
+    };
+    let side = 0.03 * (per_row.min(n.max(1)) + 1) as f64;
+    world
+        .add_static_primitive(
+            "table",
+            &Isometry3::translation(0.0, 0.0, 0.35),
+            &StaticShape::Box { size: [side, side, 0.7] },
+        )
+        .expect("valid table");
+    let frags = pebble_grid(n, per_row, 0.75, 1);
+    let t0 = Instant::now();
+    let added = world.add_fragments(0, &frags, 2400.0).expect("valid density");
+    let convert_ms = t0.elapsed().as_secs_f64() * 1e3;
+    debug_assert!(added.removed.is_empty());
+    let (mut busy_steps, mut busy_s) = (0, 0.0);
+    let t1 = Instant::now();
+    for _ in 0..steps {
+        let t = Instant::now();
+        let rep = world.step();
+        if 2 * rep.sleeping < n {
+            busy_steps += 1;
+            busy_s += t.elapsed().as_secs_f64();
+        }
+    }
+    let step_s = t1.elapsed().as_secs_f64();
+    let rate = |k: usize, s: f64| if s > 0.0 { k as f64 / s } else { f64::INFINITY };
+    BenchRow {
+        n,
+        steps,
+        dt: params.dt,
+        convert_ms,
+        step_s,
+        steps_per_s: rate(steps, step_s),
+        busy_steps,
+        busy_steps_per_s: rate(busy_steps, busy_s),
+        sleeping: world.sleeping(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn bench_runs_and_pebbles_are_solid() {
+        let f = pebbles(12, 0.5, 3);
+        assert_eq!(f.len(), 12);
+        assert!(f.iter().all(|f| f.solid.is_some_and(|s| s.volume > 1e-7)));
+        let row = bench(12, 5);
+        assert_eq!((row.n, row.steps), (12, 5));
+        assert!(row.steps_per_s > 0.0 && row.convert_ms >= 0.0);
+    }
+
+    /// The figures of the issue: 10, 100, 1000 fragments, 2 s at 1/240 s.
+    #[test]
+    #[ignore = "timing: run alone on an idle machine with --ignored --nocapture"]
+    fn figures() {
+        for layout in [Layout::Spread, Layout::Pile] {
+            for n in [10, 100, 1000] {
+                let row = bench_layout(n, 480, layout);
+                eprintln!("{layout:?} {}", serde_json::to_string(&row).unwrap());
+            }
+        }
+    }
+
+    /// Where the conversion time goes (timing: run alone on an idle machine).
+    #[test]
+    #[ignore = "timing: run alone on an idle machine with --ignored --nocapture"]
+    fn conversion_parts() {
+        use rapier3d::{math::Vector, parry::shape::ConvexPolyhedron, parry::transformation::convex_hull};
+        let frags = pebbles(100, 0.75, 1);
+        let pts: Vec<Vec<Vector>> = frags
+            .iter()
+            .map(|f| f.surface.positions.iter().map(|p| Vector::new(p.x, p.y, p.z)).collect())
+            .collect();
+        let reps = 50;
+        let t = Instant::now();
+        let mut hulls = Vec::new();
+        for _ in 0..reps {
+            hulls = pts.iter().map(|p| convex_hull(p)).collect::<Vec<_>>();
+        }
+        let hull_ms = t.elapsed().as_secs_f64() * 1e3 / reps as f64;
+        let t = Instant::now();
+        for _ in 0..reps {
+            for (v, i) in &hulls {
+                std::hint::black_box(ConvexPolyhedron::from_convex_mesh(v.clone(), i));
+            }
+        }
+        let poly_ms = t.elapsed().as_secs_f64() * 1e3 / reps as f64;
+        let params = RigidParams::default();
+        let t = Instant::now();
+        for _ in 0..reps {
+            for f in &frags {
+                std::hint::black_box(super::super::shapes::prepare(&f.surface, &f.solid.unwrap(), &params));
+            }
+        }
+        let prep_ms = t.elapsed().as_secs_f64() * 1e3 / reps as f64;
+        let t = Instant::now();
+        for _ in 0..reps {
+            let mut world = RigidWorld::new(&params).unwrap();
+            world.add_fragments(0, &frags, 2400.0).unwrap();
+        }
+        let all_ms = t.elapsed().as_secs_f64() * 1e3 / reps as f64;
+        eprintln!("per 100: hull {hull_ms:.3} ms, polyhedron {poly_ms:.3} ms, prepare {prep_ms:.3} ms, add {all_ms:.3} ms");
+    }
+}

@@ -1,0 +1,1225 @@
+//! Rigid-body stage: fragments and unbroken objects as rapier3d bodies that
+//! fall, bounce, collide with each other and with the fixed scene.
+//!
+//! Entry point: [`RigidWorld`] ([`RigidWorld::new`], then `add_*` and
+//! [`RigidWorld::step`]). This is the only module that knows rapier3d: its
+//! glam types (`rapier3d::math`) are converted to nalgebra in `rigid::convert` and
+//! never appear in a public signature. Units are SI: m, kg, s, N, N s.
+//!
+//! * Mass properties are the exact ones of each closed surface
+//!   ([`crate::fragments::of_closed_surface`]): colliders have density 0 and
+//!   the body carries the mass, centre of mass and principal inertia as
+//!   rapier "additional mass properties"; the body frame is the principal
+//!   frame (origin at the centre of mass).
+//! * Initial velocities of fragments keep the momentum and the angular
+//!   momentum of their spring points ([`crate::fragments::rigid_fit`]) exactly,
+//!   for the solid's own mass and inertia: v = p / M, and
+//!   I w = L_c + (c_points - c_solid) x p (L_c about the points' centre).
+//! * Colliders by size: an oriented box (PCA) below
+//!   [`RigidParams::debris_size`], a convex hull otherwise, a V-HACD convex
+//!   decomposition above [`RigidParams::decomposition_size`] when the hull
+//!   overestimates the volume by more than [`RigidParams::concavity`].
+//!   Triangle meshes are only used for the fixed scene.
+//! * Debris budget: at most [`RigidParams::max_fragments_per_object`] fragment
+//!   bodies per object and [`RigidParams::max_fragments`] in the scene; the
+//!   smallest beyond the budget are removed and reported with their mass.
+//! * Non-finite state (NaN velocities, poses) is caught at each step: the body
+//!   is frozen (disabled, rolled back to its last finite pose) and reported;
+//!   it never reaches other bodies.
+//! * Impacts: a breakable body (every body added here) whose contact
+//!   approached faster than [`RigidParams::impact_speed`] produces an
+//!   [`Impact`] with the solver's normal impulse (N s) of that step.
+//!
+//! Single-threaded and deterministic: same calls, same results, bit for bit.
+
+pub mod bench;
+mod convert;
+mod shapes;
+
+use std::{
+    collections::{BTreeMap, BTreeSet},
+    time::Instant,
+};
+
+use nalgebra::{Isometry3, Matrix3, Translation3, UnitQuaternion, Vector3};
+use rapier3d::{
+    math::{Pose, Vector},
+    parry::mass_properties::MassProperties as RapierMass,
+    prelude::{
+        ColliderBuilder, ColliderHandle, PhysicsWorld, RigidBody, RigidBodyBuilder, RigidBodyHandle,
+        SharedShape, TriMeshFlags, NEW_CONTACT_BIT,
+    },
+};
+use serde::{Deserialize, Serialize};
+
+pub use bench::{bench, BenchRow};
+
+use crate::{
+    fragments::{mass::MassError, of_closed_surface, Fragment},
+    geom::{P3, V3},
+    mesh::TriMesh,
+};
+
+/// Parameters of the rigid-body world (config struct; every field has a
+/// default, see [`RigidParams::default`]).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RigidParams {
+    /// Gravity, m/s^2 (default: 9.81 down the z axis).
+    pub gravity: [f64; 3],
+    /// Time step, s (default 1/240).
+    pub dt: f64,
+    /// Height of a ground plane z = h, m (default `Some(0.0)`; `None`: no ground).
+    pub ground_height: Option<f64>,
+    /// Restitution coefficient of every collider, unitless in [0, 1] (default 0.2).
+    pub restitution: f64,
+    /// Friction coefficient of every collider, unitless (default 0.6).
+    pub friction: f64,
+    /// Sleep threshold on the farthest-point speed |v| + |w| r_max, m/s (default 0.02).
+    pub sleep_linear: f64,
+    /// Sleep threshold on the angular speed of bodies without extent, rad/s (default 0.5).
+    pub sleep_angular: f64,
+    /// Time a body must stay below the thresholds before it sleeps, s (default 0.5).
+    pub sleep_time: f64,
+    /// Continuous collision detection on (default true): rapier sweeps fast
+    /// bodies against the fixed scene, and bodies smaller than `ccd_size`
+    /// also against other moving bodies. Off: no CCD at all.
+    pub ccd: bool,
+    /// Bodies smaller than this (longest PCA extent, m) get full CCD (default 0.05).
+    pub ccd_size: f64,
+    /// Fragments smaller than this (longest PCA extent, m) get an oriented
+    /// box collider (default 0.005).
+    pub debris_size: f64,
+    /// Fragments larger than this (longest PCA extent, m) may get a convex
+    /// decomposition (default 0.05).
+    pub decomposition_size: f64,
+    /// Relative excess volume of the convex hull, 1 - V / V_hull, above which
+    /// a large fragment counts as concave, unitless (default 0.2).
+    pub concavity: f64,
+    /// Voxel resolution of V-HACD, voxels along the longest side (default 32).
+    pub vhacd_resolution: u32,
+    /// Most convex parts of one decomposition (default 16).
+    pub max_convex_parts: u32,
+    /// Contact skin as a fraction of a body's smallest PCA extent, unitless (default 0.02).
+    pub margin_fraction: f64,
+    /// Largest contact skin, m (default 0.0005).
+    pub max_margin: f64,
+    /// Most fragment bodies per object (default 64).
+    pub max_fragments_per_object: usize,
+    /// Most fragment bodies in the scene (default 1000).
+    pub max_fragments: usize,
+    /// Approach speed along the contact normal above which a contact of a
+    /// breakable body is an [`Impact`], m/s (default 0.5).
+    pub impact_speed: f64,
+    /// Length scale of rapier's tolerances, m (default 0.1: allowed
+    /// penetration 0.5 mm, contact prediction 2 mm, for cup-sized objects).
+    pub length_unit: f64,
+    /// Solver iterations (substeps) per step (default 4).
+    pub solver_iterations: usize,
+}
+
+impl Default for RigidParams {
+    fn default() -> Self {
+        RigidParams {
+            gravity: [0.0, 0.0, -9.81],
+            dt: 1.0 / 240.0,
+            ground_height: Some(0.0),
+            restitution: 0.2,
+            friction: 0.6,
+            sleep_linear: 0.02,
+            sleep_angular: 0.5,
+            sleep_time: 0.5,
+            ccd: true,
+            ccd_size: 0.05,
+            debris_size: 0.005,
+            decomposition_size: 0.05,
+            concavity: 0.2,
+            vhacd_resolution: 32,
+            max_convex_parts: 16,
+            margin_fraction: 0.02,
+            max_margin: 0.0005,
+            max_fragments_per_object: 64,
+            max_fragments: 1000,
+            impact_speed: 0.5,
+            length_unit: 0.1,
+            solver_iterations: 4,
+        }
+    }
+}
+
+impl RigidParams {
+    /// Checks every field; the message names the first bad one.
+    pub fn validate(&self) -> Result<(), RigidError> {
+        let bad =
+            |name: &str, value: f64, what: &str| Err(RigidError::Params(format!("{name} = {value}: {what}")));
+        if !self.gravity.iter().all(|g| g.is_finite()) {
+            return Err(RigidError::Params(format!("gravity = {:?} m/s^2: must be finite", self.gravity)));
+        }
+        if !(self.dt.is_finite() && self.dt > 0.0) {
+            return bad("dt", self.dt, "must be finite and positive (s)");
+        }
+        if let Some(h) = self.ground_height {
+            if !h.is_finite() {
+                return bad("ground_height", h, "must be finite (m)");
+            }
+        }
+        if !(0.0..=1.0).contains(&self.restitution) {
+            return bad("restitution", self.restitution, "must be in [0, 1]");
+        }
+        if !(self.friction.is_finite() && self.friction >= 0.0) {
+            return bad("friction", self.friction, "must be finite and >= 0");
+        }
+        for (name, v) in [
+            ("sleep_linear", self.sleep_linear),
+            ("sleep_angular", self.sleep_angular),
+            ("sleep_time", self.sleep_time),
+            ("ccd_size", self.ccd_size),
+            ("debris_size", self.debris_size),
+            ("decomposition_size", self.decomposition_size),
+            ("margin_fraction", self.margin_fraction),
+            ("max_margin", self.max_margin),
+            ("impact_speed", self.impact_speed),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(name, v, "must be finite and >= 0");
+            }
+        }
+        if !(0.0..=1.0).contains(&self.concavity) {
+            return bad("concavity", self.concavity, "must be in [0, 1]");
+        }
+        if !(self.length_unit.is_finite() && self.length_unit > 0.0) {
+            return bad("length_unit", self.length_unit, "must be finite and positive (m)");
+        }
+        if self.solver_iterations == 0 {
+            return Err(RigidError::Params("solver_iterations = 0: must be at least 1".into()));
+        }
+        if self.vhacd_resolution < 2 || self.max_convex_parts == 0 {
+            return Err(RigidError::Params(format!(
+                "vhacd_resolution = {}, max_convex_parts = {}: need >= 2 and >= 1",
+                self.vhacd_resolution, self.max_convex_parts
+            )));
+        }
+        Ok(())
+    }
+}
+
+/// Why the rigid stage refused something, or what went wrong in a step.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum RigidError {
+    /// A parameter is out of range.
+    #[error("rigid: bad parameter {0}")]
+    Params(String),
+    /// A surface has no valid mass properties.
+    #[error("rigid: {what}: {reason}")]
+    Mass {
+        /// Which object or fragment.
+        what: String,
+        /// The mass-properties error, as text.
+        reason: String,
+    },
+    /// A part of the fixed scene (mesh, primitive, ground) cannot become a collider.
+    #[error("rigid: static '{name}': {reason}")]
+    Static {
+        /// The part's name.
+        name: String,
+        /// Why.
+        reason: String,
+    },
+    /// A body's state became non-finite; it was frozen.
+    #[error("rigid: body {body} became non-finite ({what}); frozen at its last finite pose")]
+    NonFinite {
+        /// The body.
+        body: BodyId,
+        /// What was caught (and by whom).
+        what: String,
+    },
+}
+
+impl RigidError {
+    fn mass(what: String, e: MassError) -> RigidError {
+        RigidError::Mass { what, reason: e.to_string() }
+    }
+}
+
+/// A body in a [`RigidWorld`]: a fragment or a whole object. Ids are never reused.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+pub struct BodyId(pub u64);
+
+impl std::fmt::Display for BodyId {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "#{}", self.0)
+    }
+}
+
+/// A fixed part of the scene (a static mesh, primitive or the ground), in order of addition.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize)]
+pub struct StaticId(pub u32);
+
+/// What a body touched.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum Other {
+    /// Another body.
+    Body(BodyId),
+    /// The fixed scene (name: [`RigidWorld::static_name`]).
+    Static(StaticId),
+}
+
+/// A contact of a breakable body that approached faster than
+/// [`RigidParams::impact_speed`] during one step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Impact {
+    /// The breakable body hit.
+    pub body: BodyId,
+    /// What it hit.
+    pub other: Other,
+    /// Contact point (impulse-weighted mean of the solver contacts), m, world frame.
+    pub point: P3,
+    /// Unit direction of the impulse on `body` (out of `other`), world frame.
+    pub normal: V3,
+    /// Normal impulse the solver applied to `body` during the step, N s.
+    pub impulse: f64,
+    /// Approach speed along `normal` at `point` before the step, m/s (> 0).
+    pub speed: f64,
+}
+
+/// The collider chosen for a body.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum ColliderKind {
+    /// Oriented bounding box (PCA): debris.
+    Box,
+    /// Convex hull of the surface's vertices.
+    Hull,
+    /// V-HACD convex decomposition with this many parts.
+    Decomposition {
+        /// Number of convex parts.
+        parts: usize,
+    },
+}
+
+/// A fixed primitive of the scene; cylinders and capsules along their local
+/// z axis (URDF convention), centred on their pose.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum StaticShape {
+    /// Box of full side lengths, m.
+    Box {
+        /// Full side lengths along x, y, z, m.
+        size: [f64; 3],
+    },
+    /// Sphere.
+    Sphere {
+        /// Radius, m.
+        radius: f64,
+    },
+    /// Cylinder along z.
+    Cylinder {
+        /// Radius, m.
+        radius: f64,
+        /// Length along z, m.
+        length: f64,
+    },
+    /// Capsule along z (length of the cylindrical part, without the caps).
+    Capsule {
+        /// Radius, m.
+        radius: f64,
+        /// Length of the cylindrical part along z, m.
+        length: f64,
+    },
+}
+
+/// Why a fragment was not turned into a body, or a body was removed to make room.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+pub enum RemovalReason {
+    /// Beyond [`RigidParams::max_fragments_per_object`].
+    ObjectBudget,
+    /// Beyond [`RigidParams::max_fragments`].
+    SceneBudget,
+    /// The surface encloses no valid volume (no mass properties).
+    NoVolume,
+}
+
+/// A fragment mass that left the simulation (never silently).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Removed {
+    /// The object it belonged to.
+    pub object: u32,
+    /// Its fragment index ([`Fragment::id`]).
+    pub fragment: Option<u32>,
+    /// Its body, if it had already been one.
+    pub body: Option<BodyId>,
+    /// Its mass, kg (solid mass; the points' mass for [`RemovalReason::NoVolume`]).
+    pub mass: f64,
+    /// Why.
+    pub reason: RemovalReason,
+}
+
+/// What [`RigidWorld::add_fragments`] did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct AddReport {
+    /// Body of each fragment given, in the order given (`None`: removed, see `removed`).
+    pub bodies: Vec<Option<BodyId>>,
+    /// Fragments not added and bodies removed to keep the budget.
+    pub removed: Vec<Removed>,
+    /// Total mass in `removed`, kg.
+    pub removed_mass: f64,
+}
+
+/// Seconds per phase of one step (rapier's own counters plus ours).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct StepTimes {
+    /// Whole step, s.
+    pub total_s: f64,
+    /// rapier: user changes, s.
+    pub user_changes_s: f64,
+    /// rapier: broad and narrow phase, s.
+    pub collision_s: f64,
+    /// rapier: islands, s.
+    pub islands_s: f64,
+    /// rapier: constraint solver, s.
+    pub solver_s: f64,
+    /// rapier: continuous collision detection, s.
+    pub ccd_s: f64,
+    /// Ours: snapshot, non-finite scan, impacts, s.
+    pub bookkeeping_s: f64,
+}
+
+/// What one [`RigidWorld::step`] did.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RigidStepReport {
+    /// Simulated time after the step, s.
+    pub time: f64,
+    /// Impacts of breakable bodies.
+    pub impacts: Vec<Impact>,
+    /// Bodies frozen this step because their state became non-finite.
+    pub quarantined: Vec<BodyId>,
+    /// One error per quarantined body.
+    #[serde(skip)]
+    pub errors: Vec<RigidError>,
+    /// Fragment mass removed by the debris budget since the previous step
+    /// report (the same removals [`AddReport`] listed), kg.
+    pub removed_mass: f64,
+    /// Bodies asleep after the step.
+    pub sleeping: usize,
+    /// Time per phase.
+    pub times: StepTimes,
+}
+
+/// What a body is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Kind {
+    Fragment(u32),
+    Object,
+}
+
+/// A body's state before a step.
+#[derive(Debug, Clone, Copy)]
+struct Snapshot {
+    pose: Pose,
+    linvel: Vector,
+    angvel: Vector,
+    com: Vector,
+}
+
+impl Snapshot {
+    fn of(rb: &RigidBody) -> Snapshot {
+        Snapshot { pose: *rb.position(), linvel: rb.linvel(), angvel: rb.angvel(), com: rb.center_of_mass() }
+    }
+}
+
+/// What a step needs about a body, indexed by its rapier handle's arena index.
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    id: u64,
+    dynamic: bool,
+    quarantined: bool,
+    /// Bound on the distance from the centre of mass to any contact point, m.
+    reach: f64,
+    /// Step index the snapshot belongs to (`prev` is stale otherwise: the body slept).
+    stamp: u64,
+    prev: Snapshot,
+}
+
+impl Slot {
+    /// Pre-step velocity at world point `p`, m/s (zero if fixed or asleep).
+    fn velocity_at(&self, p: Vector, stamp: u64) -> Vector {
+        if self.dynamic && self.stamp == stamp {
+            self.prev.linvel + self.prev.angvel.cross(p - self.prev.com)
+        } else {
+            Vector::ZERO
+        }
+    }
+
+    /// Bound on the pre-step speed of any point within reach, m/s.
+    fn speed_bound(&self, stamp: u64) -> f64 {
+        if self.dynamic && self.stamp == stamp {
+            self.prev.linvel.length() + self.prev.angvel.length() * self.reach
+        } else {
+            0.0
+        }
+    }
+}
+
+fn slot_index(h: RigidBodyHandle) -> usize {
+    h.into_raw_parts().0 as usize
+}
+
+#[derive(Debug, Clone)]
+struct Record {
+    handle: RigidBodyHandle,
+    object: u32,
+    kind: Kind,
+    mass: f64,
+    dynamic: bool,
+    quarantined: bool,
+    /// Inverse of the body frame at insertion (maps the surface as given to the body frame).
+    initial_inv: Isometry3<f64>,
+    collider_kind: ColliderKind,
+    size: f64,
+}
+
+/// Budget key: (mass bits, id); positive f64 bits order like the values.
+type Key = (u64, u64);
+
+const STATIC_TAG: u128 = 1 << 100;
+
+/// The rigid-body world: rapier3d's pipeline, broad and narrow phase,
+/// islands and CCD, plus the bookkeeping of bodies, budgets and reports.
+pub struct RigidWorld {
+    params: RigidParams,
+    world: PhysicsWorld,
+    records: BTreeMap<u64, Record>,
+    next_id: u64,
+    statics: Vec<String>,
+    per_object: BTreeMap<u32, BTreeSet<Key>>,
+    scene: BTreeSet<Key>,
+    removed_since_step: f64,
+    removed_total: f64,
+    time: f64,
+    slots: Vec<Option<Slot>>,
+    /// Steps taken.
+    steps: u64,
+    /// Bodies inserted or given a velocity since the last step.
+    touched: Vec<RigidBodyHandle>,
+}
+
+impl RigidWorld {
+    /// An empty world with `params` (and the ground plane if
+    /// `params.ground_height` is set).
+    pub fn new(params: &RigidParams) -> Result<RigidWorld, RigidError> {
+        params.validate()?;
+        let mut world = PhysicsWorld::new();
+        world.gravity = convert::vec(&V3::from(params.gravity));
+        let ip = &mut world.integration_parameters;
+        ip.dt = params.dt;
+        ip.length_unit = params.length_unit;
+        ip.num_solver_iterations = params.solver_iterations;
+        // Keep the absolute speed cap at rapier's 400 m/s whatever the length unit.
+        ip.normalized_max_linear_velocity = 400.0 / params.length_unit;
+        if !params.ccd {
+            ip.max_ccd_substeps = 0;
+        }
+        let mut w = RigidWorld {
+            params: params.clone(),
+            world,
+            records: BTreeMap::new(),
+            next_id: 0,
+            statics: Vec::new(),
+            per_object: BTreeMap::new(),
+            scene: BTreeSet::new(),
+            removed_since_step: 0.0,
+            removed_total: 0.0,
+            time: 0.0,
+            slots: Vec::new(),
+            steps: 0,
+            touched: Vec::new(),
+        };
+        if let Some(h) = params.ground_height {
+            w.add_ground(h)?;
+        }
+        Ok(w)
+    }
+
+    /// The parameters.
+    pub fn params(&self) -> &RigidParams {
+        &self.params
+    }
+
+    fn add_static(&mut self, name: &str, builder: ColliderBuilder) -> StaticId {
+        let id = StaticId(self.statics.len() as u32);
+        self.statics.push(name.to_string());
+        let c = builder
+            .friction(self.params.friction)
+            .restitution(self.params.restitution)
+            .user_data(STATIC_TAG | id.0 as u128);
+        self.world.insert_collider(c, None);
+        id
+    }
+
+    /// Adds a fixed ground plane z = `height` (m), named "ground".
+    pub fn add_ground(&mut self, height: f64) -> Result<StaticId, RigidError> {
+        if !height.is_finite() {
+            return Err(RigidError::Static { name: "ground".into(), reason: format!("height {height} m") });
+        }
+        let c = ColliderBuilder::new(SharedShape::halfspace(Vector::Z))
+            .position(Pose::from_translation(Vector::new(0.0, 0.0, height)));
+        Ok(self.add_static("ground", c))
+    }
+
+    /// Adds a world-frame triangle mesh (m) of the fixed scene as a fixed
+    /// triangle-mesh collider (two-sided, internal edges fixed).
+    pub fn add_static_mesh(&mut self, name: &str, mesh: &TriMesh) -> Result<StaticId, RigidError> {
+        let err = |reason: String| RigidError::Static { name: name.to_string(), reason };
+        if let Some(v) = mesh.first_non_finite() {
+            return Err(err(format!("vertex {v} is not finite")));
+        }
+        if mesh.triangles.is_empty() {
+            return Err(err("no triangles".into()));
+        }
+        if let Some(t) = mesh.triangles.iter().flatten().find(|&&i| i as usize >= mesh.positions.len()) {
+            return Err(err(format!("index {t} out of range ({} vertices)", mesh.positions.len())));
+        }
+        let vertices: Vec<Vector> = mesh.positions.iter().map(convert::point).collect();
+        let c = ColliderBuilder::trimesh_with_flags(
+            vertices,
+            mesh.triangles.clone(),
+            TriMeshFlags::FIX_INTERNAL_EDGES_TWO_SIDED,
+        )
+        .map_err(|e| err(e.to_string()))?;
+        Ok(self.add_static(name, c))
+    }
+
+    /// Adds a fixed primitive at `pose` (world frame, m).
+    pub fn add_static_primitive(
+        &mut self,
+        name: &str,
+        pose: &Isometry3<f64>,
+        shape: &StaticShape,
+    ) -> Result<StaticId, RigidError> {
+        let err = |reason: String| RigidError::Static { name: name.to_string(), reason };
+        let positive = |v: f64| v.is_finite() && v > 0.0;
+        // rapier's cylinders and capsules run along y; URDF's along z.
+        let y_to_z = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+        let (s, local) = match *shape {
+            StaticShape::Box { size } if size.iter().all(|&v| positive(v)) => {
+                (SharedShape::cuboid(size[0] / 2.0, size[1] / 2.0, size[2] / 2.0), UnitQuaternion::identity())
+            }
+            StaticShape::Sphere { radius } if positive(radius) => {
+                (SharedShape::ball(radius), UnitQuaternion::identity())
+            }
+            StaticShape::Cylinder { radius, length } if positive(radius) && positive(length) => {
+                (SharedShape::cylinder(length / 2.0, radius), y_to_z)
+            }
+            StaticShape::Capsule { radius, length }
+                if positive(radius) && length.is_finite() && length >= 0.0 =>
+            {
+                (SharedShape::capsule_y(length / 2.0, radius), y_to_z)
+            }
+            other => return Err(err(format!("{other:?}: dimensions must be finite and positive"))),
+        };
+        if !(pose.translation.vector.iter().all(|v| v.is_finite())
+            && pose.rotation.coords.iter().all(|v| v.is_finite()))
+        {
+            return Err(err("pose is not finite".into()));
+        }
+        let p = pose * Isometry3::from_parts(Translation3::identity(), local);
+        Ok(self.add_static(name, ColliderBuilder::new(s).position(convert::pose(&p))))
+    }
+
+    /// Name of a fixed part of the scene.
+    pub fn static_name(&self, id: StaticId) -> Option<&str> {
+        self.statics.get(id.0 as usize).map(String::as_str)
+    }
+
+    fn insert(
+        &mut self,
+        object: u32,
+        kind: Kind,
+        prep: shapes::Prepared,
+        dynamic: bool,
+        linvel: V3,
+        angvel: V3,
+    ) -> BodyId {
+        let id = BodyId(self.next_id);
+        self.next_id += 1;
+        let p = &self.params;
+        let builder = if dynamic { RigidBodyBuilder::dynamic() } else { RigidBodyBuilder::fixed() };
+        let mut rb = builder
+            .pose(convert::pose(&prep.frame))
+            .linvel(convert::vec(&linvel))
+            .angvel(convert::vec(&angvel))
+            .additional_mass_properties(RapierMass::new(
+                Vector::ZERO,
+                prep.mass,
+                convert::vec(&prep.principal),
+            ))
+            .ccd_enabled(p.ccd && prep.size < p.ccd_size)
+            .user_data(id.0 as u128)
+            .build();
+        let act = rb.activation_mut();
+        act.normalized_linear_threshold = p.sleep_linear / p.length_unit;
+        act.angular_threshold = p.sleep_angular;
+        act.time_until_sleep = p.sleep_time;
+        let collider = ColliderBuilder::new(prep.shape)
+            .position(prep.shape_pose)
+            .density(0.0)
+            .friction(p.friction)
+            .restitution(p.restitution)
+            .contact_skin(prep.skin)
+            .user_data(id.0 as u128);
+        let (handle, _) = self.world.insert(rb, collider);
+        // rapier folds the additional mass properties in at the next step;
+        // do it now so that the body reports them (and its momentum) at once.
+        let w = &mut self.world;
+        w.bodies[handle].recompute_mass_properties_from_colliders(&w.colliders);
+        let prev = Snapshot::of(&self.world.bodies[handle]);
+        let k = slot_index(handle);
+        if self.slots.len() <= k {
+            self.slots.resize(k + 1, None);
+        }
+        let reach = prep.reach + prep.skin + self.world.integration_parameters.prediction_distance();
+        self.slots[k] = Some(Slot { id: id.0, dynamic, quarantined: false, reach, stamp: self.steps, prev });
+        self.touched.push(handle);
+        self.records.insert(
+            id.0,
+            Record {
+                handle,
+                object,
+                kind,
+                mass: prep.mass,
+                dynamic,
+                quarantined: false,
+                initial_inv: prep.frame.inverse(),
+                collider_kind: prep.kind,
+                size: prep.size,
+            },
+        );
+        id
+    }
+
+    /// Adds a whole (unbroken) object of closed, outward-oriented surface
+    /// `surface` (world frame, m) and density `density` (kg/m^3), at rest,
+    /// as one body: dynamic, or fixed if `dynamic` is false. It is breakable
+    /// (its contacts produce [`Impact`]s) and outside the debris budget.
+    pub fn add_object(
+        &mut self,
+        object: u32,
+        surface: &TriMesh,
+        density: f64,
+        dynamic: bool,
+    ) -> Result<BodyId, RigidError> {
+        let solid = of_closed_surface(&surface.positions, &surface.triangles, density)
+            .map_err(|e| RigidError::mass(format!("object {object}"), e))?;
+        let prep = shapes::prepare(surface, &solid, &self.params);
+        Ok(self.insert(object, Kind::Object, prep, dynamic, V3::zeros(), V3::zeros()))
+    }
+
+    /// Adds one fragment of object `object`; see [`RigidWorld::add_fragments`].
+    pub fn add_fragment(
+        &mut self,
+        object: u32,
+        fragment: &Fragment,
+        density: f64,
+    ) -> Result<AddReport, RigidError> {
+        self.add_fragments(object, std::slice::from_ref(fragment), density)
+    }
+
+    /// Adds fragments of object `object` as dynamic bodies: surface
+    /// `fragment.surface` (world frame, m), exact mass properties of that
+    /// surface with density `density` (kg/m^3; `fragment.solid` is used when
+    /// it has that density), velocities carrying the momentum and angular
+    /// momentum of `fragment.motion` exactly.
+    ///
+    /// Largest first, within the debris budget: a fragment beyond it replaces
+    /// the smallest fragment body of the object (or of the scene) if it is
+    /// heavier, otherwise it is not added; either way the mass that leaves is
+    /// reported. A fragment without a valid volume is reported with its
+    /// points' mass. Errors (nothing added) only for a bad density.
+    pub fn add_fragments(
+        &mut self,
+        object: u32,
+        fragments: &[Fragment],
+        density: f64,
+    ) -> Result<AddReport, RigidError> {
+        if !(density.is_finite() && density > 0.0) {
+            return Err(RigidError::Params(format!(
+                "density = {density} kg/m^3: must be finite and positive"
+            )));
+        }
+        let mut report = AddReport { bodies: vec![None; fragments.len()], ..Default::default() };
+        let mut solids = Vec::with_capacity(fragments.len());
+        for (k, f) in fragments.iter().enumerate() {
+            let solid = match f.solid {
+                Some(s) if s.mass == s.volume * density => Ok(s),
+                _ => of_closed_surface(&f.surface.positions, &f.surface.triangles, density),
+            };
+            match solid {
+                Ok(s) if s.mass.is_finite() && s.mass > 0.0 => solids.push((k, s)),
+                _ => report.removed.push(Removed {
+                    object,
+                    fragment: Some(f.id),
+                    body: None,
+                    mass: f.mass,
+                    reason: RemovalReason::NoVolume,
+                }),
+            }
+        }
+        solids.sort_by(|a, b| b.1.mass.total_cmp(&a.1.mass).then(a.0.cmp(&b.0)));
+        for (k, solid) in solids {
+            let f = &fragments[k];
+            let mass = solid.mass;
+            // Make room, or give up on this fragment.
+            let mut admitted = true;
+            for scope in [RemovalReason::ObjectBudget, RemovalReason::SceneBudget] {
+                let Some(smallest) = self.budget_full(scope, object) else {
+                    continue;
+                };
+                match smallest {
+                    Some(key) if f64::from_bits(key.0) < mass => {
+                        let id = BodyId(key.1);
+                        let gone = self.records.get(&id.0).map(|r| (r.object, r.kind));
+                        self.remove(id);
+                        if let Some((obj, Kind::Fragment(fid))) = gone {
+                            report.removed.push(Removed {
+                                object: obj,
+                                fragment: Some(fid),
+                                body: Some(id),
+                                mass: f64::from_bits(key.0),
+                                reason: scope,
+                            });
+                        }
+                    }
+                    _ => {
+                        report.removed.push(Removed {
+                            object,
+                            fragment: Some(f.id),
+                            body: None,
+                            mass,
+                            reason: scope,
+                        });
+                        admitted = false;
+                        break;
+                    }
+                }
+            }
+            if !admitted {
+                continue;
+            }
+            let (linvel, angvel) = conserving_velocities(f, &solid);
+            let prep = shapes::prepare(&f.surface, &solid, &self.params);
+            let id = self.insert(object, Kind::Fragment(f.id), prep, true, linvel, angvel);
+            let key = (mass.to_bits(), id.0);
+            self.per_object.entry(object).or_default().insert(key);
+            self.scene.insert(key);
+            report.bodies[k] = Some(id);
+        }
+        report.removed_mass = report.removed.iter().map(|r| r.mass).sum();
+        self.removed_since_step += report.removed_mass;
+        self.removed_total += report.removed_mass;
+        Ok(report)
+    }
+
+    /// `None` if the budget of `scope` has room; otherwise its smallest
+    /// fragment body (`None` inside if the budget is zero).
+    fn budget_full(&self, scope: RemovalReason, object: u32) -> Option<Option<Key>> {
+        let (set, limit) = match scope {
+            RemovalReason::ObjectBudget => {
+                (self.per_object.get(&object), self.params.max_fragments_per_object)
+            }
+            _ => (Some(&self.scene), self.params.max_fragments),
+        };
+        let len = set.map_or(0, |s| s.len());
+        if len < limit {
+            None
+        } else {
+            Some(set.and_then(|s| s.first().copied()))
+        }
+    }
+
+    /// Removes a body (e.g. an object replaced by its fragments). Returns
+    /// whether it existed. Removing is not counted as debris.
+    pub fn remove(&mut self, id: BodyId) -> bool {
+        let Some(rec) = self.records.remove(&id.0) else {
+            return false;
+        };
+        if let Kind::Fragment(_) = rec.kind {
+            let key = (rec.mass.to_bits(), id.0);
+            if let Some(set) = self.per_object.get_mut(&rec.object) {
+                set.remove(&key);
+            }
+            self.scene.remove(&key);
+        }
+        if let Some(slot) = self.slots.get_mut(slot_index(rec.handle)) {
+            *slot = None;
+        }
+        self.world.remove_body(rec.handle);
+        true
+    }
+
+    /// Sets a body's velocity: `linear` of its centre of mass (m/s),
+    /// `angular` (rad/s, world axes). Non-finite values are caught by the
+    /// next step, which freezes the body and reports it.
+    pub fn set_velocity(&mut self, id: BodyId, linear: V3, angular: V3) -> bool {
+        let Some(rec) = self.records.get(&id.0) else {
+            return false;
+        };
+        let Some(rb) = self.world.bodies.get_mut(rec.handle) else {
+            return false;
+        };
+        rb.set_linvel(convert::vec(&linear), true);
+        rb.set_angvel(convert::vec(&angular), true);
+        self.touched.push(rec.handle);
+        true
+    }
+
+    /// Advances the world by `params.dt`: rapier's step, then the
+    /// non-finite scan (quarantine) and the impacts.
+    pub fn step(&mut self) -> RigidStepReport {
+        let t0 = Instant::now();
+        let stamp = self.steps;
+        // Snapshot of the bodies that can move this step (awake, or touched
+        // since the last step), and the ones fast enough for an impact.
+        let mut moving: Vec<RigidBodyHandle> = self.world.islands.active_bodies().collect();
+        moving.append(&mut self.touched);
+        let half = 0.5 * self.params.impact_speed;
+        let mut fast: Vec<(u64, RigidBodyHandle)> = Vec::new();
+        for &h in &moving {
+            let (Some(rb), Some(Some(slot))) = (self.world.bodies.get(h), self.slots.get_mut(slot_index(h)))
+            else {
+                continue;
+            };
+            slot.prev = Snapshot::of(rb);
+            slot.stamp = stamp;
+            if !slot.quarantined && slot.speed_bound(stamp) > half {
+                fast.push((slot.id, h));
+            }
+        }
+        fast.sort_unstable_by_key(|f| f.0);
+        fast.dedup_by_key(|f| f.0);
+        let t1 = Instant::now();
+        self.world.step();
+        let t2 = Instant::now();
+        self.steps += 1;
+        self.time += self.params.dt;
+        let mut rep = RigidStepReport { time: self.time, ..Default::default() };
+
+        // Quarantine: rapier's own detection (it disabled and rolled back the
+        // body), then our scan of the bodies that moved.
+        let mut bad: Vec<(BodyId, &str)> = Vec::new();
+        for &h in self.world.quarantine().bodies() {
+            if let Some(rb) = self.world.bodies.get(h) {
+                bad.push((BodyId(rb.user_data as u64), "non-finite pose or velocity caught by rapier"));
+            }
+        }
+        for &h in &moving {
+            if let Some(rb) = self.world.bodies.get(h) {
+                if rb.is_enabled()
+                    && !(rb.position().is_finite() && rb.linvel().is_finite() && rb.angvel().is_finite())
+                {
+                    bad.push((BodyId(rb.user_data as u64), "non-finite pose or velocity after the step"));
+                }
+            }
+        }
+        for (id, what) in bad {
+            self.freeze(id, what, &mut rep);
+        }
+        self.impacts(&fast, stamp, &mut rep.impacts);
+        rep.sleeping = self
+            .slots
+            .iter()
+            .flatten()
+            .filter(|s| s.dynamic && !s.quarantined)
+            .filter(|s| {
+                self.records
+                    .get(&s.id)
+                    .and_then(|r| self.world.bodies.get(r.handle))
+                    .is_some_and(|rb| rb.is_sleeping())
+            })
+            .count();
+        rep.removed_mass = std::mem::take(&mut self.removed_since_step);
+        let c = &self.world.physics_pipeline.counters;
+        rep.times = StepTimes {
+            total_s: t0.elapsed().as_secs_f64(),
+            user_changes_s: c.stages.user_changes.time().as_secs_f64(),
+            collision_s: c.stages.collision_detection_time.time().as_secs_f64(),
+            islands_s: c.stages.island_construction_time.time().as_secs_f64(),
+            solver_s: c.stages.solver_time.time().as_secs_f64(),
+            ccd_s: c.stages.ccd_time.time().as_secs_f64(),
+            bookkeeping_s: ((t1 - t0) + t2.elapsed()).as_secs_f64(),
+        };
+        rep
+    }
+
+    /// Freezes a body: disabled (no collisions, no motion), zero velocity,
+    /// back at its last finite pose.
+    fn freeze(&mut self, id: BodyId, what: &str, rep: &mut RigidStepReport) {
+        let Some(rec) = self.records.get_mut(&id.0) else {
+            return;
+        };
+        if rec.quarantined {
+            return;
+        }
+        rec.quarantined = true;
+        let slot = self.slots.get_mut(slot_index(rec.handle)).and_then(Option::as_mut);
+        let last = slot.as_ref().map(|s| s.prev.pose).filter(|p| p.is_finite());
+        if let Some(slot) = slot {
+            slot.quarantined = true;
+        }
+        if let Some(rb) = self.world.bodies.get_mut(rec.handle) {
+            if !rb.position().is_finite() {
+                let initial = convert::pose(&rec.initial_inv.inverse());
+                rb.set_position(last.unwrap_or(initial), false);
+            }
+            rb.set_linvel(Vector::ZERO, false);
+            rb.set_angvel(Vector::ZERO, false);
+            rb.set_enabled(false);
+        }
+        rep.quarantined.push(id);
+        rep.errors.push(RigidError::NonFinite { body: id, what: what.to_string() });
+    }
+
+    fn other_of(&self, collider: ColliderHandle) -> Option<Other> {
+        let c = self.world.colliders.get(collider)?;
+        if c.user_data & STATIC_TAG != 0 {
+            Some(Other::Static(StaticId((c.user_data & 0xffff_ffff) as u32)))
+        } else {
+            Some(Other::Body(BodyId(c.user_data as u64)))
+        }
+    }
+
+    fn slot_of(&self, id: BodyId) -> Option<&Slot> {
+        let rec = self.records.get(&id.0)?;
+        self.slots.get(slot_index(rec.handle))?.as_ref()
+    }
+
+    /// Impacts of the step just taken. Only pairs with a body in `fast`
+    /// (pre-step speed bound above half the impact speed, sorted by id) can
+    /// approach faster than the impact speed; each such pair is visited once
+    /// and gives one record per body in it.
+    fn impacts(&self, fast: &[(u64, RigidBodyHandle)], stamp: u64, out: &mut Vec<Impact>) {
+        let bodies = &self.world.bodies;
+        for &(xid, xh) in fast {
+            let (Some(Some(x)), Some(rb)) = (self.slots.get(slot_index(xh)), bodies.get(xh)) else {
+                continue;
+            };
+            if x.quarantined || !rb.is_enabled() {
+                continue;
+            }
+            let Some(&xc) = rb.colliders().first() else { continue };
+            for pair in self.world.narrow_phase.contact_pairs_with(xc) {
+                let (ours_first, oc) =
+                    if pair.collider1 == xc { (true, pair.collider2) } else { (false, pair.collider1) };
+                let Some(other) = self.other_of(oc) else { continue };
+                let y = match other {
+                    Other::Body(yid) => {
+                        // Pairs of two fast bodies are visited from the smaller id.
+                        if yid.0 < xid && fast.binary_search_by_key(&yid.0, |f| f.0).is_ok() {
+                            continue;
+                        }
+                        self.slot_of(yid)
+                    }
+                    Other::Static(_) => None,
+                };
+                let bound = x.speed_bound(stamp) + y.map_or(0.0, |y| y.speed_bound(stamp));
+                if bound <= self.params.impact_speed {
+                    continue;
+                }
+                let sign = if ours_first { -1.0 } else { 1.0 };
+                let mut impulse = 0.0;
+                let mut weighted_point = Vector::ZERO;
+                let mut weighted_normal = Vector::ZERO;
+                for m in pair.solver_manifolds() {
+                    for sc in &m.data.solver_contacts {
+                        let idx = (sc.contact_id[0] & !NEW_CONTACT_BIT) as usize;
+                        let Some(pt) = m.points.get(idx) else { continue };
+                        let j = pt.data.impulse;
+                        if j.is_nan() || j <= 0.0 {
+                            continue;
+                        }
+                        let (a, b) = m.data.solver_contact_world_points(sc, bodies);
+                        impulse += j;
+                        weighted_point += (a + b) * (0.5 * j);
+                        weighted_normal += m.data.normal * (sign * j);
+                    }
+                }
+                if impulse.is_nan() || impulse <= 0.0 || weighted_normal.length() == 0.0 {
+                    continue;
+                }
+                let point = weighted_point / impulse;
+                let normal = weighted_normal.normalize();
+                let vy = y.map_or(Vector::ZERO, |y| y.velocity_at(point, stamp));
+                let speed = -(x.velocity_at(point, stamp) - vy).dot(normal);
+                if speed > self.params.impact_speed {
+                    let (point, normal) = (convert::to_p3(point), convert::to_v3(normal));
+                    out.push(Impact { body: BodyId(xid), other, point, normal, impulse, speed });
+                    if let Other::Body(yid) = other {
+                        out.push(Impact {
+                            body: yid,
+                            other: Other::Body(BodyId(xid)),
+                            point,
+                            normal: -normal,
+                            impulse,
+                            speed,
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// Ids of all bodies (quarantined ones included), in order of addition.
+    pub fn bodies(&self) -> impl Iterator<Item = BodyId> + '_ {
+        self.records.keys().map(|&k| BodyId(k))
+    }
+
+    /// Number of bodies.
+    pub fn len(&self) -> usize {
+        self.records.len()
+    }
+
+    /// True without bodies.
+    pub fn is_empty(&self) -> bool {
+        self.records.is_empty()
+    }
+
+    /// Rigid transform from the body's surface as it was given (world
+    /// frame, m) to its current placement; identity at insertion.
+    pub fn pose(&self, id: BodyId) -> Option<Isometry3<f64>> {
+        let rec = self.records.get(&id.0)?;
+        let rb = self.world.bodies.get(rec.handle)?;
+        Some(convert::to_isometry(rb.position()) * rec.initial_inv)
+    }
+
+    /// Centre of mass, m, world frame.
+    pub fn center_of_mass(&self, id: BodyId) -> Option<P3> {
+        let rec = self.records.get(&id.0)?;
+        Some(convert::to_p3(self.world.bodies.get(rec.handle)?.center_of_mass()))
+    }
+
+    /// Velocity: linear of the centre of mass (m/s), angular (rad/s, world axes).
+    pub fn velocity(&self, id: BodyId) -> Option<(V3, V3)> {
+        let rec = self.records.get(&id.0)?;
+        let rb = self.world.bodies.get(rec.handle)?;
+        Some((convert::to_v3(rb.linvel()), convert::to_v3(rb.angvel())))
+    }
+
+    /// Mass (kg), centre of mass (m) and inertia about it (kg m^2, world
+    /// axes) as rapier holds them for this body (read back from rapier).
+    pub fn mass_properties(&self, id: BodyId) -> Option<(f64, P3, Matrix3<f64>)> {
+        let rec = self.records.get(&id.0)?;
+        let rb = self.world.bodies.get(rec.handle)?;
+        Some((rb.mass(), convert::to_p3(rb.center_of_mass()), world_inertia(rb)))
+    }
+
+    /// The collider chosen for the body.
+    pub fn collider_kind(&self, id: BodyId) -> Option<ColliderKind> {
+        self.records.get(&id.0).map(|r| r.collider_kind)
+    }
+
+    /// Longest PCA extent of the body's surface, m.
+    pub fn size(&self, id: BodyId) -> Option<f64> {
+        self.records.get(&id.0).map(|r| r.size)
+    }
+
+    /// The object a body belongs to, and its fragment index (`None`: the whole object).
+    pub fn origin(&self, id: BodyId) -> Option<(u32, Option<u32>)> {
+        self.records.get(&id.0).map(|r| {
+            (
+                r.object,
+                match r.kind {
+                    Kind::Fragment(f) => Some(f),
+                    Kind::Object => None,
+                },
+            )
+        })
+    }
+
+    /// True if the body was frozen for non-finite state.
+    pub fn is_quarantined(&self, id: BodyId) -> bool {
+        self.records.get(&id.0).is_some_and(|r| r.quarantined)
+    }
+
+    /// True if the body sleeps.
+    pub fn is_sleeping(&self, id: BodyId) -> bool {
+        self.records
+            .get(&id.0)
+            .and_then(|r| self.world.bodies.get(r.handle))
+            .is_some_and(|rb| rb.is_sleeping())
+    }
+
+    /// Number of dynamic bodies asleep.
+    pub fn sleeping(&self) -> usize {
+        self.live().filter(|(_, rb)| rb.is_sleeping()).count()
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.time
+    }
+
+    /// Fragment mass removed by the debris budget so far, kg.
+    pub fn removed_mass(&self) -> f64 {
+        self.removed_total
+    }
+
+    /// Dynamic, enabled bodies.
+    fn live(&self) -> impl Iterator<Item = (&Record, &RigidBody)> + '_ {
+        self.records.values().filter(|r| r.dynamic && !r.quarantined).filter_map(|r| {
+            let rb = self.world.bodies.get(r.handle)?;
+            Some((r, rb))
+        })
+    }
+
+    /// Kinetic energy of the dynamic bodies, J.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.live()
+            .map(|(_, rb)| {
+                let v = convert::to_v3(rb.linvel());
+                let w = convert::to_v3(rb.angvel());
+                0.5 * rb.mass() * v.norm_squared() + 0.5 * w.dot(&(world_inertia(rb) * w))
+            })
+            .sum()
+    }
+
+    /// Gravitational potential energy of the dynamic bodies, -sum m g . c, J.
+    pub fn potential_energy(&self) -> f64 {
+        let g = V3::from(self.params.gravity);
+        self.live().map(|(_, rb)| -rb.mass() * g.dot(&convert::to_v3(rb.center_of_mass()))).sum()
+    }
+
+    /// Total linear momentum of the dynamic bodies, N s.
+    pub fn momentum(&self) -> V3 {
+        self.live().map(|(_, rb)| convert::to_v3(rb.linvel()) * rb.mass()).sum()
+    }
+
+    /// Total angular momentum of the dynamic bodies about `about` (m), kg m^2/s.
+    pub fn angular_momentum(&self, about: P3) -> V3 {
+        self.live()
+            .map(|(_, rb)| {
+                let c = convert::to_p3(rb.center_of_mass());
+                let v = convert::to_v3(rb.linvel());
+                let w = convert::to_v3(rb.angvel());
+                world_inertia(rb) * w + (c - about).cross(&(v * rb.mass()))
+            })
+            .sum()
+    }
+}
+
+/// World-frame inertia about the centre of mass of a rapier body, kg m^2.
+fn world_inertia(rb: &RigidBody) -> Matrix3<f64> {
+    let local = convert::to_matrix3(&rb.mass_properties().local_mprops.reconstruct_inertia_matrix());
+    let r = convert::to_unit_quaternion(rb.position().rotation).to_rotation_matrix().into_inner();
+    r * local * r.transpose()
+}
+
+/// Velocities of a rigid body of mass properties `solid` that carry the
+/// momentum and angular momentum of the fragment's points: v = p / M and
+/// I w = L_c + (c_points - c_solid) x p.
+fn conserving_velocities(f: &Fragment, solid: &crate::fragments::MassProperties) -> (V3, V3) {
+    let m = &f.motion;
+    let v = m.momentum / solid.mass;
+    let l = m.angular_momentum + (m.com - solid.com).cross(&m.momentum);
+    let (q, principal) = shapes::principal_axes(&solid.inertia);
+    let local = q.inverse_transform_vector(&l);
+    let inv = principal.map(|i| if i > 0.0 { 1.0 / i } else { 0.0 });
+    let w = q.transform_vector(&local.component_mul(&inv));
+    (v, w)
+}
