@@ -232,6 +232,22 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// Rigid fragments falling onto a table (dt 1/240 s): steps/s, and the time
+    /// to turn the fragments into bodies.
+    Rigid {
+        /// Fragment counts.
+        #[arg(long, value_delimiter = ',', default_values_t = [10usize, 100, 1000])]
+        fragments: Vec<usize>,
+        /// Steps per run.
+        #[arg(long, default_value_t = 480)]
+        steps: usize,
+        /// Also run each count piled 10 layers high.
+        #[arg(long)]
+        pile: bool,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Breaking-impulse convergence: the 20 x 20 cm x 8 mm ceramic tile hit at
     /// its centre, over mesh resolution and time step.
     Convergence {
@@ -490,6 +506,36 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("{}", json(&cells)?);
             } else {
                 emit!("{}", app::bench::shell_table(&cells));
+            }
+        }
+        Command::Bench { which: Bench::Rigid { fragments, steps, pile, json: as_json } } => {
+            use shatter::rigid::bench::{bench_layout, Layout};
+            let mut rows = vec![];
+            for &n in &fragments {
+                rows.push(("spread", bench_layout(n, steps, Layout::Spread)));
+                if pile {
+                    rows.push(("pile", bench_layout(n, steps, Layout::Pile)));
+                }
+            }
+            if as_json {
+                let v: Vec<_> = rows.iter().map(|(l, r)| serde_json::json!({"layout": l, "row": r})).collect();
+                emitln!("{}", json(&v)?);
+            } else {
+                emitln!("| fragments | layout | dt s | convert ms | steps/s | busy steps | busy steps/s | sleeping at end |");
+                emitln!("|---|---|---|---|---|---|---|---|");
+                for (l, r) in rows {
+                    emitln!(
+                        "| {} | {} | {:.5} | {:.2} | {:.0} | {} | {:.0} | {} |",
+                        r.n,
+                        l,
+                        r.dt,
+                        r.convert_ms,
+                        r.steps_per_s,
+                        r.busy_steps,
+                        r.busy_steps_per_s,
+                        r.sleeping
+                    );
+                }
             }
         }
         Command::Bench { which: Bench::Fracture { frames, json: as_json } } => {
