@@ -29,5 +29,6 @@ pub mod rigid;
 pub mod scene;
 pub mod shell;
 pub mod springs;
+pub mod world;
 
 pub use error::{Error, Result};

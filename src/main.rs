@@ -518,7 +518,8 @@ fn run(cli: Cli) -> Result<(), Error> {
                 }
             }
             if as_json {
-                let v: Vec<_> = rows.iter().map(|(l, r)| serde_json::json!({"layout": l, "row": r})).collect();
+                let v: Vec<_> =
+                    rows.iter().map(|(l, r)| serde_json::json!({"layout": l, "row": r})).collect();
                 emitln!("{}", json(&v)?);
             } else {
                 emitln!("| fragments | layout | dt s | convert ms | steps/s | busy steps | busy steps/s | sleeping at end |");

@@ -58,6 +58,30 @@ pub struct Fragment {
     pub solid: Option<MassProperties>,
 }
 
+/// The closed surface of a whole, unbroken thick shell: S, S' wound the
+/// other way, and side quads on the boundary edges of S (the rim of an open
+/// mesh), m. Its volume is the shell's.
+pub fn closed_shell(shell: &crate::shell::Shell) -> TriMesh {
+    let n = shell.outer.positions.len() as u32;
+    let mut positions = shell.outer.positions.clone();
+    positions.extend_from_slice(&shell.inner);
+    let mut triangles = Vec::with_capacity(2 * shell.outer.triangles.len());
+    let mut directed: Vec<(u32, u32)> = Vec::with_capacity(3 * shell.outer.triangles.len());
+    for &[a, b, c] in &shell.outer.triangles {
+        triangles.push([a, b, c]);
+        triangles.push([c + n, b + n, a + n]);
+        directed.extend([(a, b), (b, c), (c, a)]);
+    }
+    directed.sort_unstable();
+    for &(a, b) in &directed {
+        if directed.binary_search(&(b, a)).is_err() {
+            triangles.push([a, a + n, b + n]);
+            triangles.push([a, b + n, b]);
+        }
+    }
+    TriMesh { positions, triangles, colors: vec![] }
+}
+
 /// The fragments of the shell simulated by `sim` and cracked by `fr`, with
 /// material density `density` (kg/m^3), largest mass first.
 pub fn extract(fr: &Fracture, sim: &Simulator, density: f64, placement: Placement) -> Vec<Fragment> {

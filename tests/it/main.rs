@@ -10,3 +10,4 @@ mod rigid;
 mod scene_urdf;
 mod shell;
 mod springs;
+mod world;

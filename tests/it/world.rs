@@ -1,0 +1,81 @@
+//! The scene-level hand-over between the rigid stage and the fracture
+//! stage, on the bundled scene.
+
+use shatter::{
+    app::default_scene,
+    config::Config,
+    geom::{P3, V3},
+    world::{State, World, WorldParams},
+};
+
+fn bundled() -> World {
+    let cfg = Config::builtin();
+    let scene = shatter::scene::load(&default_scene(), &cfg).unwrap();
+    World::from_scene(&scene, &cfg, &WorldParams::default()).unwrap()
+}
+
+#[test]
+fn objects_rest_on_the_table_without_being_simulated() {
+    let mut w = bundled();
+    assert_eq!(w.objects.len(), 4, "vase, glass, tile, box");
+    for o in &w.objects {
+        assert!(o.mass > 0.0, "{} has no mass", o.name);
+    }
+    for _ in 0..240 {
+        let s = w.step().unwrap();
+        assert!(s.hit.is_empty(), "resting objects were hit at {} s: {:?}", s.time, s.hit);
+    }
+    for o in &w.objects {
+        assert_eq!(o.state, State::Intact, "{}", o.name);
+        let p = w.rigid.pose(o.body.unwrap()).unwrap();
+        assert!(p.translation.vector.norm() < 0.01, "{} moved by {:?}", o.name, p.translation.vector);
+    }
+}
+
+#[test]
+fn a_vase_thrown_onto_the_table_breaks_and_its_fragments_keep_the_mass() {
+    let mut w = bundled();
+    let vase = w.find("vase").unwrap();
+    let body = w.objects[vase].body.unwrap();
+    // Lift it 10 cm and throw it down at 8 m/s.
+    w.rigid.set_velocity(body, V3::new(0.0, 0.0, -8.0), V3::zeros());
+    let mut broke = false;
+    for _ in 0..60 {
+        let s = w.step().unwrap();
+        if s.broken.contains(&vase) {
+            broke = true;
+            break;
+        }
+    }
+    let o = &w.objects[vase];
+    assert!(broke, "the vase did not break: {:?}", o.hits);
+    assert_eq!(o.state, State::Broken);
+    let hit = o.hits.last().unwrap();
+    eprintln!("vase hit: {hit:?}");
+    assert!(hit.contact && hit.against.as_deref() == Some("table"), "{hit:?}");
+    assert!(hit.fragments > 1 && o.body.is_none());
+    // Mass: fragments (as spring points) equal the object's spring mass; the
+    // bodies hold it less what the debris budget removed (reported).
+    let bodies: f64 = o.fragments.iter().map(|&b| w.rigid.mass_properties(b).unwrap().0).sum();
+    assert!(bodies > 0.0 && bodies <= hit.fragment_mass * 1.05 + 1e-12, "{bodies} vs {}", hit.fragment_mass);
+    assert!(
+        (hit.fragment_mass - o.mass).abs() < 0.1 * o.mass,
+        "springs {} kg vs body {} kg",
+        hit.fragment_mass,
+        o.mass
+    );
+}
+
+#[test]
+fn a_light_tap_does_not_break_the_box() {
+    let mut w = bundled();
+    let b = w.find("box").unwrap();
+    let body = w.objects[b].body.unwrap();
+    let c = w.rigid.center_of_mass(body).unwrap();
+    let hit = w.impact(b, c + V3::new(0.08, 0.0, 0.0), V3::new(-0.01, 0.0, 0.0)).unwrap().unwrap();
+    assert!(!hit.broke, "{hit:?}");
+    assert_eq!(w.objects[b].state, State::Survived);
+    let (v, _) = w.rigid.velocity(body).unwrap();
+    assert!(v.x < 0.0, "the tap must push the box: {v:?}");
+    let _ = P3::origin();
+}
