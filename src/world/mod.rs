@@ -144,6 +144,10 @@ pub struct WorldStep {
     pub fracture_s: f64,
 }
 
+/// The strongest contact of an object in a step: impulse (N*s), point (m),
+/// impulse vector (N*s), what it hit.
+type Strongest = (f64, P3, V3, Option<String>);
+
 /// The scene: a rigid world and the breakable objects in it.
 pub struct World {
     /// Parameters.
@@ -216,7 +220,7 @@ impl World {
         let rep = self.rigid.step();
         let mut out = WorldStep { time: rep.time, rigid_s: t0.elapsed().as_secs_f64(), ..Default::default() };
         // The strongest contact impulse per intact object this step.
-        let mut best: Vec<Option<(f64, P3, V3, Option<String>)>> = vec![None; self.objects.len()];
+        let mut best: Vec<Option<Strongest>> = vec![None; self.objects.len()];
         for imp in &rep.impacts {
             let Some(i) = self.objects.iter().position(|o| o.body == Some(imp.body)) else { continue };
             if imp.impulse < self.params.min_impulse {
