@@ -75,10 +75,89 @@ pub struct DemoReport {
     pub scene: inspect::InspectReport,
     /// The thick shell of every breakable object.
     pub shells: Vec<DemoShell>,
+    /// The scripted experiment: what became of each object.
+    pub experiment: Vec<DemoObject>,
     /// Files written.
     pub files: Vec<PathBuf>,
     /// Wall time, s.
     pub seconds: f64,
+}
+
+/// One object after the demo's experiment (also in `summary.json`).
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct DemoObject {
+    /// Link name.
+    pub object: String,
+    /// Material.
+    pub material: String,
+    /// What was done to it.
+    pub action: String,
+    /// What became of it.
+    pub state: crate::world::State,
+    /// Its mass, kg.
+    pub mass: f64,
+    /// Fragments that are rigid bodies now.
+    pub fragments: usize,
+    /// Mass of its fragment bodies, kg (the debris budget's removals are in `removed_mass`).
+    pub fragment_mass: f64,
+    /// Largest fragment, kg.
+    pub largest: f64,
+    /// Mass removed by the debris budget, kg.
+    pub removed_mass: f64,
+    /// The hits that were simulated.
+    pub hits: Vec<crate::world::Hit>,
+}
+
+/// A scripted hit: time s, object, impulse N*s, offset of the point from
+/// the object's centre of mass m, what it stands for.
+type ScriptedHit = (f64, &'static str, [f64; 3], [f64; 3], &'static str);
+
+/// The demo's scripted experiment on the bundled scene, in simulated time:
+/// the vase pushed off the table (it breaks, or not, when it lands), a
+/// projectile's impulse through the glass, a hammer's on the tile, and a
+/// push of the box that must not break it. Returns the world after
+/// `duration` s.
+pub fn demo_experiment(
+    config: &Config,
+    duration: f64,
+    bar: &indicatif::ProgressBar,
+) -> Result<(crate::world::World, Vec<(String, String)>), Error> {
+    use crate::geom::V3;
+    let scene = crate::scene::load(&default_scene(), config)?;
+    let mut w = crate::world::World::from_scene(&scene, config, &crate::world::WorldParams::default())?;
+    let mut actions = vec![];
+    let find = |w: &crate::world::World, n: &str| {
+        w.find(n).ok_or_else(|| Error::Internal(format!("the bundled scene has no '{n}'")))
+    };
+    let vase = find(&w, "vase")?;
+    if let Some(b) = w.objects[vase].body {
+        w.rigid.set_velocity(b, V3::new(1.5, 0.0, 0.0), V3::zeros());
+        actions.push(("vase".into(), "pushed off the table at 1.5 m/s".into()));
+    }
+    let script: [ScriptedHit; 3] = [
+        (0.1, "glass", [0.25, 0.0, 0.0], [-0.035, 0.0, 0.02], "a 25 g projectile at 10 m/s"),
+        (0.2, "tile", [0.0, 0.0, -1.5], [0.0, 0.0, 0.004], "a hammer blow at its centre"),
+        (0.3, "box", [-0.02, 0.0, 0.0], [0.075, 0.0, 0.0], "a gentle push"),
+    ];
+    let mut next = 0;
+    let steps = (duration / w.params.rigid.dt).ceil() as u64;
+    bar.set_length(steps);
+    for _ in 0..steps {
+        while next < script.len() && w.time() >= script[next].0 {
+            let (_, name, j, off, what) = script[next];
+            let i = find(&w, name)?;
+            if let Some(b) = w.objects[i].body {
+                let c = w.rigid.center_of_mass(b).unwrap_or(crate::geom::P3::origin());
+                bar.set_message(format!("{name}: {what}"));
+                w.impact(i, c + V3::from(off), V3::from(j))?;
+                actions.push((name.to_string(), what.to_string()));
+            }
+            next += 1;
+        }
+        w.step()?;
+        bar.inc(1);
+    }
+    Ok((w, actions))
 }
 
 impl std::fmt::Display for DemoReport {
@@ -108,6 +187,29 @@ impl std::fmt::Display for DemoReport {
                 )?;
             }
         }
+        writeln!(f)?;
+        writeln!(
+            f,
+            "{:<8} {:<44} {:>9} {:>9} {:>9} {:>11}",
+            "object", "what happened", "result", "fragments", "mass kg", "largest kg"
+        )?;
+        for o in &self.experiment {
+            let result = match o.state {
+                crate::world::State::Intact => "intact",
+                crate::world::State::Survived => "survived",
+                crate::world::State::Broken => "broken",
+            };
+            writeln!(
+                f,
+                "{:<8} {:<44} {:>9} {:>9} {:>9.4} {:>11.4}",
+                o.object,
+                if o.action.is_empty() { "-" } else { &o.action },
+                result,
+                o.fragments,
+                o.mass,
+                o.largest
+            )?;
+        }
         writeln!(f, "done in {:.2} s; wrote:", self.seconds)?;
         for p in &self.files {
             writeln!(f, "  {}", p.display())?;
@@ -118,8 +220,9 @@ impl std::fmt::Display for DemoReport {
 
 /// `shatter demo`: runs the pipeline, as far as it is built, on the bundled
 /// scene: loads it, cleans and analyses each breakable object, builds its
-/// thick shell, and writes `scene.json` and `OBJECT_outer.obj` /
-/// `OBJECT_inner.obj` into `out`.
+/// thick shell, runs the scripted experiment ([`demo_experiment`], one
+/// second simulated), and writes `scene.json`, `summary.json` and
+/// `OBJECT_outer.obj` / `OBJECT_inner.obj` into `out`.
 pub fn demo(out: &std::path::Path, config: &Config, progress: bool) -> Result<DemoReport, Error> {
     let t0 = std::time::Instant::now();
     let bar = if progress { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
@@ -149,10 +252,38 @@ pub fn demo(out: &std::path::Path, config: &Config, progress: bool) -> Result<De
         }
         shells.push(DemoShell { object: l.name.clone(), stats: sh.stats });
     }
+    bar.set_message("the experiment: push, projectile, hammer, push");
+    let (world, actions) = demo_experiment(config, 1.0, &bar)?;
+    let mut experiment = vec![];
+    for o in &world.objects {
+        let masses: Vec<f64> =
+            o.fragments.iter().filter_map(|&b| world.rigid.mass_properties(b).map(|m| m.0)).collect();
+        experiment.push(DemoObject {
+            object: o.name.clone(),
+            material: o.material.name.clone(),
+            action: actions
+                .iter()
+                .filter(|a| a.0 == o.name)
+                .map(|a| a.1.clone())
+                .collect::<Vec<_>>()
+                .join("; "),
+            state: o.state,
+            mass: o.mass,
+            fragments: o.fragments.len(),
+            fragment_mass: masses.iter().sum(),
+            largest: masses.iter().cloned().fold(0.0, f64::max),
+            removed_mass: o.hits.iter().map(|h| h.removed_mass.max(0.0)).sum(),
+            hits: o.hits.clone(),
+        });
+    }
     bar.finish_and_clear();
+    let summary = out.join("summary.json");
+    let text = serde_json::to_string_pretty(&experiment).map_err(|e| Error::Internal(e.to_string()))?;
+    output::write_atomic(&summary, text.as_bytes())?;
+    files.push(summary);
     let path = out.join("scene.json");
     let text = serde_json::to_string_pretty(&rep).map_err(|e| Error::Internal(e.to_string()))?;
     output::write_atomic(&path, text.as_bytes())?;
     files.insert(0, path);
-    Ok(DemoReport { scene: rep, shells, files, seconds: t0.elapsed().as_secs_f64() })
+    Ok(DemoReport { scene: rep, shells, experiment, files, seconds: t0.elapsed().as_secs_f64() })
 }

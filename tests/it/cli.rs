@@ -17,6 +17,29 @@ fn demo_runs_on_the_bundled_scene() {
     let j: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/scene.json")).unwrap()).unwrap();
     assert_eq!(j["scene"], "shatter_demo");
+    // The scripted experiment: the push must not break the box; every
+    // broken object's fragment bodies carry its mass (to the debris
+    // budget's reported removals and the regularised tessellation's 1%).
+    let s: Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap()).unwrap();
+    let objs = s.as_array().unwrap();
+    assert_eq!(objs.len(), 4);
+    let by = |n: &str| objs.iter().find(|o| o["object"] == n).unwrap().clone();
+    assert_ne!(by("box")["state"], "broken", "a gentle push broke the box");
+    let mut broken = 0;
+    for o in objs {
+        if o["state"] == "broken" {
+            broken += 1;
+            let (m, fm, rm) = (
+                o["mass"].as_f64().unwrap(),
+                o["fragment_mass"].as_f64().unwrap(),
+                o["removed_mass"].as_f64().unwrap(),
+            );
+            assert!(o["fragments"].as_u64().unwrap() > 1);
+            assert!((fm + rm - m).abs() < 0.01 * m, "{}: {fm} + {rm} kg vs {m} kg", o["object"]);
+        }
+    }
+    assert!(broken >= 1, "nothing broke: {s}");
 }
 
 #[test]
