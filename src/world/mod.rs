@@ -127,6 +127,9 @@ pub struct Object {
     pub hits: Vec<Hit>,
     /// Mass of the intact object, kg.
     pub mass: f64,
+    /// After a hit it survived: its cracked shell and the body pose then
+    /// (the cracks stay for the next hit).
+    pub cracked: Option<(Box<Breakable>, nalgebra::Isometry3<f64>)>,
 }
 
 /// What one [`World::step`] did.
@@ -196,6 +199,7 @@ impl World {
                         state: State::Intact,
                         hits: vec![],
                         mass,
+                        cracked: None,
                     });
                 }
             }
@@ -285,13 +289,28 @@ impl World {
                 w -= inv * (point - com).cross(&j);
             }
         }
-        let o = &self.objects[i];
-        let mut mesh = o.mesh.clone();
-        mesh.transform(&pose);
-        let mut setup = self.params.setup.clone();
-        setup.shell = ShellParams { thickness: o.thickness, relative: false, ..setup.shell };
-        let material = o.material.clone();
-        let mut b = Breakable::new(&mesh, &material, &setup)?;
+        let material = self.objects[i].material.clone();
+        let mut b = match self.objects[i].cracked.take() {
+            // Cracked before: the same shell, relaxed, moved to the body's pose.
+            Some((mut b, then)) => {
+                let delta = pose * then.inverse();
+                for k in 0..b.sim.model.points {
+                    b.sim.state.x[k] = delta * b.sim.model.rest[k];
+                }
+                b.sim.model.rest.iter_mut().for_each(|p| *p = delta * *p);
+                b.fracture.inner_rest.iter_mut().for_each(|p| *p = delta * *p);
+                b.sim.topology_changed();
+                *b
+            }
+            None => {
+                let o = &self.objects[i];
+                let mut mesh = o.mesh.clone();
+                mesh.transform(&pose);
+                let mut setup = self.params.setup.clone();
+                setup.shell = ShellParams { thickness: o.thickness, relative: false, ..setup.shell };
+                Breakable::new(&mesh, &material, &setup)?
+            }
+        };
         for k in 0..b.sim.model.points {
             let r = b.sim.state.x[k] - com;
             b.sim.state.v[k] = v + w.cross(&r);
@@ -301,11 +320,12 @@ impl World {
                 point: point.into(),
                 impulse: j.into(),
                 radius: self.params.contact_radius,
-                start: 0.0,
+                start: b.sim.state.time,
                 duration: if contact { self.params.contact_time } else { 0.0 },
             }],
             ..Default::default()
         };
+        let splits0 = b.fracture.stats.splits;
         b.advance(self.params.window, &loads)?;
         let frags = b.fragments();
         let mut hit = Hit {
@@ -316,7 +336,7 @@ impl World {
             against,
             broke: frags.len() > 1,
             fragments: 0,
-            splits: b.fracture.stats.splits,
+            splits: b.fracture.stats.splits - splits0,
             fragment_mass: frags.iter().map(|f| f.mass).sum(),
             removed_mass: 0.0,
             largest: frags.first().map(|f| f.mass).unwrap_or(0.0),
@@ -342,6 +362,9 @@ impl World {
                 self.rigid.set_velocity(body, v0 + j / mass, w0 + dw);
             }
             self.objects[i].state = State::Survived;
+            if b.fracture.stats.splits > 0 {
+                self.objects[i].cracked = Some((Box::new(b), pose));
+            }
         }
         hit.wall_s = t0.elapsed().as_secs_f64();
         self.objects[i].hits.push(hit.clone());

@@ -79,3 +79,36 @@ fn a_light_tap_does_not_break_the_box() {
     assert!(v.x < 0.0, "the tap must push the box: {v:?}");
     let _ = P3::origin();
 }
+
+/// A crack stays: a hit that cracks an object without breaking it leaves
+/// the cracks for the next hit, which then breaks it more easily.
+#[test]
+fn cracks_stay_for_the_next_hit() {
+    let mut w = bundled();
+    let g = w.find("glass").unwrap();
+    let c = w.rigid.center_of_mass(w.objects[g].body.unwrap()).unwrap();
+    let p = c + V3::new(-0.035, 0.0, 0.02);
+    // Find a blow that cracks it without breaking it.
+    let mut j = 0.02;
+    let first = loop {
+        let mut probe = bundled();
+        let h = probe.impact(g, p, V3::new(j, 0.0, 0.0)).unwrap().unwrap();
+        if h.splits > 0 {
+            break h;
+        }
+        j *= 1.5;
+        assert!(j < 1.0, "no crack below 1 N*s");
+    };
+    if first.broke {
+        return; // the first crack already broke it: nothing to compare here
+    }
+    let h1 = w.impact(g, p, V3::new(j, 0.0, 0.0)).unwrap().unwrap();
+    assert_eq!((h1.broke, h1.splits), (first.broke, first.splits), "deterministic");
+    assert!(w.objects[g].cracked.is_some(), "the cracked shell must be kept");
+    let before = w.objects[g].cracked.as_ref().unwrap().0.fracture.stats.splits;
+    let _h2 = w.impact(g, p, V3::new(j, 0.0, 0.0)).unwrap().unwrap();
+    let o = &w.objects[g];
+    let after = o.cracked.as_ref().map(|c| c.0.fracture.stats.splits).unwrap_or(usize::MAX);
+    assert!(o.state == State::Broken || after > before, "the second blow found no crack to extend");
+    let _ = P3::origin();
+}
