@@ -29,6 +29,9 @@ pub enum Error {
     /// The fracture stage refused its input, or an invariant broke.
     #[error(transparent)]
     Fracture(#[from] FractureError),
+    /// The ROS 2 node could not start or run.
+    #[error(transparent)]
+    Ros(#[from] crate::ros::RosError),
     /// Writing an output file failed.
     #[error("cannot write {}: {source}", path.display())]
     Output {
@@ -49,6 +52,8 @@ impl Error {
             Error::Config(_) | Error::Scene(_) | Error::Mesh(_) | Error::Shell(_) => 2,
             Error::Springs(SpringError::Model(_) | SpringError::Input(_)) => 2,
             Error::Fracture(FractureError::Input(_)) => 2,
+            Error::Ros(crate::ros::RosError::DomainId(_)) => 2,
+            Error::Ros(_) => 1,
             Error::Springs(SpringError::NonFinite { .. })
             | Error::Fracture(FractureError::Invariant { .. })
             | Error::Output { .. }

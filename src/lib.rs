@@ -5,7 +5,8 @@
 //! 1. [`scene`]: URDF (or a bare mesh file) to placed, raw triangle meshes per link.
 //! 2. [`mesh`]: raw meshes to clean, consistently oriented triangle meshes, with a report.
 //! 3. later stages (thick shells, springs, fracture, fragments, rigid bodies, ROS, bags)
-//!    are siblings of these, each with one entry point.
+//!    are siblings of these, each with one entry point; [`ros`] is the ROS 2 node
+//!    (`shatter node`), the only module that knows ros2-client.
 //!
 //! [`geom`] holds the geometric kernel shared by the stages (exact predicates,
 //! bounding-volume hierarchy); [`config`] the user-facing configuration and the
@@ -25,6 +26,7 @@ pub mod fragments;
 pub mod geom;
 pub mod mesh;
 pub mod pipeline;
+pub mod ros;
 pub mod scene;
 pub mod shell;
 pub mod springs;

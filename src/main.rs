@@ -145,6 +145,31 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Run the ROS 2 node: subscribes /impacts, publishes /fragments,
+    /// /fracture_events, /tf and /markers; stops on Ctrl-C or SIGTERM.
+    Node {
+        /// Scene (URDF or mesh file). Default: the bundled scene.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// Use only the loopback interface (127.0.0.1) for DDS.
+        #[arg(long)]
+        localhost: bool,
+        /// Node name.
+        #[arg(long, default_value = "shatter")]
+        name: String,
+        /// Simulated time of the spring and fracture stages per impact, s.
+        #[arg(long, default_value_t = shatter::ros::SimParams::default().window)]
+        window: f64,
+        /// Period of the fixed-step simulation loop, s.
+        #[arg(long, default_value_t = shatter::ros::SimParams::default().step)]
+        step: f64,
+        /// Impacts with a larger impulse are rejected, N*s.
+        #[arg(long, default_value_t = shatter::ros::SimParams::default().max_impulse)]
+        max_impulse: f64,
+        /// Stop after this many seconds (default: run until a signal).
+        #[arg(long)]
+        run_for: Option<f64>,
+    },
     /// Benchmarks (figures for BENCHMARKS.md).
     Bench {
         #[command(subcommand)]
@@ -553,6 +578,26 @@ fn run(cli: Cli) -> Result<(), Error> {
             app::accuracy::plot(&rows, &png)?;
             emit!("{}", app::accuracy::csv(&rows));
             emitln!("wrote {} and {}", csv.display(), png.display());
+        }
+        Command::Node { scene, localhost, name, window, step, max_impulse, run_for } => {
+            let cfg = g.config()?;
+            for (what, v) in [("--window", window), ("--step", step), ("--max-impulse", max_impulse)] {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(Error::Springs(shatter::springs::SpringError::Input(format!(
+                        "{what} must be positive, got {v}"
+                    ))));
+                }
+            }
+            let opts = shatter::ros::NodeOptionsArgs {
+                scene,
+                localhost,
+                name,
+                sim: shatter::ros::SimParams { window, step, max_impulse, ..Default::default() },
+                run_for,
+                ..Default::default()
+            };
+            let r = shatter::ros::run(&opts, &cfg)?;
+            emitln!("{}", serde_json::to_string(&r).map_err(|e| Error::Internal(e.to_string()))?);
         }
         Command::Assets { out } => {
             for p in app::assets::write_all(&out)? {

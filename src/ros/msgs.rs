@@ -1,0 +1,355 @@
+//! ROS 2 message types, mirrored by hand as serde structs.
+//!
+//! Each struct serializes (CDR, through ros2-client) exactly like the ROS
+//! message of the same name: fields in `.msg` file order, with the same
+//! types (`float64` = `f64`, `float32` = `f32`, `T[]` = `Vec<T>`). Units
+//! follow the ROS convention: positions m, velocities m/s and rad/s, masses
+//! kg, impulses N*s, energies J, times s + ns. Sources: `msg/*.msg` (shatter)
+//! and the ROS 2 Kilted definitions (everything else).
+
+use serde::{Deserialize, Serialize};
+
+/// builtin_interfaces/Time: a ROS time stamp.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Time {
+    /// Whole seconds, s.
+    pub sec: i32,
+    /// Nanoseconds within the second, ns (< 1e9).
+    pub nanosec: u32,
+}
+
+impl Time {
+    /// A time of `t` seconds (clamped to the i32 second range; non-finite: 0).
+    pub fn from_secs(t: f64) -> Time {
+        if !t.is_finite() {
+            return Time::default();
+        }
+        let t = t.clamp(i32::MIN as f64, i32::MAX as f64);
+        let sec = t.floor();
+        let nanosec = (((t - sec) * 1e9).round() as u32).min(999_999_999);
+        Time { sec: sec as i32, nanosec }
+    }
+
+    /// This time in seconds, s.
+    pub fn secs(&self) -> f64 {
+        self.sec as f64 + self.nanosec as f64 * 1e-9
+    }
+}
+
+/// builtin_interfaces/Duration: a span of time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Duration {
+    /// Whole seconds, s.
+    pub sec: i32,
+    /// Nanoseconds, ns (< 1e9).
+    pub nanosec: u32,
+}
+
+/// std_msgs/Header: time stamp and coordinate frame.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Time of the data.
+    pub stamp: Time,
+    /// Frame the data is expressed in.
+    pub frame_id: String,
+}
+
+/// std_msgs/String.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct StringMsg {
+    /// The text.
+    pub data: String,
+}
+
+/// std_msgs/ColorRGBA: a colour, each channel in [0, 1].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct ColorRGBA {
+    /// Red, [0, 1].
+    pub r: f32,
+    /// Green, [0, 1].
+    pub g: f32,
+    /// Blue, [0, 1].
+    pub b: f32,
+    /// Alpha (opacity), [0, 1].
+    pub a: f32,
+}
+
+/// geometry_msgs/Point: a position, m.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Point {
+    /// x, m.
+    pub x: f64,
+    /// y, m.
+    pub y: f64,
+    /// z, m.
+    pub z: f64,
+}
+
+/// geometry_msgs/Vector3: a vector (unit given by the field using it).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Vector3 {
+    /// x component.
+    pub x: f64,
+    /// y component.
+    pub y: f64,
+    /// z component.
+    pub z: f64,
+}
+
+/// geometry_msgs/Quaternion: an orientation (unit quaternion, unitless).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quaternion {
+    /// x (vector part).
+    pub x: f64,
+    /// y (vector part).
+    pub y: f64,
+    /// z (vector part).
+    pub z: f64,
+    /// w (scalar part).
+    pub w: f64,
+}
+
+impl Default for Quaternion {
+    fn default() -> Self {
+        Quaternion { x: 0.0, y: 0.0, z: 0.0, w: 1.0 }
+    }
+}
+
+/// geometry_msgs/Pose: position (m) and orientation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Position, m.
+    pub position: Point,
+    /// Orientation.
+    pub orientation: Quaternion,
+}
+
+/// geometry_msgs/Twist: linear (m/s) and angular (rad/s) velocity.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Twist {
+    /// Linear velocity, m/s.
+    pub linear: Vector3,
+    /// Angular velocity, rad/s.
+    pub angular: Vector3,
+}
+
+/// geometry_msgs/Transform: translation (m) and rotation.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Transform {
+    /// Translation, m.
+    pub translation: Vector3,
+    /// Rotation.
+    pub rotation: Quaternion,
+}
+
+/// geometry_msgs/TransformStamped: the pose of `child_frame_id` in `header.frame_id`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TransformStamped {
+    /// Stamp and parent frame.
+    pub header: Header,
+    /// Child frame.
+    pub child_frame_id: String,
+    /// The child frame's pose in the parent frame.
+    pub transform: Transform,
+}
+
+/// tf2_msgs/TFMessage: what /tf carries.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TFMessage {
+    /// The transforms.
+    pub transforms: Vec<TransformStamped>,
+}
+
+/// rosgraph_msgs/Clock: simulation time.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Clock {
+    /// The time.
+    pub clock: Time,
+}
+
+/// sensor_msgs/CompressedImage (the texture field of a Marker).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct CompressedImage {
+    /// Stamp and frame.
+    pub header: Header,
+    /// Image format ("jpeg", "png").
+    pub format: String,
+    /// Compressed bytes.
+    pub data: Vec<u8>,
+}
+
+/// visualization_msgs/UVCoordinate: a texture coordinate, unitless.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct UVCoordinate {
+    /// u, unitless.
+    pub u: f32,
+    /// v, unitless.
+    pub v: f32,
+}
+
+/// visualization_msgs/MeshFile: an embedded mesh file.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MeshFile {
+    /// File name (its extension gives the format).
+    pub filename: String,
+    /// File contents.
+    pub data: Vec<u8>,
+}
+
+/// visualization_msgs/Marker (ROS 2 Kilted layout).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Marker {
+    /// Stamp and the frame of pose and points.
+    pub header: Header,
+    /// Namespace (shatter: the object's name).
+    pub ns: String,
+    /// Id, unique within `ns`.
+    pub id: i32,
+    /// Marker type ([`Marker::TRIANGLE_LIST`], ...).
+    #[serde(rename = "type")]
+    pub type_: i32,
+    /// [`Marker::ADD`], [`Marker::DELETE`] or [`Marker::DELETEALL`].
+    pub action: i32,
+    /// Pose of the marker in `header.frame_id`.
+    pub pose: Pose,
+    /// Scale, unitless for triangle lists (1 = points in m).
+    pub scale: Vector3,
+    /// Colour of the whole marker.
+    pub color: ColorRGBA,
+    /// How long the marker lives (0: forever).
+    pub lifetime: Duration,
+    /// Re-transform the marker every frame (follows a moving frame).
+    pub frame_locked: bool,
+    /// Points, m (triangle list: three per triangle).
+    pub points: Vec<Point>,
+    /// Per-point colours (empty: `color`).
+    pub colors: Vec<ColorRGBA>,
+    /// Texture URI.
+    pub texture_resource: String,
+    /// Embedded texture.
+    pub texture: CompressedImage,
+    /// Texture coordinates, one per point.
+    pub uv_coordinates: Vec<UVCoordinate>,
+    /// Text (text markers).
+    pub text: String,
+    /// Mesh URI (mesh-resource markers).
+    pub mesh_resource: String,
+    /// Embedded mesh file.
+    pub mesh_file: MeshFile,
+    /// Use the mesh file's own materials.
+    pub mesh_use_embedded_materials: bool,
+}
+
+impl Marker {
+    /// Marker type: a list of triangles, three points each.
+    pub const TRIANGLE_LIST: i32 = 11;
+    /// Action: add or modify.
+    pub const ADD: i32 = 0;
+    /// Action: delete the marker (ns, id).
+    pub const DELETE: i32 = 2;
+    /// Action: delete all markers.
+    pub const DELETEALL: i32 = 3;
+}
+
+/// visualization_msgs/MarkerArray.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct MarkerArray {
+    /// The markers.
+    pub markers: Vec<Marker>,
+}
+
+/// shatter/Impact: an impulse applied to a breakable object (msg/Impact.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Impact {
+    /// Stamp and the frame of point and impulse.
+    pub header: Header,
+    /// Name of the breakable object (empty: the object nearest to `point`).
+    pub object: String,
+    /// Contact point, m.
+    pub point: Point,
+    /// Impulse, N*s.
+    pub impulse: Vector3,
+    /// Time the impulse is spread over, s (0: instantaneous).
+    pub duration: f64,
+    /// Radius of the contact patch, m (0: the node's default).
+    pub radius: f64,
+}
+
+/// shatter/Fragment: one rigid fragment (msg/Fragment.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Fragment {
+    /// Object the fragment came from.
+    pub object: String,
+    /// Fragment id, unique within the object.
+    pub id: u32,
+    /// TF frame of the fragment's body (origin at its centre of mass).
+    pub frame_id: String,
+    /// Pose of the body frame in the enclosing header's frame (m, unit quaternion).
+    pub pose: Pose,
+    /// Velocity of the centre of mass (m/s, rad/s).
+    pub twist: Twist,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Half extents of the bounding box in the body frame, m.
+    pub half_extents: Vector3,
+    /// Triangles of the closed surface (count).
+    pub triangle_count: u32,
+    /// When the fragment was created.
+    pub created: Time,
+}
+
+/// shatter/FragmentArray: all fragments alive at one instant (msg/FragmentArray.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FragmentArray {
+    /// Stamp and the frame of poses and twists.
+    pub header: Header,
+    /// The fragments.
+    pub fragments: Vec<Fragment>,
+}
+
+/// shatter/FractureEvent: an object (or fragment) broke (msg/FractureEvent.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FractureEvent {
+    /// Stamp (simulation time of the fracture) and the frame of `location`.
+    pub header: Header,
+    /// Object that broke.
+    pub object: String,
+    /// Vertex splits in this event (count).
+    pub splits: u32,
+    /// Ids of the fragments this event created.
+    pub new_fragment_ids: Vec<u32>,
+    /// Where the fracture started, m.
+    pub location: Point,
+    /// Elastic energy released, J.
+    pub energy: f64,
+}
+
+impl From<nalgebra::Point3<f64>> for Point {
+    fn from(p: nalgebra::Point3<f64>) -> Point {
+        Point { x: p.x, y: p.y, z: p.z }
+    }
+}
+
+impl From<nalgebra::Vector3<f64>> for Vector3 {
+    fn from(v: nalgebra::Vector3<f64>) -> Vector3 {
+        Vector3 { x: v.x, y: v.y, z: v.z }
+    }
+}
+
+impl From<nalgebra::UnitQuaternion<f64>> for Quaternion {
+    fn from(q: nalgebra::UnitQuaternion<f64>) -> Quaternion {
+        Quaternion { x: q.i, y: q.j, z: q.k, w: q.w }
+    }
+}
+
+impl From<&nalgebra::Isometry3<f64>> for Pose {
+    fn from(p: &nalgebra::Isometry3<f64>) -> Pose {
+        Pose { position: nalgebra::Point3::from(p.translation.vector).into(), orientation: p.rotation.into() }
+    }
+}
+
+impl From<&nalgebra::Isometry3<f64>> for Transform {
+    fn from(p: &nalgebra::Isometry3<f64>) -> Transform {
+        Transform { translation: p.translation.vector.into(), rotation: p.rotation.into() }
+    }
+}
