@@ -332,8 +332,12 @@ macro_rules! emitln {
 
 fn init_logging(g: &Global) {
     let level = if g.quiet { "error" } else { ["warn", "info", "debug", "trace"][g.verbose.min(3) as usize] };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("shatter={level},{level}")));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        // RustDDS warns about every datagram above 1500 bytes and every
+        // peer without locators: only its errors unless -vv.
+        let dds = if g.verbose >= 2 { level } else { "error" };
+        tracing_subscriber::EnvFilter::new(format!("shatter={level},rustdds={dds},{level}"))
+    });
     let _ = tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)

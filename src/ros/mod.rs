@@ -18,9 +18,9 @@
 //! the root namespace into `rt//name`): `/impacts` (in, shatter/Impact),
 //! `/fragments` (shatter/FragmentArray), `/fracture_events`
 //! (shatter/FractureEvent), `/tf` (tf2_msgs/TFMessage), `/markers`
-//! (visualization_msgs/MarkerArray, transient local). Every QoS is set
-//! explicitly: ros2-client's defaults (keep-last 1, best-effort readers)
-//! match neither RViz nor rclpy.
+//! (visualization_msgs/MarkerArray, transient local, keep-last
+//! [`MARKER_HISTORY`]). Every QoS is set explicitly: ros2-client's defaults
+//! (keep-last 1, best-effort readers) match neither RViz nor rclpy.
 
 pub mod msgs;
 pub mod sim;
@@ -37,16 +37,23 @@ use std::{
     time::{Duration, Instant},
 };
 
-use smol::stream::StreamExt;
 use ros2_client::{
     dds::rustdds::DomainParticipantBuilder,
     qos::{Durability, History, Reliability, WhenFull},
     Context, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
 };
 use serde::Serialize;
+use smol::stream::StreamExt;
 
 use crate::{config::Config, Error};
 pub use sim::{Counters, Outgoing, Rejected, SceneObject, Sim, SimParams};
+
+/// History depth of `/markers` (reliable, transient local), messages: marker
+/// messages carry changes (an object's DELETEs and ADDs, in chunks of at
+/// most [`sim::MAX_MARKER_BYTES`]), so a late subscriber needs all of them
+/// since startup; 100 holds the bundled scene's startup markers and a few
+/// fractures.
+pub const MARKER_HISTORY: usize = 100;
 
 /// Errors of the ROS transport.
 #[derive(Debug, thiserror::Error)]
@@ -251,7 +258,11 @@ fn sim_loop(
         }
         while let Ok(m) = impacts.try_recv() {
             Counters::inc(&counters.impacts_received);
-            match sim::validate(&m, &sim.params, &sim.objects.iter().map(|o| o.object.clone()).collect::<Vec<_>>()) {
+            match sim::validate(
+                &m,
+                &sim.params,
+                &sim.objects.iter().map(|o| o.object.clone()).collect::<Vec<_>>(),
+            ) {
                 Ok(v) => {
                     if sim.objects[v.object].breakable.is_none() {
                         let _ = want_tx.send(v.object);
@@ -267,7 +278,9 @@ fn sim_loop(
         // Step boundary: apply the impacts whose objects are built, in order per object.
         let mut waiting = std::collections::VecDeque::new();
         while let Some(v) = sim.pending.pop_front() {
-            if sim.objects[v.object].breakable.is_none() || waiting.iter().any(|w: &sim::ValidImpact| w.object == v.object) {
+            if sim.objects[v.object].breakable.is_none()
+                || waiting.iter().any(|w: &sim::ValidImpact| w.object == v.object)
+            {
                 waiting.push_back(v);
                 continue;
             }
@@ -325,14 +338,21 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         fragments: publisher(&mut node, "fragments", "shatter", "FragmentArray", volatile.clone())?,
         events: publisher(&mut node, "fracture_events", "shatter", "FractureEvent", volatile.clone())?,
         tf: publisher(&mut node, "tf", "tf2_msgs", "TFMessage", volatile.clone())?,
-        markers: publisher(&mut node, "markers", "visualization_msgs", "MarkerArray", qos(Durability::TransientLocal, 10))?,
+        markers: publisher(
+            &mut node,
+            "markers",
+            "visualization_msgs",
+            "MarkerArray",
+            qos(Durability::TransientLocal, MARKER_HISTORY),
+        )?,
     };
     let impacts_name = Name::new("/", "impacts").map_err(setup("impacts"))?;
     let impacts_topic = node
         .create_topic(&impacts_name, MessageTypeName::new("shatter", "Impact"), &volatile)
         .map_err(setup("impacts"))?;
-    let subscription =
-        node.create_subscription::<msgs::Impact>(&impacts_topic, Some(volatile.clone())).map_err(setup("impacts"))?;
+    let subscription = node
+        .create_subscription::<msgs::Impact>(&impacts_topic, Some(volatile.clone()))
+        .map_err(setup("impacts"))?;
 
     let stop = Arc::new(AtomicBool::new(false));
     let (sig_tx, sig_rx) = smol::channel::bounded::<()>(1);
@@ -411,18 +431,19 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         }
         "simulation ended".to_string()
     };
-    let stopped_by = smol::block_on(executor.run(smol::future::or(
-        smol::future::or(signal, timeout),
-        smol::future::or(receive, sim_watch),
-    )));
+    let stopped_by = smol::block_on(
+        executor
+            .run(smol::future::or(smol::future::or(signal, timeout), smol::future::or(receive, sim_watch))),
+    );
     tracing::info!("shutting down ({stopped_by})");
     stop.store(true, Ordering::Relaxed);
-    node.stop_spinner();
     let sim_result = sim_thread.join().map_err(|_| RosError::Thread("simulation thread panicked".into()))?;
     publisher_thread.join().map_err(|_| RosError::Thread("publishing thread panicked".into()))?;
-    drop(executor);
+    // The node first (its drop stops the spinner, still owned by the
+    // executor), then the executor, then the DDS participant.
     drop(subscription);
     drop(node);
+    drop(executor);
     drop(context);
     let c = &counters;
     let ld = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);

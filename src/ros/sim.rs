@@ -27,9 +27,12 @@ use crate::{
 /// The world frame every pose is expressed in.
 pub const WORLD: &str = "world";
 
-/// Largest serialized size of one MarkerArray message, bytes (the issue's
-/// limit is 1 MB; headroom for the CDR header and strings).
-pub const MAX_MARKER_BYTES: usize = 900_000;
+/// Largest serialized size of one MarkerArray message, bytes. The issue's
+/// limit is 1 MB, but a sample that large arrives only after seconds of
+/// fragment repair at a Fast DDS reader on Linux defaults (its socket receive
+/// buffer, about 208 KiB, holds three 64 KiB datagrams); 128 kB samples
+/// arrive at once. Measured in tests/it/ros.rs.
+pub const MAX_MARKER_BYTES: usize = 128_000;
 
 /// Tunables of the node's simulation loop (SI units).
 #[derive(Debug, Clone, PartialEq)]
@@ -192,7 +195,10 @@ pub fn validate(m: &msgs::Impact, p: &SimParams, objects: &[SceneObject]) -> Res
     let object = if m.object.is_empty() {
         nearest_object(objects, &point).ok_or_else(|| Rejected::UnknownObject(String::new()))?
     } else {
-        objects.iter().position(|o| o.name == m.object).ok_or_else(|| Rejected::UnknownObject(m.object.clone()))?
+        objects
+            .iter()
+            .position(|o| o.name == m.object)
+            .ok_or_else(|| Rejected::UnknownObject(m.object.clone()))?
     };
     let radius = if m.radius > 0.0 { m.radius } else { p.default_radius };
     Ok(ValidImpact { object, point, impulse: j, duration: m.duration, radius })
@@ -343,11 +349,19 @@ fn marker_bytes(m: &Marker) -> usize {
 
 /// Triangle-list markers of `mesh` (in `frame`), split so that none is above
 /// about [`MAX_MARKER_BYTES`]; ids from `next`.
-fn triangle_markers(ns: &str, frame: &str, mesh: &TriMesh, c: ColorRGBA, stamp: Time, next: &mut i32) -> Vec<Marker> {
-    let per = ((MAX_MARKER_BYTES - 1000) / 72).max(1);
+fn triangle_markers(
+    ns: &str,
+    frame: &str,
+    mesh: &TriMesh,
+    c: ColorRGBA,
+    stamp: Time,
+    next: &mut i32,
+) -> Vec<Marker> {
+    let per = ((MAX_MARKER_BYTES - 1000) / 72).max(1); // 72 bytes a triangle
     let mut out = vec![];
     for chunk in mesh.triangles.chunks(per) {
-        let points = chunk.iter().flat_map(|t| t.map(|i| msgs::Point::from(mesh.positions[i as usize]))).collect();
+        let points =
+            chunk.iter().flat_map(|t| t.map(|i| msgs::Point::from(mesh.positions[i as usize]))).collect();
         out.push(Marker {
             header: header(frame, stamp),
             ns: ns.to_string(),
@@ -389,7 +403,13 @@ impl Sim {
     pub fn new(objects: Vec<SceneObject>, params: SimParams) -> Sim {
         let objects = objects
             .into_iter()
-            .map(|object| ObjectState { object, breakable: None, bodies: vec![], marker_ids: vec![], next_marker: 0 })
+            .map(|object| ObjectState {
+                object,
+                breakable: None,
+                bodies: vec![],
+                marker_ids: vec![],
+                next_marker: 0,
+            })
             .collect();
         Sim { params, objects, pending: VecDeque::new(), last_warn: None, suppressed: 0 }
     }
@@ -400,7 +420,10 @@ impl Sim {
         match self.last_warn {
             Some(l) if t.duration_since(l).as_secs_f64() < self.params.warn_interval => self.suppressed += 1,
             _ => {
-                tracing::warn!("impact rejected: {why} ({} more rejected since the last warning)", self.suppressed);
+                tracing::warn!(
+                    "impact rejected: {why} ({} more rejected since the last warning)",
+                    self.suppressed
+                );
                 self.last_warn = Some(t);
                 self.suppressed = 0;
             }
@@ -482,7 +505,11 @@ impl Sim {
                     pose: (&b.pose).into(),
                     twist: b.twist,
                     mass: b.mass,
-                    half_extents: msgs::Vector3 { x: b.half_extents[0], y: b.half_extents[1], z: b.half_extents[2] },
+                    half_extents: msgs::Vector3 {
+                        x: b.half_extents[0],
+                        y: b.half_extents[1],
+                        z: b.half_extents[2],
+                    },
                     triangle_count: b.surface.triangles.len() as u32,
                     created: b.created,
                 });

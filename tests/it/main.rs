@@ -6,6 +6,7 @@ mod cli;
 mod common;
 mod fracture;
 mod meshes;
+mod ros;
 mod scene_urdf;
 mod shell;
 mod springs;

@@ -1,0 +1,225 @@
+//! `shatter node` against a real rclpy peer (tests/ros/impact_peer.py), in a
+//! fresh loopback-only network namespace (tests/ros/netns.sh; needs root).
+//!
+//! The peer hits the bundled scene's ceramic tile (20 x 20 x 0.8 cm at
+//! (-0.3, -0.15, 0.75) m, top face at z = 0.758 m) at its centre with
+//! 2 N*s downwards; with a 1 ms window the tile cracks in about 0.5 s of wall
+//! time (the glass needs seconds per simulated ms, so it is not used here).
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Child, Command, Stdio},
+    time::{Duration, Instant},
+};
+
+use serde_json::Value;
+
+const OBJECT: &str = "tile";
+const POINT: &str = "-0.3,-0.15,0.758";
+const IMPULSE: &str = "0,0,-2";
+const WINDOW: &str = "0.001";
+const DOMAIN: u16 = 7;
+/// The whole test (provisioning excluded when cached) must end well within 2 min.
+const TIMEOUT: Duration = Duration::from_secs(100);
+
+fn repo() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+fn is_root() -> bool {
+    Command::new("id")
+        .arg("-u")
+        .output()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim() == "0")
+        .unwrap_or(false)
+}
+
+/// Kills the namespace runner and deletes the namespace whatever happens.
+struct Guard {
+    child: Option<Child>,
+    netns: String,
+}
+
+impl Drop for Guard {
+    fn drop(&mut self) {
+        if let Some(c) = self.child.as_mut() {
+            if c.try_wait().ok().flatten().is_none() {
+                // netns.sh's trap kills what runs inside and deletes the namespace.
+                let _ = Command::new("kill").arg("-TERM").arg(c.id().to_string()).status();
+                let t = Instant::now();
+                while c.try_wait().ok().flatten().is_none() && t.elapsed() < Duration::from_secs(5) {
+                    std::thread::sleep(Duration::from_millis(50));
+                }
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+        let listed = Command::new("ip").args(["netns", "list"]).output();
+        if listed
+            .map(|o| String::from_utf8_lossy(&o.stdout).split_whitespace().any(|w| w == self.netns))
+            .unwrap_or(false)
+        {
+            if let Ok(o) = Command::new("ip").args(["netns", "pids", &self.netns]).output() {
+                for pid in String::from_utf8_lossy(&o.stdout).split_whitespace() {
+                    let _ = Command::new("kill").args(["-KILL", pid]).status();
+                }
+            }
+            let _ = Command::new("ip").args(["netns", "del", &self.netns]).status();
+        }
+    }
+}
+
+fn read(p: &Path) -> String {
+    std::fs::read_to_string(p).unwrap_or_default()
+}
+
+#[test]
+fn node_fractures_the_tile_for_an_rclpy_peer() {
+    if !is_root() {
+        eprintln!("SKIPPED node_fractures_the_tile_for_an_rclpy_peer: needs root (ip netns for a loopback-only namespace)");
+        return;
+    }
+    let t0 = Instant::now();
+    let repo = repo();
+    let prov =
+        Command::new(repo.join("tests/ros/provision.sh")).status().expect("run tests/ros/provision.sh");
+    assert!(prov.success(), "tests/ros/provision.sh failed");
+    let t_prov = t0.elapsed();
+
+    // The object's mass, from the same preparation the node uses.
+    let cfg = shatter::config::Config::builtin();
+    let objects = shatter::ros::sim::load_objects(&shatter::app::default_scene(), &cfg).expect("load scene");
+    let tile = objects.iter().find(|o| o.name == OBJECT).expect("the bundled scene has a tile");
+    let mass = tile.build().expect("build the tile").sim.model.total_mass();
+
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let script = format!(
+        r#"set -u
+cd '{repo}'
+env -u RUST_LOG ROS_DOMAIN_ID={DOMAIN} '{bin}' node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
+NP=$!
+( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN}
+  exec timeout 80 python3 tests/ros/impact_peer.py --object {OBJECT} --point={POINT} --impulse={IMPULSE} --timeout 50 --markers-wait 20
+) >'{d}/peer.out' 2>'{d}/peer.err'
+echo "peer_rc=$?" >'{d}/rc'
+kill -TERM $NP
+for _ in $(seq 100); do kill -0 $NP 2>/dev/null || break; sleep 0.1; done
+wait $NP
+echo "node_rc=$?" >>'{d}/rc'
+"#,
+        repo = repo.display(),
+        bin = env!("CARGO_BIN_EXE_shatter"),
+        d = d.display(),
+    );
+    let netns = format!("shatter-it-{}", std::process::id());
+    let child = Command::new(repo.join("tests/ros/netns.sh"))
+        .args([&netns, "--", "bash", "-c", &script])
+        .stdin(Stdio::null())
+        .spawn()
+        .expect("run tests/ros/netns.sh");
+    let mut guard = Guard { child: Some(child), netns };
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = guard.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
+            break Some(s);
+        }
+        if start.elapsed() > TIMEOUT {
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let logs = || {
+        format!(
+            "--- rc\n{}--- peer.out\n{}--- peer.err (tail)\n{}--- node.out\n{}--- node.err (tail)\n{}",
+            read(&d.join("rc")),
+            read(&d.join("peer.out")),
+            tail(&read(&d.join("peer.err"))),
+            read(&d.join("node.out")),
+            tail(&read(&d.join("node.err")))
+        )
+    };
+    let status = status.unwrap_or_else(|| panic!("timed out after {TIMEOUT:?}\n{}", logs()));
+    drop(guard);
+    assert!(status.success(), "netns run failed: {status}\n{}", logs());
+    let rc = read(&d.join("rc"));
+    assert!(rc.contains("peer_rc=0") && rc.contains("node_rc=0"), "exit codes: {rc}\n{}", logs());
+
+    let peer = read(&d.join("peer.out"));
+    let line = peer
+        .lines()
+        .find_map(|l| l.strip_prefix("RESULT "))
+        .unwrap_or_else(|| panic!("no RESULT\n{}", logs()));
+    let r: Value = serde_json::from_str(line).expect("peer JSON");
+    assert_eq!(r["matched"], true, "{}", logs());
+
+    // A fracture event for the tile.
+    let events = r["events"].as_array().expect("events");
+    assert!(
+        events.iter().any(|e| e["object"] == OBJECT && e["splits"].as_u64().unwrap_or(0) > 0),
+        "no fracture event: {events:?}"
+    );
+    // Fragments: positive masses summing to the object's mass.
+    let frags = r["fragments"].as_array().expect("fragments");
+    assert!(frags.len() >= 2, "the tile did not break: {frags:?}");
+    let masses: Vec<f64> = frags.iter().map(|f| f["mass"].as_f64().unwrap()).collect();
+    assert!(masses.iter().all(|&m| m > 0.0), "{masses:?}");
+    let sum: f64 = masses.iter().sum();
+    assert!(((sum - mass) / mass).abs() < 1e-9, "fragment masses sum to {sum} kg, object {mass} kg");
+    // /tf: a frame per fragment, child of world.
+    let tf: Vec<(String, String)> = r["tf"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| (p[0].as_str().unwrap().to_string(), p[1].as_str().unwrap().to_string()))
+        .collect();
+    for f in frags {
+        let frame = f["frame"].as_str().unwrap();
+        assert!(tf.iter().any(|(p, c)| p == "world" && c == frame), "no /tf for {frame}: {tf:?}");
+    }
+    // Markers, to a late transient-local subscriber: the fragments (in their own
+    // frames, frame-locked triangle lists) and the other, intact, objects.
+    let markers = r["markers"].as_array().expect("markers");
+    for f in frags {
+        let frame = f["frame"].as_str().unwrap();
+        assert!(
+            markers.iter().any(|m| m["frame"] == frame
+                && m["ns"] == OBJECT
+                && m["type"] == 11
+                && m["action"] == 0
+                && m["frame_locked"] == true
+                && m["points"].as_u64().unwrap_or(0) >= 3),
+            "no marker for {frame}"
+        );
+    }
+    for other in ["vase", "glass", "box"] {
+        assert!(markers.iter().any(|m| m["ns"] == other && m["frame"] == other), "no marker for {other}");
+    }
+
+    // The node's report: stopped by the signal, the NaN impact rejected, the good one applied.
+    let node = read(&d.join("node.out"));
+    let report: Value =
+        serde_json::from_str(node.lines().last().unwrap_or("")).unwrap_or_else(|_| panic!("{}", logs()));
+    assert_eq!(report["stopped_by"], "signal", "{report}");
+    assert_eq!(report["domain_id"], DOMAIN, "{report}");
+    assert!(report["impacts_rejected"].as_u64() >= Some(1), "{report}");
+    assert!(report["impacts_applied"].as_u64() >= Some(1), "{report}");
+    assert_eq!(report["dropped"], 0, "{report}");
+    eprintln!(
+        "ros: provision {:.1} s, matched {:.2} s after peer start, event {:.2} s after impact, first marker {:.3} s and all {:.3} s after the late subscription, {} fragments; whole run {:.1} s",
+        t_prov.as_secs_f64(),
+        r["matched_s"].as_f64().unwrap_or(f64::NAN),
+        r["event_s"].as_f64().unwrap_or(f64::NAN),
+        r["markers_s"].as_f64().unwrap_or(f64::NAN),
+        r["markers_last_s"].as_f64().unwrap_or(f64::NAN),
+        frags.len(),
+        start.elapsed().as_secs_f64()
+    );
+    assert!(t0.elapsed() < Duration::from_secs(120), "took {:?}", t0.elapsed());
+}
+
+fn tail(s: &str) -> String {
+    let lines: Vec<&str> =
+        s.lines().filter(|l| !l.contains("No locators") && !l.contains("Message size")).collect();
+    lines[lines.len().saturating_sub(30)..].join("\n") + "\n"
+}
