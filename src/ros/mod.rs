@@ -258,11 +258,8 @@ fn sim_loop(
         }
         while let Ok(m) = impacts.try_recv() {
             Counters::inc(&counters.impacts_received);
-            match sim::validate(
-                &m,
-                &sim.params,
-                &sim.objects.iter().map(|o| o.object.clone()).collect::<Vec<_>>(),
-            ) {
+            let objs: Vec<&SceneObject> = sim.objects.iter().map(|o| &o.object).collect();
+            match sim::validate(&m, &sim.params, &objs) {
                 Ok(v) => {
                     if sim.objects[v.object].breakable.is_none() {
                         let _ = want_tx.send(v.object);

@@ -162,7 +162,7 @@ pub struct ValidImpact {
 }
 
 /// Checks an Impact message against the bounds of `p` and the objects.
-pub fn validate(m: &msgs::Impact, p: &SimParams, objects: &[SceneObject]) -> Result<ValidImpact, Rejected> {
+pub fn validate(m: &msgs::Impact, p: &SimParams, objects: &[&SceneObject]) -> Result<ValidImpact, Rejected> {
     let fields = [
         ("point.x", m.point.x),
         ("point.y", m.point.y),
@@ -205,9 +205,9 @@ pub fn validate(m: &msgs::Impact, p: &SimParams, objects: &[SceneObject]) -> Res
 }
 
 /// The object with a surface vertex nearest to `p`.
-fn nearest_object(objects: &[SceneObject], p: &P3) -> Option<usize> {
+fn nearest_object(objects: &[&SceneObject], p: &P3) -> Option<usize> {
     let d = |o: &SceneObject| o.mesh.positions.iter().map(|q| (q - p).norm()).fold(f64::INFINITY, f64::min);
-    (0..objects.len()).min_by(|&a, &b| d(&objects[a]).total_cmp(&d(&objects[b])))
+    (0..objects.len()).min_by(|&a, &b| d(objects[a]).total_cmp(&d(objects[b])))
 }
 
 /// A message for the publishing task.
@@ -584,5 +584,111 @@ impl Sim {
             }));
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{config::Materials, mesh::primitives};
+
+    fn objects() -> Vec<SceneObject> {
+        let mats = Materials::builtin();
+        let mut out = vec![];
+        for (name, x) in [("a", 0.0), ("b", 1.0)] {
+            let mut mesh = primitives::cuboid([0.1, 0.1, 0.02], &Default::default()).unwrap();
+            let pose = Isometry3::translation(x, 0.0, 0.0);
+            mesh.transform(&pose);
+            out.push(SceneObject {
+                name: name.into(),
+                link_pose: pose,
+                mesh,
+                material: mats.get("ceramic_tile", "test").unwrap().clone(),
+                thickness: 0.004,
+            });
+        }
+        out
+    }
+
+    fn impact(object: &str, x: f64, j: f64) -> msgs::Impact {
+        msgs::Impact {
+            header: Header { frame_id: WORLD.into(), ..Default::default() },
+            object: object.into(),
+            point: msgs::Point { x, y: 0.0, z: 0.01 },
+            impulse: msgs::Vector3 { x: 0.0, y: 0.0, z: j },
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn validation_rejects_bad_impacts_and_picks_the_nearest_object() {
+        let objs = objects();
+        let refs: Vec<&SceneObject> = objs.iter().collect();
+        let p = SimParams::default();
+        let ok = validate(&impact("b", 1.0, -1.0), &p, &refs).unwrap();
+        assert_eq!((ok.object, ok.radius), (1, p.default_radius));
+        assert_eq!(validate(&impact("", 0.9, -1.0), &p, &refs).unwrap().object, 1);
+        assert_eq!(validate(&impact("", 0.1, -1.0), &p, &refs).unwrap().object, 0);
+        assert_eq!(validate(&impact("a", f64::NAN, 1.0), &p, &refs), Err(Rejected::NonFinite("point.x")));
+        assert!(matches!(validate(&impact("a", 0.0, 1e6), &p, &refs), Err(Rejected::Impulse { .. })));
+        assert_eq!(validate(&impact("zz", 0.0, 1.0), &p, &refs), Err(Rejected::UnknownObject("zz".into())));
+        let mut m = impact("a", 0.0, 1.0);
+        m.header.frame_id = "base_link".into();
+        assert!(matches!(validate(&m, &p, &refs), Err(Rejected::Frame(_))));
+        m.header.frame_id = String::new();
+        m.duration = -1.0;
+        assert_eq!(validate(&m, &p, &refs), Err(Rejected::Duration(-1.0)));
+    }
+
+    #[test]
+    fn markers_are_split_below_the_size_limit_and_replace_the_previous_ones() {
+        let mut sim = Sim::new(objects(), SimParams::default());
+        let stamp = Time::from_secs(12.25);
+        assert_eq!(stamp, Time { sec: 12, nanosec: 250_000_000 });
+        let first = sim.all_markers(stamp);
+        assert!(!first.is_empty());
+        for m in &first {
+            let bytes: usize = m.markers.iter().map(marker_bytes).sum();
+            assert!(bytes <= MAX_MARKER_BYTES, "{bytes}");
+            for k in &m.markers {
+                assert_eq!((k.type_, k.action, k.frame_locked), (Marker::TRIANGLE_LIST, Marker::ADD, true));
+                assert_eq!(k.points.len() % 3, 0);
+                assert_eq!(k.header.frame_id, k.ns, "an intact object's marker is in its link frame");
+            }
+        }
+        let again = pack_markers(sim.object_markers(0, stamp));
+        let all: Vec<&Marker> = again.iter().flat_map(|m| &m.markers).collect();
+        assert!(all.iter().any(|k| k.action == Marker::DELETE && k.id == 0));
+        assert!(all.iter().any(|k| k.action == Marker::ADD && k.id > 0));
+        let tf = sim.tf(stamp);
+        assert_eq!(tf.transforms.len(), 2);
+        assert_eq!(tf.transforms[1].transform.translation.x, 1.0);
+    }
+
+    #[test]
+    fn an_impact_breaks_an_object_into_fragments_that_keep_its_mass() {
+        let params = SimParams { window: 5e-4, ..Default::default() };
+        let mut sim = Sim::new(objects(), params.clone());
+        sim.objects[0].breakable = Some(sim.objects[0].object.build().unwrap());
+        let mass = sim.objects[0].breakable.as_ref().unwrap().sim.model.total_mass();
+        let refs: Vec<&SceneObject> = sim.objects.iter().map(|o| &o.object).collect();
+        let v = validate(&impact("a", 0.0, -2.0), &params, &refs).unwrap();
+        let counters = Counters::default();
+        let out = sim.apply(&v, &counters).unwrap();
+        let frags = out
+            .iter()
+            .find_map(|m| if let Outgoing::Fragments(f) = m { Some(f.clone()) } else { None })
+            .unwrap();
+        let sum: f64 = frags.fragments.iter().map(|f| f.mass).sum();
+        assert!(((sum - mass) / mass).abs() < 1e-9, "{sum} vs {mass}");
+        assert!(frags.fragments.iter().all(|f| f.mass > 0.0 && f.frame_id.starts_with("a/fragment_")));
+        let tf = sim.tf(Time::default());
+        for f in &frags.fragments {
+            assert!(tf
+                .transforms
+                .iter()
+                .any(|t| t.child_frame_id == f.frame_id && t.header.frame_id == WORLD));
+        }
+        assert_eq!(counters.impacts_applied.load(Ordering::Relaxed), 1);
     }
 }
