@@ -394,6 +394,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         .detach();
     let rc = counters.clone();
     let receive = async {
+        let mut warned = None::<Instant>;
         let mut stream = std::pin::pin!(subscription.async_stream());
         while let Some(r) = stream.next().await {
             match r {
@@ -403,7 +404,15 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
                         Counters::inc(&rc.impacts_rejected);
                     }
                 }
-                Err(e) => tracing::warn!("bad impact message: {e}"),
+                Err(e) => {
+                    // Undecodable sample: counted as received and rejected.
+                    Counters::inc(&rc.impacts_received);
+                    Counters::inc(&rc.impacts_rejected);
+                    if warned.is_none_or(|t: Instant| t.elapsed() > Duration::from_secs(1)) {
+                        tracing::warn!("undecodable impact message: {e}");
+                        warned = Some(Instant::now());
+                    }
+                }
             }
         }
         "subscription ended".to_string()
