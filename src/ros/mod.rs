@@ -312,10 +312,10 @@ fn sim_loop(
 /// Runs `shatter node` until a signal (or `run_for`), then shuts down cleanly.
 pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error> {
     let t0 = Instant::now();
+    let domain_id = domain_id_from_env()?;
     let scene = opts.scene.clone().unwrap_or_else(crate::app::default_scene);
     let objects = sim::load_objects(&scene, config)?;
     let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
-    let domain_id = domain_id_from_env()?;
 
     let mut builder = DomainParticipantBuilder::new(domain_id);
     if opts.localhost {

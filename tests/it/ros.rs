@@ -218,6 +218,20 @@ echo "node_rc=$?" >>'{d}/rc'
     assert!(t0.elapsed() < Duration::from_secs(120), "took {:?}", t0.elapsed());
 }
 
+#[test]
+fn node_refuses_a_bad_domain_id_and_a_missing_scene() {
+    let mut c = crate::common::shatter();
+    c.args(["node", "--localhost"]).env("ROS_DOMAIN_ID", "abc");
+    let (code, _, err) = crate::common::run(c);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("ROS_DOMAIN_ID='abc'"), "{err}");
+    let mut c = crate::common::shatter();
+    c.args(["node", "--localhost", "--scene", "/nonexistent/scene.urdf"]).env_remove("ROS_DOMAIN_ID");
+    let (code, _, err) = crate::common::run(c);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("/nonexistent/scene.urdf"), "{err}");
+}
+
 fn tail(s: &str) -> String {
     let lines: Vec<&str> =
         s.lines().filter(|l| !l.contains("No locators") && !l.contains("Message size")).collect();
