@@ -314,8 +314,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let t0 = Instant::now();
     let domain_id = domain_id_from_env()?;
     let scene = opts.scene.clone().unwrap_or_else(crate::app::default_scene);
-    let objects = sim::load_objects(&scene, config)?;
-    let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
+    if !scene.is_file() {
+        // Fail before joining the graph; the full load happens in the simulation thread.
+        return Err(crate::scene::load(&scene, config)
+            .err()
+            .map(Error::from)
+            .unwrap_or_else(|| Error::Internal(format!("{} is not a file", scene.display()))));
+    }
 
     let mut builder = DomainParticipantBuilder::new(domain_id);
     if opts.localhost {
@@ -370,18 +375,30 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         .name("shatter-publish".into())
         .spawn(move || publish_loop(pubs, out_rx, pc))
         .map_err(|e| RosError::Thread(e.to_string()))?;
-    let sim = Sim::new(objects, opts.sim.clone());
     let (sc, ss) = (counters.clone(), stop.clone());
+    let (params, cfg) = (opts.sim.clone(), config.clone());
+    // The scene loads in the simulation thread (seconds for the bundled one:
+    // fine tessellation), so the node joins the graph at once; impacts wait
+    // in the bounded channel meanwhile.
     let sim_thread = thread::Builder::new()
         .name("shatter-sim".into())
-        .spawn(move || sim_loop(sim, imp_rx, out_tx, sc, ss))
+        .spawn(move || {
+            let t = Instant::now();
+            let objects = sim::load_objects(&scene, &cfg)?;
+            let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
+            tracing::info!(
+                "scene loaded in {:.2} s: objects {}",
+                t.elapsed().as_secs_f64(),
+                names.join(", ")
+            );
+            sim_loop(Sim::new(objects, params), imp_rx, out_tx, sc, ss).map(|()| names)
+        })
         .map_err(|e| RosError::Thread(e.to_string()))?;
 
     tracing::info!(
-        "node '/{}' up on domain {domain_id}{}: objects {}",
+        "node '/{}' up on domain {domain_id}{}",
         opts.name,
         if opts.localhost { " (loopback only)" } else { "" },
-        names.join(", ")
     );
     let executor = smol::LocalExecutor::new();
     let spinner = node.spinner().map_err(setup("spinner"))?;
@@ -455,7 +472,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let ld = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
     let report = NodeReport {
         domain_id,
-        objects: names,
+        objects: sim_result.as_ref().map(|n| n.clone()).unwrap_or_default(),
         impacts_received: ld(&c.impacts_received),
         impacts_rejected: ld(&c.impacts_rejected),
         impacts_applied: ld(&c.impacts_applied),
@@ -464,10 +481,10 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         published: ld(&c.published),
         publish_errors: ld(&c.publish_errors),
         stopped_by: match &sim_result {
-            Ok(()) => stopped_by,
+            Ok(_) => stopped_by,
             Err(e) => format!("error: {e}"),
         },
         wall_s: t0.elapsed().as_secs_f64(),
     };
-    sim_result.map(|()| report)
+    sim_result.map(|_| report)
 }
