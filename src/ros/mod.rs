@@ -241,8 +241,12 @@ fn sim_loop(
         .name("shatter-build".into())
         .spawn(move || build_loop(objects, want_rx, done_tx, bstop))
         .map_err(|e| RosError::Thread(e.to_string()))?;
+    // Startup markers are state that late subscribers need (transient
+    // local): wait for queue space rather than drop them (no loop runs yet).
     for m in sim.all_markers(sim::now()) {
-        send(&out, Outgoing::Markers(m), &counters);
+        if out.send(Outgoing::Markers(m)).is_err() {
+            Counters::inc(&counters.dropped);
+        }
     }
     let step = Duration::from_secs_f64(sim.params.step.max(1e-4));
     let period = Duration::from_secs_f64(sim.params.publish_period.max(1e-3));
@@ -253,13 +257,23 @@ fn sim_loop(
         while let Ok((i, r)) = done_rx.try_recv() {
             match r {
                 Ok(b) => sim.objects[i].breakable = Some(b),
-                Err(e) => tracing::error!("cannot build '{}': {e}", sim.objects[i].object.name),
+                Err(e) => {
+                    tracing::error!(
+                        "cannot build '{}': {e}; its impacts are rejected",
+                        sim.objects[i].object.name
+                    );
+                    sim.objects[i].failed = true;
+                }
             }
         }
         while let Ok(m) = impacts.try_recv() {
             Counters::inc(&counters.impacts_received);
             let objs: Vec<&SceneObject> = sim.objects.iter().map(|o| &o.object).collect();
             match sim::validate(&m, &sim.params, &objs) {
+                Ok(v) if sim.objects[v.object].failed => {
+                    Counters::inc(&counters.impacts_rejected);
+                    sim.warn_rejected(&Rejected::UnknownObject(sim.objects[v.object].object.name.clone()));
+                }
                 Ok(v) => {
                     if sim.objects[v.object].breakable.is_none() {
                         let _ = want_tx.send(v.object);
@@ -275,6 +289,10 @@ fn sim_loop(
         // Step boundary: apply the impacts whose objects are built, in order per object.
         let mut waiting = std::collections::VecDeque::new();
         while let Some(v) = sim.pending.pop_front() {
+            if sim.objects[v.object].failed {
+                Counters::inc(&counters.impacts_rejected);
+                continue;
+            }
             if sim.objects[v.object].breakable.is_none()
                 || waiting.iter().any(|w: &sim::ValidImpact| w.object == v.object)
             {

@@ -141,8 +141,8 @@ pub enum Rejected {
     /// The frame is neither empty nor the world frame.
     #[error("frame '{0}' is not '{WORLD}' (no tf lookup yet)")]
     Frame(String),
-    /// No object of that name.
-    #[error("no breakable object '{0}'")]
+    /// No object of that name (or it could not be built).
+    #[error("no breakable object '{0}' (or it could not be built)")]
     UnknownObject(String),
 }
 
@@ -306,6 +306,8 @@ pub struct ObjectState {
     pub object: SceneObject,
     /// Its simulation, once built.
     pub breakable: Option<Breakable>,
+    /// Building it failed (its impacts are rejected).
+    pub failed: bool,
     /// Its fragments once hit (empty: intact, never hit).
     pub bodies: Vec<Body>,
     /// Marker ids published in its namespace (deleted on the next change).
@@ -406,6 +408,7 @@ impl Sim {
             .map(|object| ObjectState {
                 object,
                 breakable: None,
+                failed: false,
                 bodies: vec![],
                 marker_ids: vec![],
                 next_marker: 0,
