@@ -8,8 +8,10 @@
 //! - a builder thread prepares every object's [`crate::pipeline::Breakable`]
 //!   at startup (requested objects first);
 //! - the simulation thread ([`sim::Sim`]) runs a fixed-step real-time loop:
-//!   impacts are applied at step boundaries, /tf and `fragments` published
-//!   every `publish_period`;
+//!   impacts are taken at step boundaries and handed, with the object's
+//!   `Breakable`, to a fracture worker thread ([`sim::advance`]: the spring
+//!   and fracture stages for the window; seconds of wall time for the
+//!   glass), so /tf and `fragments` keep going out every `publish_period`;
 //! - the publishing thread owns the publishers: `publish()` can block for
 //!   100 ms on a slow reliable reader, so the simulation never calls it; it
 //!   hands messages over a bounded channel and counts what it drops.
@@ -237,10 +239,26 @@ fn sim_loop(
     let (want_tx, want_rx) = mpsc::channel();
     let (done_tx, done_rx) = mpsc::channel();
     let bstop = stop.clone();
-    let builder = thread::Builder::new()
+    // Pure computations, never joined: a shutdown does not wait for a
+    // build or a fracture window (seconds for the glass) to end.
+    thread::Builder::new()
         .name("shatter-build".into())
         .spawn(move || build_loop(objects, want_rx, done_tx, bstop))
         .map_err(|e| RosError::Thread(e.to_string()))?;
+    let (job_tx, job_rx) = mpsc::channel::<(usize, crate::pipeline::Breakable, sim::ValidImpact, f64)>();
+    let (res_tx, res_rx) = mpsc::channel();
+    thread::Builder::new()
+        .name("shatter-fracture".into())
+        .spawn(move || {
+            for (i, mut b, v, window) in job_rx {
+                let r = sim::advance(&mut b, &v, window);
+                if res_tx.send((i, b, r)).is_err() {
+                    return;
+                }
+            }
+        })
+        .map_err(|e| RosError::Thread(e.to_string()))?;
+    let mut busy = false;
     // Startup markers are state that late subscribers need (transient
     // local): wait for queue space rather than drop them (no loop runs yet).
     for m in sim.all_markers(sim::now()) {
@@ -252,8 +270,16 @@ fn sim_loop(
     let period = Duration::from_secs_f64(sim.params.publish_period.max(1e-3));
     let mut next = Instant::now();
     let mut last_pub = Instant::now() - period;
-    let mut result = Ok(());
     while !stop.load(Ordering::Relaxed) {
+        // A finished fracture window: the object back, its messages out.
+        while let Ok((i, b, r)) = res_rx.try_recv() {
+            sim.objects[i].breakable = Some(b);
+            busy = false;
+            match r {
+                Ok(done) => sim.finish(i, done, &counters).into_iter().for_each(|m| send(&out, m, &counters)),
+                Err(e) => tracing::error!("simulation of '{}' failed: {e}", sim.objects[i].object.name),
+            }
+        }
         while let Ok((i, r)) = done_rx.try_recv() {
             match r {
                 Ok(b) => sim.objects[i].breakable = Some(b),
@@ -286,28 +312,33 @@ fn sim_loop(
                 }
             }
         }
-        // Step boundary: apply the impacts whose objects are built, in order per object.
-        let mut waiting = std::collections::VecDeque::new();
-        while let Some(v) = sim.pending.pop_front() {
-            if sim.objects[v.object].failed {
+        // Step boundary: hand the first impact whose object is built (and
+        // not in a window already) to the fracture worker; the loop goes on
+        // publishing /tf meanwhile. Impacts on one object keep their order.
+        sim.pending.retain(|v| {
+            let failed = sim.objects[v.object].failed;
+            if failed {
                 Counters::inc(&counters.impacts_rejected);
-                continue;
             }
-            if sim.objects[v.object].breakable.is_none()
-                || waiting.iter().any(|w: &sim::ValidImpact| w.object == v.object)
-            {
-                waiting.push_back(v);
-                continue;
-            }
-            match sim.apply(&v, &counters) {
-                Ok(msgs) => msgs.into_iter().for_each(|m| send(&out, m, &counters)),
-                Err(e) => {
-                    tracing::error!("simulation of '{}' failed: {e}", sim.objects[v.object].object.name);
-                    result = Err(e);
+            !failed
+        });
+        if !busy {
+            let mut seen = vec![];
+            let ready = sim.pending.iter().position(|v| {
+                let ok = sim.objects[v.object].breakable.is_some() && !seen.contains(&v.object);
+                seen.push(v.object);
+                ok
+            });
+            if let Some(k) = ready {
+                let v = sim.pending.remove(k).expect("index from position");
+                let b = sim.objects[v.object].breakable.take().expect("checked built");
+                let window = sim.params.window.max(v.duration);
+                if job_tx.send((v.object, b, v, window)).is_err() {
+                    return Err(RosError::Thread("fracture worker ended".into()).into());
                 }
+                busy = true;
             }
         }
-        sim.pending = waiting;
         if last_pub.elapsed() >= period {
             let stamp = sim::now();
             send(&out, Outgoing::Tf(sim.tf(stamp)), &counters);
@@ -322,9 +353,7 @@ fn sim_loop(
             next = now;
         }
     }
-    drop(done_rx);
-    let _ = builder.join();
-    result
+    Ok(())
 }
 
 /// Runs `shatter node` until a signal (or `run_for`), then shuts down cleanly.

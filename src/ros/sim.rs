@@ -18,7 +18,7 @@ use crate::{
     fragments::Fragment,
     geom::P3,
     mesh::TriMesh,
-    pipeline::{Breakable, Setup},
+    pipeline::{AdvanceReport, Breakable, Setup},
     shell::ShellParams,
     springs::{Impulse, Loads},
     Error,
@@ -529,26 +529,17 @@ impl Sim {
         let Some(b) = o.breakable.as_mut() else {
             return Err(Error::Internal(format!("object '{}' applied before it was built", o.object.name)));
         };
-        let x = &b.sim.state.x;
-        let near = (0..b.sim.model.points)
-            .filter(|&i| b.sim.model.surface[i])
-            .min_by(|&i, &k| (x[i] - imp.point).norm().total_cmp(&(x[k] - imp.point).norm()))
-            .unwrap_or(0);
-        let applied = x[near];
-        let loads = Loads {
-            impulses: vec![Impulse {
-                point: applied.into(),
-                impulse: imp.impulse,
-                radius: imp.radius,
-                start: b.sim.state.time,
-                duration: imp.duration,
-            }],
-            ..Default::default()
-        };
+        let done = advance(b, imp, window)?;
+        Ok(self.finish(imp.object, done, counters))
+    }
+
+    /// The messages after object `i` advanced (`done`): its new fragments
+    /// replace its bodies; markers, /tf, fragments and a fracture event if
+    /// it cracked.
+    pub fn finish(&mut self, i: usize, done: Advanced, counters: &Counters) -> Vec<Outgoing> {
+        let Advanced { report: rep, fragments: frags, applied, window, wall_s } = done;
+        let o = &mut self.objects[i];
         let before = if o.bodies.is_empty() { 1 } else { o.bodies.len() };
-        let t0 = Instant::now();
-        let rep = b.advance(window, &loads)?;
-        let frags = b.fragments();
         let stamp = now();
         tracing::info!(
             "impact on '{}': {} splits, {} fragments, {:.3} ms simulated in {:.3} s",
@@ -556,7 +547,7 @@ impl Sim {
             rep.splits,
             frags.len(),
             window * 1e3,
-            t0.elapsed().as_secs_f64()
+            wall_s
         );
         let name = o.object.name.clone();
         let old: Vec<Time> = o.bodies.iter().map(|b| b.created).collect();
@@ -569,14 +560,14 @@ impl Sim {
             .collect();
         Counters::inc(&counters.impacts_applied);
         let mut out = vec![];
-        for m in pack_markers(self.object_markers(imp.object, stamp)) {
+        for m in pack_markers(self.object_markers(i, stamp)) {
             out.push(Outgoing::Markers(m));
         }
         out.push(Outgoing::Tf(self.tf(stamp)));
         out.push(Outgoing::Fragments(self.fragments(stamp)));
         if rep.splits > 0 {
             Counters::inc(&counters.fractures);
-            let n = self.objects[imp.object].bodies.len();
+            let n = self.objects[i].bodies.len();
             out.push(Outgoing::Event(msgs::FractureEvent {
                 header: header(WORLD, stamp),
                 object: name,
@@ -586,8 +577,49 @@ impl Sim {
                 energy: 0.0,
             }));
         }
-        Ok(out)
+        out
     }
+}
+
+/// What [`advance`] did to one object.
+#[derive(Debug, Clone)]
+pub struct Advanced {
+    /// Substeps, splits, strain.
+    pub report: AdvanceReport,
+    /// The object's fragments after it.
+    pub fragments: Vec<Fragment>,
+    /// The surface point the impulse was applied at, m (world frame).
+    pub applied: P3,
+    /// Simulated time, s.
+    pub window: f64,
+    /// Wall time it took, s.
+    pub wall_s: f64,
+}
+
+/// Runs the spring and fracture stages of `b` for `window` simulated
+/// seconds under impact `imp` (at the surface point nearest to its point).
+/// Needs nothing but the object, so it can run on a worker thread.
+pub fn advance(b: &mut Breakable, imp: &ValidImpact, window: f64) -> Result<Advanced, Error> {
+    let x = &b.sim.state.x;
+    let near = (0..b.sim.model.points)
+        .filter(|&i| b.sim.model.surface[i])
+        .min_by(|&i, &k| (x[i] - imp.point).norm().total_cmp(&(x[k] - imp.point).norm()))
+        .unwrap_or(0);
+    let applied = x[near];
+    let loads = Loads {
+        impulses: vec![Impulse {
+            point: applied.into(),
+            impulse: imp.impulse,
+            radius: imp.radius,
+            start: b.sim.state.time,
+            duration: imp.duration,
+        }],
+        ..Default::default()
+    };
+    let t0 = Instant::now();
+    let report = b.advance(window, &loads)?;
+    let fragments = b.fragments();
+    Ok(Advanced { report, fragments, applied, window, wall_s: t0.elapsed().as_secs_f64() })
 }
 
 #[cfg(test)]
