@@ -33,6 +33,9 @@ pub enum Error {
     /// non-finite body.
     #[error(transparent)]
     Rigid(#[from] RigidError),
+    /// The ROS 2 node could not start or run.
+    #[error(transparent)]
+    Ros(#[from] crate::ros::RosError),
     /// Writing an output file failed.
     #[error("cannot write {}: {source}", path.display())]
     Output {
@@ -55,6 +58,8 @@ impl Error {
             Error::Fracture(FractureError::Input(_)) => 2,
             Error::Rigid(RigidError::Params(_) | RigidError::Mass { .. } | RigidError::Static { .. }) => 2,
             Error::Rigid(RigidError::NonFinite { .. }) => 1,
+            Error::Ros(crate::ros::RosError::DomainId(_)) => 2,
+            Error::Ros(_) => 1,
             Error::Springs(SpringError::NonFinite { .. })
             | Error::Fracture(FractureError::Invariant { .. })
             | Error::Output { .. }

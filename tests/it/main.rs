@@ -7,6 +7,7 @@ mod common;
 mod fracture;
 mod meshes;
 mod rigid;
+mod ros;
 mod scene_urdf;
 mod shell;
 mod springs;
