@@ -41,6 +41,10 @@ pub struct WorldParams {
     pub setup: Setup,
     /// Contact impulses below this hand nothing to the fracture stage, N*s.
     pub min_impulse: f64,
+    /// An object that survived a hit is simulated again only for a contact
+    /// impulse at least this fraction of the largest it survived (a
+    /// resting or sliding object's small contacts cost nothing), unitless.
+    pub rehit_fraction: f64,
     /// Simulated time of spring dynamics after a hit, s.
     pub window: f64,
     /// Contact patch an impulse is spread over, m (external impacts with
@@ -55,7 +59,8 @@ impl Default for WorldParams {
         WorldParams {
             rigid: RigidParams::default(),
             setup: Setup::default(),
-            min_impulse: 1e-3,
+            min_impulse: 1e-2,
+            rehit_fraction: 0.8,
             window: 2e-3,
             contact_radius: 0.01,
             contact_time: 1e-4,
@@ -227,7 +232,13 @@ impl World {
         let mut best: Vec<Option<Strongest>> = vec![None; self.objects.len()];
         for imp in &rep.impacts {
             let Some(i) = self.objects.iter().position(|o| o.body == Some(imp.body)) else { continue };
-            if imp.impulse < self.params.min_impulse {
+            let survived = self.objects[i]
+                .hits
+                .iter()
+                .filter(|h| !h.broke)
+                .map(|h| (h.impulse[0].powi(2) + h.impulse[1].powi(2) + h.impulse[2].powi(2)).sqrt())
+                .fold(0.0, f64::max);
+            if imp.impulse < self.params.min_impulse.max(self.params.rehit_fraction * survived) {
                 continue;
             }
             if best[i].as_ref().is_none_or(|b| imp.impulse > b.0) {
