@@ -196,6 +196,15 @@ enum LayersArg {
     Two,
 }
 
+impl From<LayersArg> for shatter::springs::Layers {
+    fn from(l: LayersArg) -> Self {
+        match l {
+            LayersArg::One => shatter::springs::Layers::One,
+            LayersArg::Two => shatter::springs::Layers::Two,
+        }
+    }
+}
+
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 enum BroadArg {
     Grid,
@@ -441,10 +450,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 mode,
                 seed,
                 time,
-                layers: layers.map(|l| match l {
-                    LayersArg::One => shatter::springs::Layers::One,
-                    LayersArg::Two => shatter::springs::Layers::Two,
-                }),
+                layers: layers.map(Into::into),
                 max_edge,
                 max_splits,
                 out,

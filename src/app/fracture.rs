@@ -216,12 +216,7 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
     let mut obj = Breakable::new(&mesh, &material, &setup)?;
     let dt0 = obj.sim.critical_dt();
     let at = P3::from(opts.at);
-    let x = &obj.sim.state.x;
-    let near = (0..obj.sim.model.points)
-        .filter(|&i| obj.sim.model.surface[i])
-        .min_by(|&i, &k| (x[i] - at).norm().total_cmp(&(x[k] - at).norm()))
-        .unwrap_or(0);
-    let applied = x[near];
+    let applied = obj.nearest_surface_point(at);
     let loads = Loads {
         impulses: vec![Impulse {
             point: applied.into(),

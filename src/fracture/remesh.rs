@@ -19,29 +19,12 @@
 //! are scaled by their remaining area, and the new edges get the stiffness
 //! per area of their neighbours.
 
-use super::{Fracture, NONE};
+use super::{split::area, Fracture, NONE};
+use crate::mesh::regularize::min_angle;
 use crate::{
     geom::{P3, V3},
     springs::{Simulator, SpringKind},
 };
-
-fn area(p: [P3; 3]) -> f64 {
-    0.5 * (p[1] - p[0]).cross(&(p[2] - p[0])).norm()
-}
-
-fn min_angle(p: [P3; 3]) -> f64 {
-    let mut m = std::f64::consts::PI;
-    for i in 0..3 {
-        let (a, b, c) = (p[i], p[(i + 1) % 3], p[(i + 2) % 3]);
-        let (u, w) = (b - a, c - a);
-        let d = u.norm() * w.norm();
-        if d <= 0.0 {
-            return 0.0;
-        }
-        m = m.min((u.dot(&w) / d).clamp(-1.0, 1.0).acos());
-    }
-    m
-}
 
 fn lerp(a: P3, b: P3, t: f64) -> P3 {
     a + (b - a) * t
@@ -169,15 +152,12 @@ fn insert_on_edge(
     let two = fr.two_layers();
     let c = across.map(|x| x.1);
     // Stiffness factors of the neighbours, before anything changes.
-    let mean = |xs: [Option<f64>; 2]| {
-        let v: Vec<f64> = xs.into_iter().flatten().collect();
-        (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
-    };
-    let f_vm = [false, true]
-        .map(|inner| mean([stiffness_factor(fr, sim, v, a, inner), stiffness_factor(fr, sim, v, b, inner)]));
+    let f_vm = [false, true].map(|inner| {
+        mean_of([stiffness_factor(fr, sim, v, a, inner), stiffness_factor(fr, sim, v, b, inner)])
+    });
     let f_cm = c.map(|c| {
         [false, true].map(|inner| {
-            mean([stiffness_factor(fr, sim, c, a, inner), stiffness_factor(fr, sim, c, b, inner)])
+            mean_of([stiffness_factor(fr, sim, c, a, inner), stiffness_factor(fr, sim, c, b, inner)])
         })
     });
     // Areas of the edges whose triangles shrink, before.

@@ -94,7 +94,8 @@ pub struct SplitResult {
     pub neighbours: Vec<u32>,
 }
 
-fn area(p: [P3; 3]) -> f64 {
+/// Area of a triangle, m^2.
+pub(crate) fn area(p: [P3; 3]) -> f64 {
     0.5 * (p[1] - p[0]).cross(&(p[2] - p[0])).norm()
 }
 

@@ -62,24 +62,34 @@ pub struct Fragment {
 /// other way, and side quads on the boundary edges of S (the rim of an open
 /// mesh), m. Its volume is the shell's.
 pub fn closed_shell(shell: &crate::shell::Shell) -> TriMesh {
-    let n = shell.outer.positions.len() as u32;
     let mut positions = shell.outer.positions.clone();
     positions.extend_from_slice(&shell.inner);
-    let mut triangles = Vec::with_capacity(2 * shell.outer.triangles.len());
-    let mut directed: Vec<(u32, u32)> = Vec::with_capacity(3 * shell.outer.triangles.len());
-    for &[a, b, c] in &shell.outer.triangles {
+    let (triangles, _) = close(&shell.outer.triangles, shell.outer.positions.len() as u32);
+    TriMesh { positions, triangles, colors: vec![] }
+}
+
+/// The triangles closing a shell piece whose outer triangles are `outer`
+/// (local indices; vertex i's inner partner is n + i): S, S' wound the
+/// other way, and two triangles per boundary edge of S between them.
+/// Returns the triangles and the number of side triangles.
+fn close(outer: &[[u32; 3]], n: u32) -> (Vec<[u32; 3]>, usize) {
+    let mut triangles = Vec::with_capacity(2 * outer.len() + 16);
+    let mut directed: Vec<(u32, u32)> = Vec::with_capacity(3 * outer.len());
+    for &[a, b, c] in outer {
         triangles.push([a, b, c]);
         triangles.push([c + n, b + n, a + n]);
         directed.extend([(a, b), (b, c), (c, a)]);
     }
     directed.sort_unstable();
+    let mut side = 0;
     for &(a, b) in &directed {
         if directed.binary_search(&(b, a)).is_err() {
             triangles.push([a, a + n, b + n]);
             triangles.push([a, b + n, b]);
+            side += 2;
         }
     }
-    TriMesh { positions, triangles, colors: vec![] }
+    (triangles, side)
 }
 
 /// The fragments of the shell simulated by `sim` and cracked by `fr`, with
@@ -127,24 +137,8 @@ pub fn extract(fr: &Fracture, sim: &Simulator, density: f64, placement: Placemen
                 }
             });
         }
-        let mut triangles = Vec::with_capacity(2 * tris.len() + 16);
-        let mut directed: Vec<(u32, u32)> = Vec::with_capacity(3 * tris.len());
-        for &t in &tris {
-            let [a, b, c] = m.triangles[t as usize].map(local);
-            triangles.push([a, b, c]);
-            triangles.push([c + n as u32, b + n as u32, a + n as u32]);
-            directed.extend([(a, b), (b, c), (c, a)]);
-        }
-        directed.sort_unstable();
-        let mut side = 0;
-        for &(a, b) in &directed {
-            if directed.binary_search(&(b, a)).is_err() {
-                let (ai, bi) = (a + n as u32, b + n as u32);
-                triangles.push([a, ai, bi]);
-                triangles.push([a, bi, b]);
-                side += 2;
-            }
-        }
+        let local_tris: Vec<[u32; 3]> = tris.iter().map(|&t| m.triangles[t as usize].map(local)).collect();
+        let (triangles, side) = close(&local_tris, n as u32);
         let surface = TriMesh { positions, triangles, colors: vec![] };
         let solid = of_closed_surface(&surface.positions, &surface.triangles, density).ok();
         out.push(Fragment {

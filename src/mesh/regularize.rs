@@ -239,7 +239,8 @@ fn collapse_short(m: &mut TriMesh, short: f64, long: f64) -> usize {
     count
 }
 
-fn min_angle(p: [P3; 3]) -> f64 {
+/// Smallest interior angle of a triangle, rad (0 for a degenerate one).
+pub(crate) fn min_angle(p: [P3; 3]) -> f64 {
     let mut best = f64::INFINITY;
     for i in 0..3 {
         let (u, w) = (p[(i + 1) % 3] - p[i], p[(i + 2) % 3] - p[i]);

@@ -15,6 +15,7 @@ use crate::{
     config::{Behaviour, Material},
     fracture::{Fracture, FractureParams},
     fragments::{self, Fragment, Placement},
+    geom::P3,
     mesh::{regularize, TriMesh},
     shell::{self, Shell, ShellParams},
     springs::{self, Layers, Loads, Simulator, SpringParams},
@@ -186,6 +187,16 @@ impl Breakable {
             times,
             substeps: 0,
         })
+    }
+
+    /// The vertex of S nearest to `p` (m) in the current state, m.
+    pub fn nearest_surface_point(&self, p: P3) -> P3 {
+        let x = &self.sim.state.x;
+        (0..self.sim.model.points)
+            .filter(|&i| self.sim.model.surface[i])
+            .map(|i| x[i])
+            .min_by(|a, b| (a - p).norm().total_cmp(&(b - p).norm()))
+            .unwrap_or(p)
     }
 
     /// The largest substep the stability limit allows now, s.

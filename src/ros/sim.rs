@@ -600,12 +600,7 @@ pub struct Advanced {
 /// seconds under impact `imp` (at the surface point nearest to its point).
 /// Needs nothing but the object, so it can run on a worker thread.
 pub fn advance(b: &mut Breakable, imp: &ValidImpact, window: f64) -> Result<Advanced, Error> {
-    let x = &b.sim.state.x;
-    let near = (0..b.sim.model.points)
-        .filter(|&i| b.sim.model.surface[i])
-        .min_by(|&i, &k| (x[i] - imp.point).norm().total_cmp(&(x[k] - imp.point).norm()))
-        .unwrap_or(0);
-    let applied = x[near];
+    let applied = b.nearest_surface_point(imp.point);
     let loads = Loads {
         impulses: vec![Impulse {
             point: applied.into(),
