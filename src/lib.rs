@@ -25,6 +25,7 @@ pub mod fracture;
 pub mod fragments;
 pub mod geom;
 pub mod mesh;
+pub mod msgs;
 pub mod pipeline;
 pub mod rigid;
 pub mod ros;

@@ -24,7 +24,6 @@
 //! [`MARKER_HISTORY`]). Every QoS is set explicitly: ros2-client's defaults
 //! (keep-last 1, best-effort readers) match neither RViz nor rclpy.
 
-pub mod msgs;
 pub mod sim;
 
 use std::{
@@ -47,7 +46,7 @@ use ros2_client::{
 use serde::Serialize;
 use smol::stream::StreamExt;
 
-use crate::{config::Config, Error};
+use crate::{config::Config, msgs, Error};
 pub use sim::{Counters, Outgoing, Rejected, SceneObject, Sim, SimParams};
 
 /// History depth of `/markers` (reliable, transient local), messages: marker

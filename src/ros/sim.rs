@@ -12,7 +12,7 @@ use std::{
 
 use nalgebra::{Isometry3, Translation3};
 
-use super::msgs::{self, ColorRGBA, Header, Marker, MarkerArray, Time};
+use crate::msgs::{self, ColorRGBA, Header, Marker, MarkerArray, Time};
 use crate::{
     config::{Config, Material},
     fragments::Fragment,

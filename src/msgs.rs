@@ -1,4 +1,5 @@
-//! ROS 2 message types, mirrored by hand as serde structs.
+//! ROS 2 message types, mirrored by hand as serde structs (no ros2-client: the
+//! node publishes them, the bag module writes them as CDR).
 //!
 //! Each struct serializes (CDR, through ros2-client) exactly like the ROS
 //! message of the same name: fields in `.msg` file order, with the same
