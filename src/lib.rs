@@ -30,6 +30,7 @@ pub mod pipeline;
 pub mod rigid;
 pub mod ros;
 pub mod scene;
+pub mod session;
 pub mod shell;
 pub mod springs;
 pub mod world;

@@ -145,8 +145,9 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Run the ROS 2 node: subscribes /impacts, publishes /fragments,
-    /// /fracture_events, /tf and /markers; stops on Ctrl-C or SIGTERM.
+    /// Run the ROS 2 node: subscribes /impacts and /projectiles, publishes
+    /// /fragments, /fracture_events, /tf, /tf_static and /markers; stops on
+    /// Ctrl-C or SIGTERM.
     Node {
         /// Scene (URDF or mesh file). Default: the bundled scene.
         #[arg(long)]
@@ -158,13 +159,13 @@ enum Command {
         #[arg(long, default_value = "shatter")]
         name: String,
         /// Simulated time of the spring and fracture stages per impact, s.
-        #[arg(long, default_value_t = shatter::ros::SimParams::default().window)]
+        #[arg(long, default_value_t = shatter::world::WorldParams::default().window)]
         window: f64,
         /// Period of the fixed-step simulation loop, s.
-        #[arg(long, default_value_t = shatter::ros::SimParams::default().step)]
+        #[arg(long, default_value_t = shatter::session::SessionParams::default().step)]
         step: f64,
         /// Impacts with a larger impulse are rejected, N*s.
-        #[arg(long, default_value_t = shatter::ros::SimParams::default().max_impulse)]
+        #[arg(long, default_value_t = shatter::session::Limits::default().max_impulse)]
         max_impulse: f64,
         /// Stop after this many seconds (default: run until a signal).
         #[arg(long)]
@@ -649,7 +650,12 @@ fn run(cli: Cli) -> Result<(), Error> {
                 scene,
                 localhost,
                 name,
-                sim: shatter::ros::SimParams { window, step, max_impulse, ..Default::default() },
+                session: {
+                    let mut p = shatter::session::SessionParams { step, ..Default::default() };
+                    p.world.window = window;
+                    p.limits.max_impulse = max_impulse;
+                    p
+                },
                 run_for,
                 ..Default::default()
             };

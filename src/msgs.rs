@@ -242,6 +242,8 @@ pub struct Marker {
 }
 
 impl Marker {
+    /// Marker type: a sphere (`scale` = diameters, m).
+    pub const SPHERE: i32 = 2;
     /// Marker type: a list of triangles, three points each.
     pub const TRIANGLE_LIST: i32 = 11;
     /// Action: add or modify.
@@ -273,6 +275,21 @@ pub struct Impact {
     /// Time the impulse is spread over, s (0: instantaneous).
     pub duration: f64,
     /// Radius of the contact patch, m (0: the node's default).
+    pub radius: f64,
+}
+
+/// shatter/Projectile: a rigid sphere launched into the scene (msg/Projectile.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Projectile {
+    /// Launch time and the frame of position and velocity.
+    pub header: Header,
+    /// Centre of the sphere at launch, m.
+    pub position: Point,
+    /// Linear velocity at launch, m/s.
+    pub velocity: Vector3,
+    /// Mass of the sphere, kg.
+    pub mass: f64,
+    /// Radius of the sphere, m.
     pub radius: f64,
 }
 

@@ -257,7 +257,7 @@ pub fn demo(out: &std::path::Path, config: &Config, progress: bool) -> Result<De
     let mut experiment = vec![];
     for o in &world.objects {
         let masses: Vec<f64> =
-            o.fragments.iter().filter_map(|&b| world.rigid.mass_properties(b).map(|m| m.0)).collect();
+            o.fragments.iter().filter_map(|p| world.rigid.mass_properties(p.body).map(|m| m.0)).collect();
         experiment.push(DemoObject {
             object: o.name.clone(),
             material: o.material.name.clone(),

@@ -131,6 +131,10 @@ pub struct FractureStats {
     pub extended: usize,
     /// Vertices inserted by local re-meshing.
     pub remeshed: usize,
+    /// Elastic energy of the springs that started splits, at the moment
+    /// they broke (0.5 k (l - l0)^2 summed), J: the energy a crack
+    /// released.
+    pub released_energy: f64,
     /// Over-stretched springs whose two ends could not be split (a single
     /// shell element, or a non-manifold fan); they are not tried again.
     pub unsplittable: usize,
@@ -416,6 +420,8 @@ impl Fracture {
                 let res = split::split_vertex(self, sim, v, normal);
                 self.stats.split_s += t1.elapsed().as_secs_f64();
                 if let Some(res) = res {
+                    let l0 = sim.model.rest_length[su];
+                    self.stats.released_energy += 0.5 * sim.model.k[su] * (e * l0).powi(2);
                     self.after_split(sim, s, v, &res, normal, e, false)?;
                     rep.splits += 1;
                     initiated += 1;

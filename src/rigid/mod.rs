@@ -294,6 +294,8 @@ pub enum ColliderKind {
         /// Number of convex parts.
         parts: usize,
     },
+    /// A ball (projectiles).
+    Ball,
 }
 
 /// A fixed primitive of the scene; cylinders and capsules along their local
@@ -408,6 +410,7 @@ pub struct RigidStepReport {
 enum Kind {
     Fragment(u32),
     Object,
+    Projectile,
 }
 
 /// A body's state before a step.
@@ -710,6 +713,52 @@ impl RigidWorld {
             .map_err(|e| RigidError::mass(format!("object {object}"), e))?;
         let prep = shapes::prepare(surface, &solid, &self.params);
         Ok(self.insert(object, Kind::Object, prep, dynamic, V3::zeros(), V3::zeros()))
+    }
+
+    /// Adds a projectile: a solid ball of radius `radius` (m) and mass
+    /// `mass` (kg) centred at `center` (m, world frame), moving at
+    /// `velocity` (m/s), with continuous collision detection. Not breakable;
+    /// its contacts with breakable bodies are reported as their impacts
+    /// (`Other::Body` the projectile). `object` is a caller's tag (e.g. a
+    /// projectile counter), reported by [`RigidWorld::origin`] as `None`.
+    pub fn add_projectile(
+        &mut self,
+        center: P3,
+        velocity: V3,
+        mass: f64,
+        radius: f64,
+    ) -> Result<BodyId, RigidError> {
+        let ok = |v: f64| v.is_finite() && v > 0.0;
+        if !(ok(mass) && ok(radius) && center.coords.iter().chain(velocity.iter()).all(|v| v.is_finite())) {
+            return Err(RigidError::Params(format!(
+                "projectile of mass {mass} kg, radius {radius} m at {center:?} moving {velocity:?}: mass and radius must be finite and positive, position and velocity finite"
+            )));
+        }
+        let i = 0.4 * mass * radius * radius;
+        let prep = shapes::Prepared {
+            frame: Isometry3::translation(center.x, center.y, center.z),
+            principal: V3::new(i, i, i),
+            mass,
+            shape: SharedShape::ball(radius),
+            shape_pose: convert::pose(&Isometry3::identity()),
+            kind: ColliderKind::Ball,
+            size: 2.0 * radius,
+            skin: (self.params.margin_fraction * 2.0 * radius).min(self.params.max_margin),
+            reach: radius,
+        };
+        let id = self.insert(u32::MAX, Kind::Projectile, prep, true, velocity, V3::zeros());
+        if let Some(rec) = self.records.get(&id.0) {
+            // Projectiles are fast by nature: always swept.
+            if let Some(rb) = self.world.bodies.get_mut(rec.handle) {
+                rb.enable_ccd(self.params.ccd);
+            }
+        }
+        Ok(id)
+    }
+
+    /// True if `id` is a projectile ([`RigidWorld::add_projectile`]).
+    pub fn is_projectile(&self, id: BodyId) -> bool {
+        self.records.get(&id.0).is_some_and(|r| matches!(r.kind, Kind::Projectile))
     }
 
     /// Adds one fragment of object `object`; see [`RigidWorld::add_fragments`].
@@ -1119,16 +1168,13 @@ impl RigidWorld {
         self.records.get(&id.0).map(|r| r.size)
     }
 
-    /// The object a body belongs to, and its fragment index (`None`: the whole object).
+    /// The object a body belongs to, and its fragment index (`None`: the whole
+    /// object); `None` for a projectile.
     pub fn origin(&self, id: BodyId) -> Option<(u32, Option<u32>)> {
-        self.records.get(&id.0).map(|r| {
-            (
-                r.object,
-                match r.kind {
-                    Kind::Fragment(f) => Some(f),
-                    Kind::Object => None,
-                },
-            )
+        self.records.get(&id.0).and_then(|r| match r.kind {
+            Kind::Fragment(f) => Some((r.object, Some(f))),
+            Kind::Object => Some((r.object, None)),
+            Kind::Projectile => None,
         })
     }
 

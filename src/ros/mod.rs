@@ -1,36 +1,32 @@
 //! `shatter node`: the ROS 2 node, through ros2-client (the only module that
-//! knows it).
+//! knows it). The simulation is a [`crate::session::Session`] (no ROS in
+//! it): this module only moves its inputs and outputs over DDS.
 //!
 //! Threads and tasks:
 //! - the main thread runs a local `smol` executor: the node's spinner, the
-//!   `impacts` subscription (forwarded to the simulation through a bounded
-//!   channel) and the shutdown signal (Ctrl-C, SIGTERM, SIGHUP), raced;
-//! - a builder thread prepares every object's [`crate::pipeline::Breakable`]
-//!   at startup (requested objects first);
-//! - the simulation thread ([`sim::Sim`]) runs a fixed-step real-time loop:
-//!   impacts are taken at step boundaries and handed, with the object's
-//!   `Breakable`, to a fracture worker thread ([`sim::advance`]: the spring
-//!   and fracture stages for the window; seconds of wall time for the
-//!   glass), so /tf and `fragments` keep going out every `publish_period`;
+//!   `impacts` and `projectiles` subscriptions (forwarded to the simulation
+//!   through a bounded channel) and the shutdown signal (Ctrl-C, SIGTERM,
+//!   SIGHUP), raced;
+//! - the simulation thread loads the scene and steps the session in real
+//!   time (inputs applied at step boundaries);
 //! - the publishing thread owns the publishers: `publish()` can block for
 //!   100 ms on a slow reliable reader, so the simulation never calls it; it
 //!   hands messages over a bounded channel and counts what it drops.
 //!
 //! Topics (absolute names, built here: ros2-client turns a relative name in
 //! the root namespace into `rt//name`): `/impacts` (in, shatter/Impact),
-//! `/fragments` (shatter/FragmentArray), `/fracture_events`
-//! (shatter/FractureEvent), `/tf` (tf2_msgs/TFMessage), `/markers`
-//! (visualization_msgs/MarkerArray, transient local, keep-last
-//! [`MARKER_HISTORY`]). Every QoS is set explicitly: ros2-client's defaults
-//! (keep-last 1, best-effort readers) match neither RViz nor rclpy.
-
-pub mod sim;
+//! `/projectiles` (in, shatter/Projectile), `/fragments`
+//! (shatter/FragmentArray), `/fracture_events` (shatter/FractureEvent),
+//! `/tf` (tf2_msgs/TFMessage), `/tf_static` (tf2_msgs/TFMessage, transient
+//! local), `/markers` (visualization_msgs/MarkerArray, transient local,
+//! keep-last [`MARKER_HISTORY`]). Every QoS is set explicitly: ros2-client's
+//! defaults (keep-last 1, best-effort readers) match neither RViz nor rclpy.
 
 use std::{
     net::{IpAddr, Ipv4Addr},
     path::PathBuf,
     sync::{
-        atomic::{AtomicBool, Ordering},
+        atomic::{AtomicBool, AtomicU64, Ordering},
         mpsc::{self, Receiver, SyncSender, TrySendError},
         Arc,
     },
@@ -46,12 +42,32 @@ use ros2_client::{
 use serde::Serialize;
 use smol::stream::StreamExt;
 
+use crate::session::{Input, Outgoing, Session, SessionParams, Stats};
 use crate::{config::Config, msgs, Error};
-pub use sim::{Counters, Outgoing, Rejected, SceneObject, Sim, SimParams};
+
+/// Transport counters of the node, readable from any thread.
+#[derive(Debug, Default)]
+pub struct Counters {
+    /// Input samples that could not be decoded or did not fit the input queue.
+    pub undecodable: AtomicU64,
+    /// Outgoing messages dropped because the publishing queue was full.
+    pub dropped: AtomicU64,
+    /// Messages published.
+    pub published: AtomicU64,
+    /// Publications that failed (e.g. a slow reliable reader).
+    pub publish_errors: AtomicU64,
+}
+
+impl Counters {
+    /// Adds one to `c`.
+    pub fn inc(c: &AtomicU64) {
+        c.fetch_add(1, Ordering::Relaxed);
+    }
+}
 
 /// History depth of `/markers` (reliable, transient local), messages: marker
 /// messages carry changes (an object's DELETEs and ADDs, in chunks of at
-/// most [`sim::MAX_MARKER_BYTES`]), so a late subscriber needs all of them
+/// most [`crate::session::MAX_MARKER_BYTES`]), so a late subscriber needs all of them
 /// since startup; 100 holds the bundled scene's startup markers and a few
 /// fractures.
 pub const MARKER_HISTORY: usize = 100;
@@ -82,8 +98,8 @@ pub struct NodeOptionsArgs {
     pub localhost: bool,
     /// Node name (in the root namespace).
     pub name: String,
-    /// Simulation tunables.
-    pub sim: SimParams,
+    /// Simulation parameters.
+    pub session: SessionParams,
     /// Capacity of the publishing queue, messages.
     pub queue: usize,
     /// Stop after this many seconds of wall time (None: until a signal).
@@ -96,7 +112,7 @@ impl Default for NodeOptionsArgs {
             scene: None,
             localhost: false,
             name: "shatter".into(),
-            sim: SimParams::default(),
+            session: SessionParams::default(),
             queue: 64,
             run_for: None,
         }
@@ -110,14 +126,10 @@ pub struct NodeReport {
     pub domain_id: u16,
     /// Objects in the scene.
     pub objects: Vec<String>,
-    /// Impact messages received.
-    pub impacts_received: u64,
-    /// Impacts rejected (non-finite, out of bounds, unknown object or frame).
-    pub impacts_rejected: u64,
-    /// Impacts applied.
-    pub impacts_applied: u64,
-    /// Fracture events published.
-    pub fractures: u64,
+    /// What the simulation received, rejected and did.
+    pub stats: Stats,
+    /// Input samples that could not be decoded or found the input queue full.
+    pub undecodable: u64,
     /// Outgoing messages dropped (publishing queue full).
     pub dropped: u64,
     /// Messages published.
@@ -156,7 +168,9 @@ struct Publishers {
     fragments: ros2_client::Publisher<msgs::FragmentArray>,
     events: ros2_client::Publisher<msgs::FractureEvent>,
     tf: ros2_client::Publisher<msgs::TFMessage>,
+    tf_static: ros2_client::Publisher<msgs::TFMessage>,
     markers: ros2_client::Publisher<msgs::MarkerArray>,
+    clock: ros2_client::Publisher<msgs::Clock>,
 }
 
 fn publisher<M: Serialize>(
@@ -178,7 +192,9 @@ fn publish_loop(p: Publishers, rx: Receiver<Outgoing>, counters: Arc<Counters>) 
             Outgoing::Fragments(m) => p.fragments.publish(m).map_err(|e| e.to_string()),
             Outgoing::Event(m) => p.events.publish(m).map_err(|e| e.to_string()),
             Outgoing::Tf(m) => p.tf.publish(m).map_err(|e| e.to_string()),
+            Outgoing::TfStatic(m) => p.tf_static.publish(m).map_err(|e| e.to_string()),
             Outgoing::Markers(m) => p.markers.publish(m).map_err(|e| e.to_string()),
+            Outgoing::Clock(m) => p.clock.publish(m).map_err(|e| e.to_string()),
         };
         match r {
             Ok(()) => Counters::inc(&counters.published),
@@ -201,171 +217,78 @@ fn send(tx: &SyncSender<Outgoing>, m: Outgoing, counters: &Counters) {
     }
 }
 
-/// The builder thread: builds every object, `wanted` ones first.
-fn build_loop(
-    objects: Vec<SceneObject>,
-    wanted: Receiver<usize>,
-    done: mpsc::Sender<(usize, Result<crate::pipeline::Breakable, Error>)>,
-    stop: Arc<AtomicBool>,
-) {
-    let mut order: Vec<usize> = (0..objects.len()).collect();
-    while !order.is_empty() && !stop.load(Ordering::Relaxed) {
-        while let Ok(w) = wanted.try_recv() {
-            if let Some(k) = order.iter().position(|&i| i == w) {
-                let i = order.remove(k);
-                order.insert(0, i);
-            }
-        }
-        let i = order.remove(0);
-        let t0 = Instant::now();
-        let r = objects[i].build();
-        tracing::info!("built '{}' in {:.2} s", objects[i].name, t0.elapsed().as_secs_f64());
-        if done.send((i, r)).is_err() {
-            return;
-        }
-    }
-}
-
-/// The simulation thread's loop.
+/// The simulation thread's loop: a [`Session`] stepped in real time.
+/// Inputs are taken at step boundaries; a step that takes longer than its
+/// period (a fracture window: seconds for the glass) delays the next, and
+/// the stamps' epoch moves by the lag so that stamps stay close to wall
+/// time (RViz keeps 10 s of /tf).
 fn sim_loop(
-    mut sim: Sim,
-    impacts: Receiver<msgs::Impact>,
+    mut session: Session,
+    inputs: Receiver<Input>,
     out: SyncSender<Outgoing>,
     counters: Arc<Counters>,
     stop: Arc<AtomicBool>,
-) -> Result<(), Error> {
-    let objects: Vec<SceneObject> = sim.objects.iter().map(|o| o.object.clone()).collect();
-    let (want_tx, want_rx) = mpsc::channel();
-    let (done_tx, done_rx) = mpsc::channel();
-    let bstop = stop.clone();
-    // Pure computations, never joined: a shutdown does not wait for a
-    // build or a fracture window (seconds for the glass) to end.
-    thread::Builder::new()
-        .name("shatter-build".into())
-        .spawn(move || build_loop(objects, want_rx, done_tx, bstop))
-        .map_err(|e| RosError::Thread(e.to_string()))?;
-    let (job_tx, job_rx) = mpsc::channel::<(usize, crate::pipeline::Breakable, sim::ValidImpact, f64)>();
-    let (res_tx, res_rx) = mpsc::channel();
-    thread::Builder::new()
-        .name("shatter-fracture".into())
-        .spawn(move || {
-            for (i, mut b, v, window) in job_rx {
-                let r = sim::advance(&mut b, &v, window);
-                if res_tx.send((i, b, r)).is_err() {
-                    return;
-                }
-            }
-        })
-        .map_err(|e| RosError::Thread(e.to_string()))?;
-    let mut busy = false;
-    // Startup markers are state that late subscribers need (transient
-    // local): wait for queue space rather than drop them (no loop runs yet).
-    for m in sim.all_markers(sim::now()) {
-        if out.send(Outgoing::Markers(m)).is_err() {
+) -> Result<Stats, Error> {
+    // Startup state is what late subscribers need (transient local): wait
+    // for queue space rather than drop it (no loop runs yet).
+    for m in session.start() {
+        if out.send(m).is_err() {
             Counters::inc(&counters.dropped);
         }
     }
-    let step = Duration::from_secs_f64(sim.params.step.max(1e-4));
-    let period = Duration::from_secs_f64(sim.params.publish_period.max(1e-3));
+    let period = session.step_length();
+    let step = Duration::from_secs_f64(period);
     let mut next = Instant::now();
-    let mut last_pub = Instant::now() - period;
     while !stop.load(Ordering::Relaxed) {
-        // A finished fracture window: the object back, its messages out.
-        while let Ok((i, b, r)) = res_rx.try_recv() {
-            sim.objects[i].breakable = Some(b);
-            busy = false;
-            match r {
-                Ok(done) => sim.finish(i, done, &counters).into_iter().for_each(|m| send(&out, m, &counters)),
-                Err(e) => tracing::error!("simulation of '{}' failed: {e}", sim.objects[i].object.name),
+        while let Ok(m) = inputs.try_recv() {
+            if let Err(why) = session.submit(m) {
+                session.warn_rejected(&why);
             }
         }
-        while let Ok((i, r)) = done_rx.try_recv() {
-            match r {
-                Ok(b) => sim.objects[i].breakable = Some(b),
-                Err(e) => {
-                    tracing::error!(
-                        "cannot build '{}': {e}; its impacts are rejected",
-                        sim.objects[i].object.name
-                    );
-                    sim.objects[i].failed = true;
-                }
-            }
+        let res = session.step()?;
+        for (i, h) in &res.hits {
+            tracing::info!(
+                "'{}' hit ({}): {} splits, broke: {}, {} fragments, {:.2} s",
+                session.world.objects[*i].name,
+                h.against.as_deref().unwrap_or("impact"),
+                h.splits,
+                h.broke,
+                h.fragments,
+                h.wall_s
+            );
         }
-        while let Ok(m) = impacts.try_recv() {
-            Counters::inc(&counters.impacts_received);
-            let objs: Vec<&SceneObject> = sim.objects.iter().map(|o| &o.object).collect();
-            match sim::validate(&m, &sim.params, &objs) {
-                Ok(v) if sim.objects[v.object].failed => {
-                    Counters::inc(&counters.impacts_rejected);
-                    sim.warn_rejected(&Rejected::UnknownObject(sim.objects[v.object].object.name.clone()));
-                }
-                Ok(v) => {
-                    if sim.objects[v.object].breakable.is_none() {
-                        let _ = want_tx.send(v.object);
-                    }
-                    sim.pending.push_back(v);
-                }
-                Err(why) => {
-                    Counters::inc(&counters.impacts_rejected);
-                    sim.warn_rejected(&why);
-                }
-            }
-        }
-        // Step boundary: hand the first impact whose object is built (and
-        // not in a window already) to the fracture worker; the loop goes on
-        // publishing /tf meanwhile. Impacts on one object keep their order.
-        sim.pending.retain(|v| {
-            let failed = sim.objects[v.object].failed;
-            if failed {
-                Counters::inc(&counters.impacts_rejected);
-            }
-            !failed
-        });
-        if !busy {
-            let mut seen = vec![];
-            let ready = sim.pending.iter().position(|v| {
-                let ok = sim.objects[v.object].breakable.is_some() && !seen.contains(&v.object);
-                seen.push(v.object);
-                ok
-            });
-            if let Some(k) = ready {
-                let v = sim.pending.remove(k).expect("index from position");
-                let b = sim.objects[v.object].breakable.take().expect("checked built");
-                let window = sim.params.window.max(v.duration);
-                if job_tx.send((v.object, b, v, window)).is_err() {
-                    return Err(RosError::Thread("fracture worker ended".into()).into());
-                }
-                busy = true;
-            }
-        }
-        if last_pub.elapsed() >= period {
-            let stamp = sim::now();
-            send(&out, Outgoing::Tf(sim.tf(stamp)), &counters);
-            send(&out, Outgoing::Fragments(sim.fragments(stamp)), &counters);
-            last_pub = Instant::now();
+        for m in res.out {
+            send(&out, m, &counters);
         }
         next += step;
         let now = Instant::now();
         if next > now {
             thread::sleep(next - now);
         } else {
-            next = now;
+            let lag = (now - next).as_secs_f64();
+            if lag > 2.0 * period {
+                session.params.epoch += lag;
+                next = now;
+            }
         }
     }
-    Ok(())
+    Ok(session.stats().clone())
 }
 
 /// Runs `shatter node` until a signal (or `run_for`), then shuts down cleanly.
 pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error> {
     let t0 = Instant::now();
     let domain_id = domain_id_from_env()?;
-    let scene = opts.scene.clone().unwrap_or_else(crate::app::default_scene);
-    if !scene.is_file() {
-        // Fail before joining the graph; the full load happens in the simulation thread.
-        return Err(crate::scene::load(&scene, config)
-            .err()
-            .map(Error::from)
-            .unwrap_or_else(|| Error::Internal(format!("{} is not a file", scene.display()))));
+    let scene_path = opts.scene.clone().unwrap_or_else(crate::app::default_scene);
+    // Bad input fails before joining the graph; the world is built in the
+    // simulation thread (seconds: a thick shell per object).
+    let scene = crate::scene::load(&scene_path, config)?;
+    if scene.breakables().next().is_none() {
+        return Err(Error::Scene(crate::scene::SceneError::Urdf {
+            path: scene_path.clone(),
+            line: None,
+            message: "no breakable link with geometry".into(),
+        }));
     }
 
     let mut builder = DomainParticipantBuilder::new(domain_id);
@@ -382,10 +305,12 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         .map_err(setup("node"))?;
 
     let volatile = qos(Durability::Volatile, 10);
+    let latched = qos(Durability::TransientLocal, 10);
     let pubs = Publishers {
         fragments: publisher(&mut node, "fragments", "shatter", "FragmentArray", volatile.clone())?,
         events: publisher(&mut node, "fracture_events", "shatter", "FractureEvent", volatile.clone())?,
         tf: publisher(&mut node, "tf", "tf2_msgs", "TFMessage", volatile.clone())?,
+        tf_static: publisher(&mut node, "tf_static", "tf2_msgs", "TFMessage", latched.clone())?,
         markers: publisher(
             &mut node,
             "markers",
@@ -393,14 +318,20 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
             "MarkerArray",
             qos(Durability::TransientLocal, MARKER_HISTORY),
         )?,
+        clock: publisher(&mut node, "clock", "rosgraph_msgs", "Clock", volatile.clone())?,
     };
-    let impacts_name = Name::new("/", "impacts").map_err(setup("impacts"))?;
-    let impacts_topic = node
-        .create_topic(&impacts_name, MessageTypeName::new("shatter", "Impact"), &volatile)
-        .map_err(setup("impacts"))?;
-    let subscription = node
+    let topic = |node: &mut Node, name: &str, ty: &str| -> Result<_, RosError> {
+        let n = Name::new("/", name).map_err(setup(name))?;
+        node.create_topic(&n, MessageTypeName::new("shatter", ty), &volatile).map_err(setup(name))
+    };
+    let impacts_topic = topic(&mut node, "impacts", "Impact")?;
+    let projectiles_topic = topic(&mut node, "projectiles", "Projectile")?;
+    let impacts = node
         .create_subscription::<msgs::Impact>(&impacts_topic, Some(volatile.clone()))
         .map_err(setup("impacts"))?;
+    let projectiles = node
+        .create_subscription::<msgs::Projectile>(&projectiles_topic, Some(volatile.clone()))
+        .map_err(setup("projectiles"))?;
 
     let stop = Arc::new(AtomicBool::new(false));
     let (sig_tx, sig_rx) = smol::channel::bounded::<()>(1);
@@ -415,29 +346,24 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
 
     let counters = Arc::new(Counters::default());
     let (out_tx, out_rx) = mpsc::sync_channel::<Outgoing>(opts.queue.max(1));
-    let (imp_tx, imp_rx) = mpsc::sync_channel::<msgs::Impact>(256);
+    let (in_tx, in_rx) = mpsc::sync_channel::<Input>(256);
     let pc = counters.clone();
     let publisher_thread = thread::Builder::new()
         .name("shatter-publish".into())
         .spawn(move || publish_loop(pubs, out_rx, pc))
         .map_err(|e| RosError::Thread(e.to_string()))?;
     let (sc, ss) = (counters.clone(), stop.clone());
-    let (params, cfg) = (opts.sim.clone(), config.clone());
-    // The scene loads in the simulation thread (seconds for the bundled one:
-    // fine tessellation), so the node joins the graph at once; impacts wait
-    // in the bounded channel meanwhile.
+    let mut params = opts.session.clone();
+    params.epoch = wall_now();
+    let cfg = config.clone();
     let sim_thread = thread::Builder::new()
         .name("shatter-sim".into())
         .spawn(move || {
             let t = Instant::now();
-            let objects = sim::load_objects(&scene, &cfg)?;
-            let names: Vec<String> = objects.iter().map(|o| o.name.clone()).collect();
-            tracing::info!(
-                "scene loaded in {:.2} s: objects {}",
-                t.elapsed().as_secs_f64(),
-                names.join(", ")
-            );
-            sim_loop(Sim::new(objects, params), imp_rx, out_tx, sc, ss).map(|()| names)
+            let session = Session::new(&scene, &cfg, &params)?;
+            let names = session.object_names();
+            tracing::info!("scene ready in {:.2} s: objects {}", t.elapsed().as_secs_f64(), names.join(", "));
+            sim_loop(session, in_rx, out_tx, sc, ss).map(|stats| (names, stats))
         })
         .map_err(|e| RosError::Thread(e.to_string()))?;
 
@@ -455,31 +381,8 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
             }
         })
         .detach();
-    let rc = counters.clone();
-    let receive = async {
-        let mut warned = None::<Instant>;
-        let mut stream = std::pin::pin!(subscription.async_stream());
-        while let Some(r) = stream.next().await {
-            match r {
-                Ok((m, _info)) => {
-                    if imp_tx.try_send(m).is_err() {
-                        Counters::inc(&rc.impacts_received);
-                        Counters::inc(&rc.impacts_rejected);
-                    }
-                }
-                Err(e) => {
-                    // Undecodable sample: counted as received and rejected.
-                    Counters::inc(&rc.impacts_received);
-                    Counters::inc(&rc.impacts_rejected);
-                    if warned.is_none_or(|t: Instant| t.elapsed() > Duration::from_secs(1)) {
-                        tracing::warn!("undecodable impact message: {e}");
-                        warned = Some(Instant::now());
-                    }
-                }
-            }
-        }
-        "subscription ended".to_string()
-    };
+    let receive_impacts = forward(&impacts, &in_tx, &counters, Input::Impact);
+    let receive_projectiles = forward(&projectiles, &in_tx, &counters, Input::Projectile);
     let signal = async {
         let _ = sig_rx.recv().await;
         "signal".to_string()
@@ -500,6 +403,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         }
         "simulation ended".to_string()
     };
+    let receive = smol::future::or(receive_impacts, receive_projectiles);
     let stopped_by = smol::block_on(
         executor
             .run(smol::future::or(smol::future::or(signal, timeout), smol::future::or(receive, sim_watch))),
@@ -510,19 +414,19 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     publisher_thread.join().map_err(|_| RosError::Thread("publishing thread panicked".into()))?;
     // The node first (its drop stops the spinner, still owned by the
     // executor), then the executor, then the DDS participant.
-    drop(subscription);
+    drop(impacts);
+    drop(projectiles);
     drop(node);
     drop(executor);
     drop(context);
     let c = &counters;
-    let ld = |a: &std::sync::atomic::AtomicU64| a.load(Ordering::Relaxed);
+    let ld = |a: &AtomicU64| a.load(Ordering::Relaxed);
+    let (objects, stats) = sim_result.as_ref().map(|r| r.clone()).unwrap_or_default();
     let report = NodeReport {
         domain_id,
-        objects: sim_result.as_ref().map(|n| n.clone()).unwrap_or_default(),
-        impacts_received: ld(&c.impacts_received),
-        impacts_rejected: ld(&c.impacts_rejected),
-        impacts_applied: ld(&c.impacts_applied),
-        fractures: ld(&c.fractures),
+        objects,
+        stats,
+        undecodable: ld(&c.undecodable),
         dropped: ld(&c.dropped),
         published: ld(&c.published),
         publish_errors: ld(&c.publish_errors),
@@ -533,4 +437,37 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         wall_s: t0.elapsed().as_secs_f64(),
     };
     sim_result.map(|_| report)
+}
+
+/// Wall time now since the Unix epoch, s.
+fn wall_now() -> f64 {
+    std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// Forwards the samples of `sub` to the simulation as inputs (`wrap`);
+/// undecodable samples and a full input queue are counted and warned about
+/// (at most once a second).
+async fn forward<M: 'static + serde::de::DeserializeOwned>(
+    sub: &ros2_client::Subscription<M>,
+    tx: &SyncSender<Input>,
+    counters: &Counters,
+    wrap: fn(M) -> Input,
+) -> String {
+    let mut warned = None::<Instant>;
+    let mut stream = std::pin::pin!(sub.async_stream());
+    while let Some(r) = stream.next().await {
+        let why = match r {
+            Ok((m, _info)) => match tx.try_send(wrap(m)) {
+                Ok(()) => continue,
+                Err(_) => "input queue full".to_string(),
+            },
+            Err(e) => format!("undecodable message: {e}"),
+        };
+        Counters::inc(&counters.undecodable);
+        if warned.is_none_or(|t: Instant| t.elapsed() > Duration::from_secs(1)) {
+            tracing::warn!("input dropped: {why}");
+            warned = Some(Instant::now());
+        }
+    }
+    "subscription ended".to_string()
 }

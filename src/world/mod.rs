@@ -16,6 +16,8 @@
 
 use std::time::Instant;
 
+use nalgebra::Isometry3;
+
 use serde::{Deserialize, Serialize};
 
 use crate::{
@@ -52,6 +54,8 @@ pub struct WorldParams {
     pub contact_radius: f64,
     /// Contact time a contact impulse is spread over, s.
     pub contact_time: f64,
+    /// Projectiles are removed this long after launch, s.
+    pub projectile_lifetime: f64,
 }
 
 impl Default for WorldParams {
@@ -64,6 +68,7 @@ impl Default for WorldParams {
             window: 2e-3,
             contact_radius: 0.01,
             contact_time: 1e-4,
+            projectile_lifetime: 5.0,
         }
     }
 }
@@ -99,6 +104,9 @@ pub struct Hit {
     pub fragments: usize,
     /// Vertex splits.
     pub splits: usize,
+    /// Elastic energy released by the cracks of this hit, J (see
+    /// `FractureStats::released_energy`).
+    pub energy: f64,
     /// Mass of all fragments, kg (equals the object's mass).
     pub fragment_mass: f64,
     /// Mass the debris budget removed, kg.
@@ -122,10 +130,13 @@ pub struct Object {
     pub thickness: f64,
     /// Closed surface in the world frame at the start, m.
     pub mesh: TriMesh,
+    /// Pose of its link frame in the world frame at the start (m, unit
+    /// quaternion); the body's displacement ([`RigidWorld::pose`]) moves it.
+    pub link_pose: Isometry3<f64>,
     /// Its rigid body while intact.
     pub body: Option<BodyId>,
-    /// Its fragments' bodies once broken.
-    pub fragments: Vec<BodyId>,
+    /// Its fragments once broken (the ones that became bodies).
+    pub fragments: Vec<Piece>,
     /// What became of it.
     pub state: State,
     /// Hits that were simulated.
@@ -137,19 +148,58 @@ pub struct Object {
     pub cracked: Option<(Box<Breakable>, nalgebra::Isometry3<f64>)>,
 }
 
+/// A fragment that became a rigid body.
+#[derive(Debug, Clone)]
+pub struct Piece {
+    /// Fragment id within its object (stable for the object's lifetime).
+    pub id: u32,
+    /// Its body.
+    pub body: BodyId,
+    /// Its body frame when it was created: origin at the centre of mass,
+    /// axes the fragment's best-fit rotation (m, unit quaternion, world).
+    pub frame: Isometry3<f64>,
+    /// Closed surface in that body frame, m.
+    pub surface: TriMesh,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Simulated time it was created, s.
+    pub created: f64,
+}
+
+/// A projectile in flight (a rigid ball, [`World::launch`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Projectile {
+    /// Number of the projectile (launch order, from 0).
+    pub id: u32,
+    /// Its body.
+    pub body: BodyId,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Radius, m.
+    pub radius: f64,
+    /// Simulated launch time, s.
+    pub launched: f64,
+}
+
 /// What one [`World::step`] did.
 #[derive(Debug, Clone, Default, PartialEq, Serialize)]
 pub struct WorldStep {
     /// Simulated time after the step, s.
     pub time: f64,
-    /// Objects hit hard enough to be simulated this step (indices).
-    pub hit: Vec<usize>,
-    /// Of them, broken.
-    pub broken: Vec<usize>,
+    /// Objects hit hard enough to be simulated this step (indices), and
+    /// what the hand-over did, in object order.
+    pub hits: Vec<(usize, Hit)>,
     /// Wall time of the rigid step, s.
     pub rigid_s: f64,
     /// Wall time of the hand-overs, s.
     pub fracture_s: f64,
+}
+
+/// How an impulse is spread: over a time (s) and a patch radius (m).
+#[derive(Debug, Clone, Copy)]
+struct Spread {
+    duration: f64,
+    radius: f64,
 }
 
 /// The strongest contact of an object in a step: impulse (N*s), point (m),
@@ -164,6 +214,9 @@ pub struct World {
     pub rigid: RigidWorld,
     /// Breakable objects, in URDF order.
     pub objects: Vec<Object>,
+    /// Projectiles in flight, in launch order.
+    pub projectiles: Vec<Projectile>,
+    launched: u32,
 }
 
 impl World {
@@ -199,6 +252,7 @@ impl World {
                         material,
                         thickness: b.thickness,
                         mesh,
+                        link_pose: l.world_pose,
                         body: Some(body),
                         fragments: vec![],
                         state: State::Intact,
@@ -209,7 +263,7 @@ impl World {
                 }
             }
         }
-        Ok(World { params: params.clone(), rigid, objects })
+        Ok(World { params: params.clone(), rigid, objects, projectiles: vec![], launched: 0 })
     }
 
     /// The index of the object named `name`.
@@ -232,6 +286,17 @@ impl World {
         let mut best: Vec<Option<Strongest>> = vec![None; self.objects.len()];
         for imp in &rep.impacts {
             let Some(i) = self.objects.iter().position(|o| o.body == Some(imp.body)) else { continue };
+            let against = match imp.other {
+                Other::Static(s) => self.rigid.static_name(s).map(str::to_string),
+                Other::Body(b) => self
+                    .objects
+                    .iter()
+                    .find(|o| o.body == Some(b) || o.fragments.iter().any(|p| p.body == b))
+                    .map(|o| o.name.clone())
+                    .or_else(|| {
+                        self.projectiles.iter().find(|p| p.body == b).map(|p| format!("projectile {}", p.id))
+                    }),
+            };
             let survived = self.objects[i]
                 .hits
                 .iter()
@@ -242,23 +307,54 @@ impl World {
                 continue;
             }
             if best[i].as_ref().is_none_or(|b| imp.impulse > b.0) {
-                let against = match imp.other {
-                    Other::Static(s) => self.rigid.static_name(s).map(str::to_string),
-                    Other::Body(b) => self.objects.iter().find(|o| o.body == Some(b)).map(|o| o.name.clone()),
-                };
                 best[i] = Some((imp.impulse, imp.point, imp.normal * imp.impulse, against));
             }
         }
         let t1 = Instant::now();
         for (i, b) in best.into_iter().enumerate() {
             let Some((_, point, j, against)) = b else { continue };
-            out.hit.push(i);
-            if self.hand_over(i, point, j, true, against)?.broke {
-                out.broken.push(i);
-            }
+            let spread = Spread { duration: self.params.contact_time, radius: self.params.contact_radius };
+            let hit = self.hand_over(i, point, j, spread, true, against)?;
+            out.hits.push((i, hit));
         }
         out.fracture_s = t1.elapsed().as_secs_f64();
+        self.retire_projectiles();
         Ok(out)
+    }
+
+    /// Launches a projectile: a rigid ball of mass `mass` (kg) and radius
+    /// `radius` (m) centred at `center` (m, world) with velocity `velocity`
+    /// (m/s). Its contacts with intact objects are hits like any other; it
+    /// is removed [`WorldParams::projectile_lifetime`] seconds after launch.
+    pub fn launch(&mut self, center: P3, velocity: V3, mass: f64, radius: f64) -> Result<Projectile, Error> {
+        let body = self.rigid.add_projectile(center, velocity, mass, radius)?;
+        let p = Projectile { id: self.launched, body, mass, radius, launched: self.time() };
+        self.launched += 1;
+        self.projectiles.push(p);
+        Ok(p)
+    }
+
+    /// Removes projectiles older than their lifetime.
+    fn retire_projectiles(&mut self) {
+        let (t, life) = (self.time(), self.params.projectile_lifetime);
+        let rigid = &mut self.rigid;
+        self.projectiles.retain(|p| {
+            let keep = t - p.launched < life;
+            if !keep {
+                rigid.remove(p.body);
+            }
+            keep
+        });
+    }
+
+    /// Total kinetic energy of every body (objects, fragments, projectiles), J.
+    pub fn kinetic_energy(&self) -> f64 {
+        self.rigid.kinetic_energy()
+    }
+
+    /// Fragments that are rigid bodies, over all objects (count).
+    pub fn fragment_count(&self) -> usize {
+        self.objects.iter().map(|o| o.fragments.len()).sum()
     }
 
     /// An impulse `impulse` (N*s) from outside at `point` (m, world) on
@@ -266,10 +362,37 @@ impl World {
     /// broken (its fragments are rigid bodies; re-breaking them is not
     /// simulated yet).
     pub fn impact(&mut self, object: usize, point: P3, impulse: V3) -> Result<Option<Hit>, Error> {
+        self.impact_spread(object, point, impulse, 0.0, self.params.contact_radius)
+    }
+
+    /// [`World::impact`] spread over `duration` (s) and a patch of radius
+    /// `radius` (m). The fracture window lasts at least `duration`.
+    pub fn impact_spread(
+        &mut self,
+        object: usize,
+        point: P3,
+        impulse: V3,
+        duration: f64,
+        radius: f64,
+    ) -> Result<Option<Hit>, Error> {
         if object >= self.objects.len() || self.objects[object].body.is_none() {
             return Ok(None);
         }
-        self.hand_over(object, point, impulse, false, None).map(Some)
+        let spread = Spread { duration, radius };
+        self.hand_over(object, point, impulse, spread, false, None).map(Some)
+    }
+
+    /// Object `i`'s shell, springs and fracture state as a hit builds them,
+    /// with the object's start surface moved by `pose` (its body's
+    /// displacement; identity: where it started). Its total mass is the
+    /// mass its fragments share.
+    pub fn breakable(&self, i: usize, pose: &Isometry3<f64>) -> Result<Breakable, Error> {
+        let o = &self.objects[i];
+        let mut mesh = o.mesh.clone();
+        mesh.transform(pose);
+        let mut setup = self.params.setup.clone();
+        setup.shell = ShellParams { thickness: o.thickness, relative: false, ..setup.shell };
+        Breakable::new(&mesh, &o.material, &setup)
     }
 
     /// Builds the object's shell and springs at its pose and velocity,
@@ -279,6 +402,7 @@ impl World {
         i: usize,
         point: P3,
         j: V3,
+        spread: Spread,
         contact: bool,
         against: Option<String>,
     ) -> Result<Hit, Error> {
@@ -301,27 +425,20 @@ impl World {
             }
         }
         let material = self.objects[i].material.clone();
-        let mut b = match self.objects[i].cracked.take() {
-            // Cracked before: the same shell, relaxed, moved to the body's pose.
-            Some((mut b, then)) => {
-                let delta = pose * then.inverse();
-                for k in 0..b.sim.model.points {
-                    b.sim.state.x[k] = delta * b.sim.model.rest[k];
-                }
-                b.sim.model.rest.iter_mut().for_each(|p| *p = delta * *p);
-                b.fracture.inner_rest.iter_mut().for_each(|p| *p = delta * *p);
-                b.sim.topology_changed();
-                *b
-            }
-            None => {
-                let o = &self.objects[i];
-                let mut mesh = o.mesh.clone();
-                mesh.transform(&pose);
-                let mut setup = self.params.setup.clone();
-                setup.shell = ShellParams { thickness: o.thickness, relative: false, ..setup.shell };
-                Breakable::new(&mesh, &material, &setup)?
-            }
+        // The shell is always built where the object started (so its mass and
+        // tessellation do not depend on where it was hit), or kept cracked
+        // from a hit it survived; then moved, relaxed, to the body's pose.
+        let (mut b, then) = match self.objects[i].cracked.take() {
+            Some((b, then)) => (*b, then),
+            None => (self.breakable(i, &Isometry3::identity())?, Isometry3::identity()),
         };
+        let delta = pose * then.inverse();
+        for k in 0..b.sim.model.points {
+            b.sim.state.x[k] = delta * b.sim.model.rest[k];
+        }
+        b.sim.model.rest.iter_mut().for_each(|p| *p = delta * *p);
+        b.fracture.inner_rest.iter_mut().for_each(|p| *p = delta * *p);
+        b.sim.topology_changed();
         for k in 0..b.sim.model.points {
             let r = b.sim.state.x[k] - com;
             b.sim.state.v[k] = v + w.cross(&r);
@@ -330,14 +447,14 @@ impl World {
             impulses: vec![Impulse {
                 point: point.into(),
                 impulse: j.into(),
-                radius: self.params.contact_radius,
+                radius: spread.radius,
                 start: b.sim.state.time,
-                duration: if contact { self.params.contact_time } else { 0.0 },
+                duration: spread.duration,
             }],
             ..Default::default()
         };
-        let splits0 = b.fracture.stats.splits;
-        b.advance(self.params.window, &loads)?;
+        let (splits0, energy0) = (b.fracture.stats.splits, b.fracture.stats.released_energy);
+        b.advance(self.params.window.max(spread.duration), &loads)?;
         let frags = b.fragments();
         let mut hit = Hit {
             time: self.rigid.time(),
@@ -348,6 +465,7 @@ impl World {
             broke: frags.len() > 1,
             fragments: 0,
             splits: b.fracture.stats.splits - splits0,
+            energy: b.fracture.stats.released_energy - energy0,
             fragment_mass: frags.iter().map(|f| f.mass).sum(),
             removed_mass: 0.0,
             largest: frags.first().map(|f| f.mass).unwrap_or(0.0),
@@ -358,9 +476,23 @@ impl World {
         if hit.broke {
             self.rigid.remove(body);
             let rep = self.rigid.add_fragments(i as u32, &frags, density)?;
+            let now = self.rigid.time();
             let o = &mut self.objects[i];
             o.body = None;
-            o.fragments = rep.bodies.iter().flatten().copied().collect();
+            o.fragments = frags
+                .iter()
+                .zip(&rep.bodies)
+                .filter_map(|(f, b)| {
+                    let body = (*b)?;
+                    let frame = Isometry3::from_parts(
+                        nalgebra::Translation3::from(f.motion.com.coords),
+                        f.pose.rotation,
+                    );
+                    let mut surface = f.surface.clone();
+                    surface.positions.iter_mut().for_each(|p| *p = frame.inverse_transform_point(p));
+                    Some(Piece { id: f.id, body, frame, surface, mass: f.mass, created: now })
+                })
+                .collect();
             o.state = State::Broken;
             hit.fragments = o.fragments.len();
             hit.removed_mass = rep.removed_mass;

@@ -9,6 +9,7 @@ mod meshes;
 mod rigid;
 mod ros;
 mod scene_urdf;
+mod session;
 mod shell;
 mod springs;
 mod world;

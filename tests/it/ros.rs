@@ -88,9 +88,11 @@ fn node_fractures_the_tile_for_an_rclpy_peer() {
 
     // The object's mass, from the same preparation the node uses.
     let cfg = shatter::config::Config::builtin();
-    let objects = shatter::ros::sim::load_objects(&shatter::app::default_scene(), &cfg).expect("load scene");
-    let tile = objects.iter().find(|o| o.name == OBJECT).expect("the bundled scene has a tile");
-    let mass = tile.build().expect("build the tile").sim.model.total_mass();
+    let scene = shatter::scene::load(&shatter::app::default_scene(), &cfg).expect("load scene");
+    let world = shatter::world::World::from_scene(&scene, &cfg, &Default::default()).expect("world");
+    let tile = world.find(OBJECT).expect("the bundled scene has a tile");
+    let pose = nalgebra::Isometry3::identity();
+    let mass = world.breakable(tile, &pose).expect("build the tile").sim.model.total_mass();
 
     let dir = tempfile::tempdir().expect("tempdir");
     let d = dir.path();
@@ -202,8 +204,8 @@ echo "node_rc=$?" >>'{d}/rc'
         serde_json::from_str(node.lines().last().unwrap_or("")).unwrap_or_else(|_| panic!("{}", logs()));
     assert_eq!(report["stopped_by"], "signal", "{report}");
     assert_eq!(report["domain_id"], DOMAIN, "{report}");
-    assert!(report["impacts_rejected"].as_u64() >= Some(1), "{report}");
-    assert!(report["impacts_applied"].as_u64() >= Some(1), "{report}");
+    assert!(report["stats"]["impacts_rejected"].as_u64() >= Some(1), "{report}");
+    assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
     assert_eq!(report["dropped"], 0, "{report}");
     eprintln!(
         "ros: provision {:.1} s, matched {:.2} s after peer start, event {:.2} s after impact, first marker {:.3} s and all {:.3} s after the late subscription, {} fragments; whole run {:.1} s",

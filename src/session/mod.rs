@@ -1,0 +1,836 @@
+//! The node's simulation without its transport: inputs in, messages out, in
+//! simulated time.
+//!
+//! Entry point: [`Session::new`], then [`Session::start`] (the latched
+//! state: `/tf_static`, markers, first `/tf`), and per step
+//! [`Session::submit`] (an input message, validated and queued) and
+//! [`Session::step`] (the queued inputs applied at the step boundary, then
+//! the world advanced by [`SessionParams::step`] seconds; returns the inputs
+//! it applied and the messages to publish). The ROS node (`ros`), the demo
+//! and `shatter replay` all drive a `Session`: what the node publishes live
+//! is what a replay of its inputs writes, message for message.
+//!
+//! Deterministic: the outputs depend only on the scene, the parameters and
+//! the inputs with their step indices; every stamp is
+//! [`SessionParams::epoch`] plus the simulated time. Pure: no I/O, no ROS.
+
+use std::time::Instant;
+
+use nalgebra::Isometry3;
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    config::Config,
+    geom::{P3, V3},
+    mesh::TriMesh,
+    msgs::{self, ColorRGBA, Header, Marker, MarkerArray, Time},
+    scene::Scene,
+    world::{Hit, World, WorldParams},
+    Error,
+};
+
+/// The world frame every pose is expressed in.
+pub const WORLD: &str = "world";
+
+/// Largest serialized size of one MarkerArray message, bytes. A sample that
+/// large arrives only after seconds of fragment repair at a Fast DDS reader
+/// on Linux defaults (its socket receive buffer, about 208 KiB, holds three
+/// 64 KiB datagrams); 128 kB samples arrive at once. Measured in
+/// tests/it/ros.rs.
+pub const MAX_MARKER_BYTES: usize = 128_000;
+
+/// Marker namespace of projectiles.
+pub const PROJECTILES: &str = "projectiles";
+
+/// Bounds on input messages (SI units); inputs outside are rejected.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Limits {
+    /// Largest impulse magnitude, N*s.
+    pub max_impulse: f64,
+    /// Longest time an impulse is spread over, s.
+    pub max_duration: f64,
+    /// Contact radius used when an impact says 0, m.
+    pub default_radius: f64,
+    /// Largest contact radius, m.
+    pub max_radius: f64,
+    /// Largest projectile mass, kg.
+    pub max_projectile_mass: f64,
+    /// Largest projectile radius, m.
+    pub max_projectile_radius: f64,
+    /// Largest projectile speed, m/s.
+    pub max_projectile_speed: f64,
+}
+
+impl Default for Limits {
+    fn default() -> Self {
+        Limits {
+            max_impulse: 100.0,
+            max_duration: 0.01,
+            default_radius: 0.005,
+            max_radius: 0.1,
+            max_projectile_mass: 100.0,
+            max_projectile_radius: 1.0,
+            max_projectile_speed: 1000.0,
+        }
+    }
+}
+
+/// Parameters of a [`Session`] (config struct).
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SessionParams {
+    /// Period of one session step, s (rounded to a whole number of rigid
+    /// steps, at least one; default 1/60).
+    pub step: f64,
+    /// The world: rigid bodies and the fracture hand-over.
+    pub world: WorldParams,
+    /// Bounds on inputs.
+    pub limits: Limits,
+    /// `fragments` goes out at least this often (and on every change), s.
+    pub fragments_period: f64,
+    /// Every /tf frame goes out at least this often, s (moving frames:
+    /// every step).
+    pub tf_refresh: f64,
+    /// Stamps are this time plus the simulated time, s (the node: the wall
+    /// time at start; replays and the demo: 0).
+    pub epoch: f64,
+    /// Publish `/clock` every step.
+    pub clock: bool,
+}
+
+impl Default for SessionParams {
+    fn default() -> Self {
+        SessionParams {
+            step: 1.0 / 60.0,
+            world: WorldParams::default(),
+            limits: Limits::default(),
+            fragments_period: 0.1,
+            tf_refresh: 1.0,
+            epoch: 0.0,
+            clock: false,
+        }
+    }
+}
+
+/// An input message.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Input {
+    /// On `impacts`.
+    Impact(msgs::Impact),
+    /// On `projectiles`.
+    Projectile(msgs::Projectile),
+}
+
+impl Input {
+    /// Its topic, relative to the node's namespace.
+    pub fn topic(&self) -> &'static str {
+        match self {
+            Input::Impact(_) => "impacts",
+            Input::Projectile(_) => "projectiles",
+        }
+    }
+}
+
+/// A message to publish.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outgoing {
+    /// On `fragments`.
+    Fragments(msgs::FragmentArray),
+    /// On `/tf`.
+    Tf(msgs::TFMessage),
+    /// On `/tf_static` (latched).
+    TfStatic(msgs::TFMessage),
+    /// On `markers` (latched).
+    Markers(msgs::MarkerArray),
+    /// On `fracture_events`.
+    Event(msgs::FractureEvent),
+    /// On `/clock`.
+    Clock(msgs::Clock),
+}
+
+impl Outgoing {
+    /// Its topic (relative names are in the node's namespace).
+    pub fn topic(&self) -> &'static str {
+        match self {
+            Outgoing::Fragments(_) => "fragments",
+            Outgoing::Tf(_) => "/tf",
+            Outgoing::TfStatic(_) => "/tf_static",
+            Outgoing::Markers(_) => "markers",
+            Outgoing::Event(_) => "fracture_events",
+            Outgoing::Clock(_) => "/clock",
+        }
+    }
+}
+
+/// Why an input was rejected.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum Rejected {
+    /// A field is NaN or infinite.
+    #[error("non-finite field '{0}'")]
+    NonFinite(&'static str),
+    /// The impulse magnitude is above the bound, N*s.
+    #[error("impulse {got:.3e} N*s above the bound {max:.3e} N*s")]
+    Impulse {
+        /// Magnitude, N*s.
+        got: f64,
+        /// Bound, N*s.
+        max: f64,
+    },
+    /// Duration negative or above the bound, s.
+    #[error("duration {0} s outside [0, bound]")]
+    Duration(f64),
+    /// Radius negative or above the bound, m.
+    #[error("radius {0} m outside [0, bound]")]
+    Radius(f64),
+    /// A projectile's mass (kg), radius (m) or speed (m/s) is out of bounds.
+    #[error("projectile {0}")]
+    Projectile(String),
+    /// The frame is neither empty nor the world frame.
+    #[error("frame '{0}' is not '{WORLD}' (no tf lookup yet)")]
+    Frame(String),
+    /// No object of that name.
+    #[error("no breakable object '{0}'")]
+    UnknownObject(String),
+    /// The object is already broken (re-breaking fragments is not simulated).
+    #[error("object '{0}' is already broken")]
+    Broken(String),
+}
+
+/// Counters of a session (what it received, rejected and did).
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct Stats {
+    /// Impact messages submitted.
+    pub impacts_received: u64,
+    /// Impacts rejected.
+    pub impacts_rejected: u64,
+    /// Impacts applied to an object.
+    pub impacts_applied: u64,
+    /// Projectile messages submitted.
+    pub projectiles_received: u64,
+    /// Projectiles rejected.
+    pub projectiles_rejected: u64,
+    /// Projectiles launched.
+    pub projectiles_launched: u64,
+    /// Hits simulated by the spring and fracture stages (impacts and contacts).
+    pub hits: u64,
+    /// Fracture events (hits with at least one vertex split).
+    pub fractures: u64,
+    /// Session steps.
+    pub steps: u64,
+    /// Marker messages over [`MAX_MARKER_BYTES`] that could not be split (not sent).
+    pub oversized: u64,
+}
+
+/// What one [`Session::step`] did.
+#[derive(Debug, Clone, Default)]
+pub struct StepOutput {
+    /// Simulated time at the step's start (when its inputs were applied), s.
+    pub start: f64,
+    /// Simulated time at its end, s.
+    pub time: f64,
+    /// The inputs applied at its start, in submission order, with their
+    /// stamps (the node records them; a replay submits them again).
+    pub inputs: Vec<Input>,
+    /// Messages to publish, in order.
+    pub out: Vec<Outgoing>,
+    /// Hits simulated in this step: object index and what happened.
+    pub hits: Vec<(usize, Hit)>,
+    /// Wall time of the step, s.
+    pub wall_s: f64,
+    /// Of which the spring and fracture hand-overs, s.
+    pub fracture_s: f64,
+}
+
+/// A validated input in the world frame.
+#[derive(Debug, Clone, PartialEq)]
+enum Valid {
+    Impact { object: usize, point: P3, impulse: V3, duration: f64, radius: f64 },
+    Projectile { position: P3, velocity: V3, mass: f64, radius: f64 },
+}
+
+/// A fixed link: its frame and mesh for `/tf_static` and markers.
+#[derive(Debug, Clone)]
+struct Fixed {
+    name: String,
+    pose: Isometry3<f64>,
+    mesh: TriMesh,
+    color: ColorRGBA,
+}
+
+/// Marker bookkeeping of one namespace.
+#[derive(Debug, Clone, Default)]
+struct Published {
+    ids: Vec<i32>,
+    next: i32,
+}
+
+/// The node's simulation: a [`World`] and the messages it produces.
+pub struct Session {
+    /// Parameters.
+    pub params: SessionParams,
+    /// The world.
+    pub world: World,
+    stats: Stats,
+    fixed: Vec<Fixed>,
+    /// Per object: markers in its namespace; its fragment count last published.
+    markers: Vec<Published>,
+    projectile_markers: Vec<(u32, i32)>,
+    next_projectile_marker: i32,
+    queue: Vec<(Input, Valid)>,
+    substeps: u64,
+    last_fragments: f64,
+    last_tf: f64,
+    last_warn: Option<Instant>,
+    suppressed: u64,
+}
+
+impl Session {
+    /// The session of `scene`: its world built (every breakable object's
+    /// thick shell as one rigid body; seconds for the bundled scene).
+    pub fn new(scene: &Scene, config: &Config, params: &SessionParams) -> Result<Session, Error> {
+        if !(params.step.is_finite() && params.step > 0.0) {
+            return Err(Error::Internal(format!("session step {} s must be positive", params.step)));
+        }
+        let world = World::from_scene(scene, config, &params.world)?;
+        let mut fixed = vec![];
+        for l in scene.links.iter().filter(|l| l.breakable.is_none() && !l.mesh.triangles.is_empty()) {
+            let c = l.mesh.colors.first().copied();
+            let color = c.map_or(ColorRGBA { r: 0.6, g: 0.6, b: 0.62, a: 1.0 }, |c| ColorRGBA {
+                r: c[0],
+                g: c[1],
+                b: c[2],
+                a: c[3],
+            });
+            fixed.push(Fixed { name: l.name.clone(), pose: l.world_pose, mesh: l.mesh.clone(), color });
+        }
+        let substeps = (params.step / world.params.rigid.dt).round().max(1.0) as u64;
+        Ok(Session {
+            markers: vec![Published::default(); world.objects.len()],
+            params: params.clone(),
+            world,
+            stats: Stats::default(),
+            fixed,
+            projectile_markers: vec![],
+            next_projectile_marker: 0,
+            queue: vec![],
+            substeps,
+            last_fragments: f64::NEG_INFINITY,
+            last_tf: f64::NEG_INFINITY,
+            last_warn: None,
+            suppressed: 0,
+        })
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> f64 {
+        self.world.time()
+    }
+
+    /// The stamp of simulated time `t` (s).
+    pub fn stamp_at(&self, t: f64) -> Time {
+        Time::from_secs(self.params.epoch + t)
+    }
+
+    /// The stamp of now.
+    pub fn stamp(&self) -> Time {
+        self.stamp_at(self.time())
+    }
+
+    /// The length of one step, s (a whole number of rigid steps).
+    pub fn step_length(&self) -> f64 {
+        self.substeps as f64 * self.world.params.rigid.dt
+    }
+
+    /// Counters.
+    pub fn stats(&self) -> &Stats {
+        &self.stats
+    }
+
+    /// Names of the breakable objects, in scene order.
+    pub fn object_names(&self) -> Vec<String> {
+        self.world.objects.iter().map(|o| o.name.clone()).collect()
+    }
+
+    /// The latched state, to publish once before the first step:
+    /// `/tf_static` (fixed links), every marker, `/tf`, `fragments`.
+    pub fn start(&mut self) -> Vec<Outgoing> {
+        let stamp = self.stamp();
+        let mut out = vec![];
+        if !self.fixed.is_empty() {
+            let transforms = self
+                .fixed
+                .iter()
+                .map(|f| msgs::TransformStamped {
+                    header: header(WORLD, stamp),
+                    child_frame_id: f.name.clone(),
+                    transform: (&f.pose).into(),
+                })
+                .collect();
+            out.push(Outgoing::TfStatic(msgs::TFMessage { transforms }));
+        }
+        let mut all = vec![];
+        let mut next = 0;
+        for f in &self.fixed {
+            all.extend(triangle_markers(&f.name, &f.name, &f.mesh, f.color, stamp, &mut next));
+            next = 0;
+        }
+        for i in 0..self.world.objects.len() {
+            all.extend(self.object_markers(i, stamp));
+        }
+        out.extend(self.pack(all).into_iter().map(Outgoing::Markers));
+        out.push(Outgoing::Tf(self.tf(stamp, true)));
+        out.push(Outgoing::Fragments(self.fragments(stamp)));
+        self.last_tf = self.time();
+        self.last_fragments = self.time();
+        out
+    }
+
+    /// Validates an input and queues it for the next step boundary.
+    pub fn submit(&mut self, input: Input) -> Result<(), Rejected> {
+        let v = match &input {
+            Input::Impact(m) => {
+                self.stats.impacts_received += 1;
+                self.validate_impact(m).inspect_err(|_| self.stats.impacts_rejected += 1)?
+            }
+            Input::Projectile(m) => {
+                self.stats.projectiles_received += 1;
+                self.validate_projectile(m).inspect_err(|_| self.stats.projectiles_rejected += 1)?
+            }
+        };
+        self.queue.push((input, v));
+        Ok(())
+    }
+
+    /// Warns about a rejected input, at most once a second (wall time).
+    pub fn warn_rejected(&mut self, why: &Rejected) {
+        let t = Instant::now();
+        match self.last_warn {
+            Some(l) if t.duration_since(l).as_secs_f64() < 1.0 => self.suppressed += 1,
+            _ => {
+                tracing::warn!(
+                    "input rejected: {why} ({} more rejected since the last warning)",
+                    self.suppressed
+                );
+                self.last_warn = Some(t);
+                self.suppressed = 0;
+            }
+        }
+    }
+
+    /// One step: the queued inputs applied (impacts simulated at once,
+    /// projectiles launched), then [`SessionParams::step`] seconds of the
+    /// world, and the messages that result.
+    pub fn step(&mut self) -> Result<StepOutput, Error> {
+        let t0 = Instant::now();
+        let start = self.time();
+        let mut res = StepOutput { start, ..Default::default() };
+        let mut changed: Vec<usize> = vec![];
+        let mut launched = vec![];
+        for (input, v) in std::mem::take(&mut self.queue) {
+            match v {
+                Valid::Impact { object, point, impulse, duration, radius } => {
+                    let t = Instant::now();
+                    if let Some(hit) = self.world.impact_spread(object, point, impulse, duration, radius)? {
+                        self.stats.impacts_applied += 1;
+                        res.hits.push((object, hit));
+                    } else {
+                        self.stats.impacts_rejected += 1;
+                        let why = Rejected::Broken(self.world.objects[object].name.clone());
+                        self.warn_rejected(&why);
+                    }
+                    res.fracture_s += t.elapsed().as_secs_f64();
+                }
+                Valid::Projectile { position, velocity, mass, radius } => {
+                    let p = self.world.launch(position, velocity, mass, radius)?;
+                    self.stats.projectiles_launched += 1;
+                    launched.push(p);
+                }
+            }
+            res.inputs.push(input);
+        }
+        for _ in 0..self.substeps {
+            let s = self.world.step()?;
+            res.fracture_s += s.fracture_s;
+            res.hits.extend(s.hits);
+        }
+        self.stats.steps += 1;
+        res.time = self.time();
+        let now = self.stamp();
+        let mut events = vec![];
+        for (i, hit) in &res.hits {
+            self.stats.hits += 1;
+            if hit.broke && !changed.contains(i) {
+                changed.push(*i);
+            }
+            if hit.splits > 0 {
+                self.stats.fractures += 1;
+                let o = &self.world.objects[*i];
+                events.push(msgs::FractureEvent {
+                    header: header(WORLD, self.stamp_at(hit.time)),
+                    object: o.name.clone(),
+                    splits: hit.splits.min(u32::MAX as usize) as u32,
+                    new_fragment_ids: if hit.broke {
+                        o.fragments.iter().map(|p| p.id).collect()
+                    } else {
+                        vec![]
+                    },
+                    location: P3::from(hit.point).into(),
+                    energy: hit.energy,
+                });
+            }
+        }
+        // Markers: broken objects' fragments replace the object; projectiles
+        // launched get a sphere, retired ones are deleted.
+        let mut markers = vec![];
+        for &i in &changed {
+            markers.extend(self.object_markers(i, now));
+        }
+        markers.extend(self.projectile_markers(&launched, now));
+        if !markers.is_empty() {
+            res.out.extend(self.pack(markers).into_iter().map(Outgoing::Markers));
+        }
+        let refresh = res.time - self.last_tf >= self.params.tf_refresh - 1e-9;
+        let tf = self.tf(now, refresh || !changed.is_empty() || !launched.is_empty());
+        if refresh {
+            self.last_tf = res.time;
+        }
+        if !tf.transforms.is_empty() {
+            res.out.push(Outgoing::Tf(tf));
+        }
+        if !changed.is_empty() || res.time - self.last_fragments >= self.params.fragments_period - 1e-9 {
+            res.out.push(Outgoing::Fragments(self.fragments(now)));
+            self.last_fragments = res.time;
+        }
+        res.out.extend(events.into_iter().map(Outgoing::Event));
+        if self.params.clock {
+            res.out.push(Outgoing::Clock(msgs::Clock { clock: now }));
+        }
+        res.wall_s = t0.elapsed().as_secs_f64();
+        Ok(res)
+    }
+
+    fn validate_impact(&self, m: &msgs::Impact) -> Result<Valid, Rejected> {
+        let l = &self.params.limits;
+        let fields = [
+            ("point.x", m.point.x),
+            ("point.y", m.point.y),
+            ("point.z", m.point.z),
+            ("impulse.x", m.impulse.x),
+            ("impulse.y", m.impulse.y),
+            ("impulse.z", m.impulse.z),
+            ("duration", m.duration),
+            ("radius", m.radius),
+        ];
+        if let Some((name, _)) = fields.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(Rejected::NonFinite(name));
+        }
+        let impulse = V3::new(m.impulse.x, m.impulse.y, m.impulse.z);
+        if impulse.norm() > l.max_impulse {
+            return Err(Rejected::Impulse { got: impulse.norm(), max: l.max_impulse });
+        }
+        if !(0.0..=l.max_duration).contains(&m.duration) {
+            return Err(Rejected::Duration(m.duration));
+        }
+        if !(0.0..=l.max_radius).contains(&m.radius) {
+            return Err(Rejected::Radius(m.radius));
+        }
+        check_frame(&m.header)?;
+        let point = P3::new(m.point.x, m.point.y, m.point.z);
+        let object = if m.object.is_empty() {
+            self.nearest_object(&point).ok_or_else(|| Rejected::UnknownObject(String::new()))?
+        } else {
+            self.world.find(&m.object).ok_or_else(|| Rejected::UnknownObject(m.object.clone()))?
+        };
+        if self.world.objects[object].body.is_none() {
+            return Err(Rejected::Broken(self.world.objects[object].name.clone()));
+        }
+        let radius = if m.radius > 0.0 { m.radius } else { l.default_radius };
+        Ok(Valid::Impact { object, point, impulse, duration: m.duration, radius })
+    }
+
+    fn validate_projectile(&self, m: &msgs::Projectile) -> Result<Valid, Rejected> {
+        let l = &self.params.limits;
+        let fields = [
+            ("position.x", m.position.x),
+            ("position.y", m.position.y),
+            ("position.z", m.position.z),
+            ("velocity.x", m.velocity.x),
+            ("velocity.y", m.velocity.y),
+            ("velocity.z", m.velocity.z),
+            ("mass", m.mass),
+            ("radius", m.radius),
+        ];
+        if let Some((name, _)) = fields.iter().find(|(_, v)| !v.is_finite()) {
+            return Err(Rejected::NonFinite(name));
+        }
+        let velocity = V3::new(m.velocity.x, m.velocity.y, m.velocity.z);
+        if !(m.mass > 0.0 && m.mass <= l.max_projectile_mass) {
+            return Err(Rejected::Projectile(format!(
+                "mass {} kg outside (0, {}]",
+                m.mass, l.max_projectile_mass
+            )));
+        }
+        if !(m.radius > 0.0 && m.radius <= l.max_projectile_radius) {
+            return Err(Rejected::Projectile(format!(
+                "radius {} m outside (0, {}]",
+                m.radius, l.max_projectile_radius
+            )));
+        }
+        if velocity.norm() > l.max_projectile_speed {
+            return Err(Rejected::Projectile(format!(
+                "speed {} m/s above {}",
+                velocity.norm(),
+                l.max_projectile_speed
+            )));
+        }
+        check_frame(&m.header)?;
+        let position = P3::new(m.position.x, m.position.y, m.position.z);
+        Ok(Valid::Projectile { position, velocity, mass: m.mass, radius: m.radius })
+    }
+
+    /// The intact object with a surface vertex nearest to `p` (where it is now).
+    fn nearest_object(&self, p: &P3) -> Option<usize> {
+        let w = &self.world;
+        let d = |i: usize| {
+            let o = &w.objects[i];
+            let Some(b) = o.body else { return f64::INFINITY };
+            let pose = w.rigid.pose(b).unwrap_or_else(Isometry3::identity);
+            let q = pose.inverse_transform_point(p);
+            o.mesh.positions.iter().map(|v| (v - q).norm()).fold(f64::INFINITY, f64::min)
+        };
+        (0..w.objects.len()).filter(|&i| d(i).is_finite()).min_by(|&a, &b| d(a).total_cmp(&d(b)))
+    }
+
+    /// Current pose of object `i`'s link frame (while intact), world frame.
+    fn link_pose(&self, i: usize) -> Option<Isometry3<f64>> {
+        let o = &self.world.objects[i];
+        let b = o.body?;
+        Some(self.world.rigid.pose(b)? * o.link_pose)
+    }
+
+    /// /tf: the frame of every intact object, fragment and projectile that
+    /// moves (`all`: every frame).
+    pub fn tf(&self, stamp: Time, all: bool) -> msgs::TFMessage {
+        let w = &self.world;
+        let mut transforms = vec![];
+        let mut push = |frame: String, pose: Isometry3<f64>| {
+            transforms.push(msgs::TransformStamped {
+                header: header(WORLD, stamp),
+                child_frame_id: frame,
+                transform: (&pose).into(),
+            })
+        };
+        for (i, o) in w.objects.iter().enumerate() {
+            if let (Some(b), Some(pose)) = (o.body, self.link_pose(i)) {
+                if all || !w.rigid.is_sleeping(b) {
+                    push(o.name.clone(), pose);
+                }
+            }
+            for p in &o.fragments {
+                if let Some(d) = w.rigid.pose(p.body) {
+                    if all || !w.rigid.is_sleeping(p.body) {
+                        push(fragment_frame(&o.name, p.id), d * p.frame);
+                    }
+                }
+            }
+        }
+        for p in &w.projectiles {
+            if let Some(c) = w.rigid.center_of_mass(p.body) {
+                push(projectile_frame(p.id), Isometry3::translation(c.x, c.y, c.z));
+            }
+        }
+        msgs::TFMessage { transforms }
+    }
+
+    /// All fragments that are rigid bodies, in the world frame.
+    pub fn fragments(&self, stamp: Time) -> msgs::FragmentArray {
+        let w = &self.world;
+        let mut fragments = vec![];
+        for o in &w.objects {
+            for p in &o.fragments {
+                let (Some(d), Some((v, av))) = (w.rigid.pose(p.body), w.rigid.velocity(p.body)) else {
+                    continue;
+                };
+                let bb = p.surface.aabb();
+                let half = |k: usize| 0.5 * (bb.max[k] - bb.min[k]).max(0.0);
+                fragments.push(msgs::Fragment {
+                    object: o.name.clone(),
+                    id: p.id,
+                    frame_id: fragment_frame(&o.name, p.id),
+                    pose: (&(d * p.frame)).into(),
+                    twist: msgs::Twist { linear: v.into(), angular: av.into() },
+                    mass: p.mass,
+                    half_extents: msgs::Vector3 { x: half(0), y: half(1), z: half(2) },
+                    triangle_count: p.surface.triangles.len() as u32,
+                    created: self.stamp_at(p.created),
+                });
+            }
+        }
+        msgs::FragmentArray { header: header(WORLD, stamp), fragments }
+    }
+
+    /// Markers replacing everything previously published for object `i`:
+    /// the intact object in its link frame, or its fragments in theirs.
+    fn object_markers(&mut self, i: usize, stamp: Time) -> Vec<Marker> {
+        let o = &self.world.objects[i];
+        let pubd = &mut self.markers[i];
+        let mut out: Vec<Marker> = pubd
+            .ids
+            .drain(..)
+            .map(|id| Marker {
+                header: header(WORLD, stamp),
+                ns: o.name.clone(),
+                id,
+                action: Marker::DELETE,
+                ..Default::default()
+            })
+            .collect();
+        let [r, g, b, a] = o.material.color;
+        let c = ColorRGBA { r, g, b, a };
+        let mut next = pubd.next;
+        if o.body.is_some() {
+            let mut local = o.mesh.clone();
+            local.positions.iter_mut().for_each(|p| *p = o.link_pose.inverse_transform_point(p));
+            out.extend(triangle_markers(&o.name, &o.name, &local, c, stamp, &mut next));
+        } else {
+            for p in &o.fragments {
+                let frame = fragment_frame(&o.name, p.id);
+                out.extend(triangle_markers(&o.name, &frame, &p.surface, c, stamp, &mut next));
+            }
+        }
+        pubd.next = next;
+        pubd.ids.extend(out.iter().filter(|m| m.action == Marker::ADD).map(|m| m.id));
+        out
+    }
+
+    /// Spheres for projectiles just launched, DELETEs for retired ones.
+    fn projectile_markers(&mut self, launched: &[crate::world::Projectile], stamp: Time) -> Vec<Marker> {
+        let alive: Vec<u32> = self.world.projectiles.iter().map(|p| p.id).collect();
+        let mut out = vec![];
+        self.projectile_markers.retain(|&(pid, mid)| {
+            let keep = alive.contains(&pid);
+            if !keep {
+                out.push(Marker {
+                    header: header(WORLD, stamp),
+                    ns: PROJECTILES.into(),
+                    id: mid,
+                    action: Marker::DELETE,
+                    ..Default::default()
+                });
+            }
+            keep
+        });
+        for p in launched.iter().filter(|p| alive.contains(&p.id)) {
+            let id = self.next_projectile_marker;
+            self.next_projectile_marker += 1;
+            self.projectile_markers.push((p.id, id));
+            let d = 2.0 * p.radius;
+            out.push(Marker {
+                header: header(&projectile_frame(p.id), stamp),
+                ns: PROJECTILES.into(),
+                id,
+                type_: Marker::SPHERE,
+                action: Marker::ADD,
+                pose: msgs::Pose {
+                    orientation: msgs::Quaternion { w: 1.0, ..Default::default() },
+                    ..Default::default()
+                },
+                scale: msgs::Vector3 { x: d, y: d, z: d },
+                color: ColorRGBA { r: 0.75, g: 0.75, b: 0.8, a: 1.0 },
+                frame_locked: true,
+                ..Default::default()
+            });
+        }
+        out
+    }
+
+    /// Packs markers into messages of at most [`MAX_MARKER_BYTES`]; counts
+    /// single markers above it (sent anyway: they were split already).
+    fn pack(&mut self, markers: Vec<Marker>) -> Vec<MarkerArray> {
+        self.stats.oversized += markers.iter().filter(|m| marker_bytes(m) > MAX_MARKER_BYTES).count() as u64;
+        pack_markers(markers)
+    }
+}
+
+/// TF frame of fragment `id` of object `object`.
+pub fn fragment_frame(object: &str, id: u32) -> String {
+    format!("{object}/fragment_{id}")
+}
+
+/// TF frame of projectile `id`.
+pub fn projectile_frame(id: u32) -> String {
+    format!("projectile_{id}")
+}
+
+fn check_frame(h: &Header) -> Result<(), Rejected> {
+    let frame = h.frame_id.trim_start_matches('/');
+    if frame.is_empty() || frame == WORLD {
+        Ok(())
+    } else {
+        Err(Rejected::Frame(h.frame_id.clone()))
+    }
+}
+
+fn header(frame: &str, stamp: Time) -> Header {
+    Header { stamp, frame_id: frame.to_string() }
+}
+
+/// Serialized size estimate of a marker, bytes.
+fn marker_bytes(m: &Marker) -> usize {
+    400 + m.ns.len() + m.header.frame_id.len() + 24 * m.points.len() + 16 * m.colors.len()
+}
+
+/// Triangle-list markers of `mesh` (in `frame`), split so that none is above
+/// about [`MAX_MARKER_BYTES`]; ids from `next`.
+fn triangle_markers(
+    ns: &str,
+    frame: &str,
+    mesh: &TriMesh,
+    c: ColorRGBA,
+    stamp: Time,
+    next: &mut i32,
+) -> Vec<Marker> {
+    let per = ((MAX_MARKER_BYTES - 1000) / 72).max(1); // 72 bytes a triangle
+    let mut out = vec![];
+    for chunk in mesh.triangles.chunks(per) {
+        let points =
+            chunk.iter().flat_map(|t| t.map(|i| msgs::Point::from(mesh.positions[i as usize]))).collect();
+        out.push(Marker {
+            header: header(frame, stamp),
+            ns: ns.to_string(),
+            id: *next,
+            type_: Marker::TRIANGLE_LIST,
+            action: Marker::ADD,
+            pose: msgs::Pose {
+                orientation: msgs::Quaternion { w: 1.0, ..Default::default() },
+                ..Default::default()
+            },
+            scale: msgs::Vector3 { x: 1.0, y: 1.0, z: 1.0 },
+            color: c,
+            frame_locked: true,
+            points,
+            ..Default::default()
+        });
+        *next += 1;
+    }
+    out
+}
+
+/// Packs markers into MarkerArray messages of at most [`MAX_MARKER_BYTES`] each.
+pub fn pack_markers(markers: Vec<Marker>) -> Vec<MarkerArray> {
+    let mut out: Vec<MarkerArray> = vec![];
+    let mut size = 0;
+    for m in markers {
+        let b = marker_bytes(&m);
+        if out.is_empty() || size + b > MAX_MARKER_BYTES {
+            out.push(MarkerArray::default());
+            size = 0;
+        }
+        size += b;
+        if let Some(last) = out.last_mut() {
+            last.markers.push(m);
+        }
+    }
+    out
+}
