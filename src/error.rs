@@ -58,7 +58,11 @@ impl Error {
             Error::Fracture(FractureError::Input(_)) => 2,
             Error::Rigid(RigidError::Params(_) | RigidError::Mass { .. } | RigidError::Static { .. }) => 2,
             Error::Rigid(RigidError::NonFinite { .. }) => 1,
-            Error::Ros(crate::ros::RosError::DomainId(_)) => 2,
+            Error::Ros(
+                crate::ros::RosError::DomainId(_)
+                | crate::ros::RosError::Args(_)
+                | crate::ros::RosError::Param(_),
+            ) => 2,
             Error::Ros(_) => 1,
             Error::Springs(SpringError::NonFinite { .. })
             | Error::Fracture(FractureError::Invariant { .. })

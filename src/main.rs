@@ -158,18 +158,28 @@ enum Command {
         /// Node name.
         #[arg(long, default_value = "shatter")]
         name: String,
-        /// Simulated time of the spring and fracture stages per impact, s.
-        #[arg(long, default_value_t = shatter::world::WorldParams::default().window)]
-        window: f64,
-        /// Period of the fixed-step simulation loop, s.
-        #[arg(long, default_value_t = shatter::session::SessionParams::default().step)]
-        step: f64,
-        /// Impacts with a larger impulse are rejected, N*s.
-        #[arg(long, default_value_t = shatter::session::Limits::default().max_impulse)]
-        max_impulse: f64,
+        /// Simulated time of the spring and fracture stages per hit, s
+        /// (default: the config's session.world.window, 0.002).
+        #[arg(long)]
+        window: Option<f64>,
+        /// Period of the fixed-step simulation loop, s (default: the
+        /// config's session.step, 1/60).
+        #[arg(long)]
+        step: Option<f64>,
+        /// Impacts with a larger impulse are rejected, N*s (default: the
+        /// config's session.limits.max_impulse, 100).
+        #[arg(long)]
+        max_impulse: Option<f64>,
+        /// Free-running simulated time: steps back to back, /clock published.
+        #[arg(long)]
+        fast: bool,
         /// Stop after this many seconds (default: run until a signal).
         #[arg(long)]
         run_for: Option<f64>,
+        /// ROS arguments, as rclcpp takes them: --ros-args -r __node:=NAME
+        /// -r __ns:=/NS -r FROM:=TO -p NAME:=VALUE --params-file FILE.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true, value_name = "--ros-args ...")]
+        ros_args: Vec<String>,
     },
     /// Benchmarks (figures for BENCHMARKS.md).
     Bench {
@@ -637,26 +647,31 @@ fn run(cli: Cli) -> Result<(), Error> {
             emit!("{}", app::accuracy::csv(&rows));
             emitln!("wrote {} and {}", csv.display(), png.display());
         }
-        Command::Node { scene, localhost, name, window, step, max_impulse, run_for } => {
+        Command::Node { scene, localhost, name, window, step, max_impulse, fast, run_for, ros_args } => {
             let cfg = g.config()?;
-            for (what, v) in [("--window", window), ("--step", step), ("--max-impulse", max_impulse)] {
-                if !(v.is_finite() && v > 0.0) {
-                    return Err(Error::Springs(shatter::springs::SpringError::Input(format!(
-                        "{what} must be positive, got {v}"
-                    ))));
+            let mut session = cfg.session.clone();
+            for (what, v, slot) in [
+                ("--window", window, &mut session.world.window),
+                ("--step", step, &mut session.step),
+                ("--max-impulse", max_impulse, &mut session.limits.max_impulse),
+            ] {
+                if let Some(v) = v {
+                    if !(v.is_finite() && v > 0.0) {
+                        return Err(Error::Springs(shatter::springs::SpringError::Input(format!(
+                            "{what} must be positive, got {v}"
+                        ))));
+                    }
+                    *slot = v;
                 }
             }
             let opts = shatter::ros::NodeOptionsArgs {
                 scene,
                 localhost,
                 name,
-                session: {
-                    let mut p = shatter::session::SessionParams { step, ..Default::default() };
-                    p.world.window = window;
-                    p.limits.max_impulse = max_impulse;
-                    p
-                },
+                session,
+                fast,
                 run_for,
+                ros_args,
                 ..Default::default()
             };
             let r = shatter::ros::run(&opts, &cfg)?;

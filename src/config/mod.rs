@@ -120,6 +120,10 @@ pub struct Config {
     pub mesh: MeshOptions,
     /// Primitive tessellation.
     pub tessellation: Tessellation,
+    /// The simulation of `shatter node`, `demo` and `replay`: step, input
+    /// bounds, publishing periods, the world (rigid stage, fracture window).
+    /// Every key is also a ROS parameter of the node (dotted name).
+    pub session: crate::session::SessionParams,
     /// Directory relative paths in this config resolve against.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -139,6 +143,7 @@ impl Default for Config {
             links: BTreeMap::new(),
             mesh: MeshOptions::default(),
             tessellation: Tessellation::default(),
+            session: Default::default(),
             base_dir: PathBuf::from("."),
             materials: Materials::builtin(),
         }
@@ -194,6 +199,7 @@ impl Config {
         let inv =
             |key: &str, message: String| ConfigError::Invalid { file: file.into(), key: key.into(), message };
         self.materials.get(&self.default_material, " (config key default_material)")?;
+        self.session.validate().map_err(|m| inv("session", m))?;
         for (pat, lc) in &self.links {
             if let Some(m) = &lc.material {
                 self.materials.get(m, &format!(" (config links.{pat})"))?;

@@ -37,13 +37,17 @@ use std::{
 use ros2_client::{
     dds::rustdds::DomainParticipantBuilder,
     qos::{Durability, History, Reliability, WhenFull},
-    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, QosProfile,
+    Context, MessageTypeName, Name, Node, NodeName, NodeOptions, ParameterValue, QosProfile, ServiceMapping,
+    ServiceTypeName,
 };
 use serde::Serialize;
 use smol::stream::StreamExt;
 
+pub mod args;
+pub mod params;
+
 use crate::session::{Input, Outgoing, Session, SessionParams, Stats};
-use crate::{config::Config, msgs, Error};
+use crate::{config::Config, msgs, world::WorldParams, Error};
 
 /// Transport counters of the node, readable from any thread.
 #[derive(Debug, Default)]
@@ -87,6 +91,12 @@ pub enum RosError {
     /// A worker thread panicked or could not start.
     #[error("node thread failed: {0}")]
     Thread(String),
+    /// A bad `--ros-args` argument or ROS name.
+    #[error(transparent)]
+    Args(#[from] args::ArgsError),
+    /// A bad parameter value (from `-p` or `--params-file`).
+    #[error("{0}")]
+    Param(String),
 }
 
 /// Options of `shatter node`.
@@ -96,10 +106,14 @@ pub struct NodeOptionsArgs {
     pub scene: Option<PathBuf>,
     /// Use only the loopback interface (127.0.0.1) for DDS.
     pub localhost: bool,
-    /// Node name (in the root namespace).
+    /// Default node name (`--ros-args -r __node:=` renames it).
     pub name: String,
-    /// Simulation parameters.
+    /// Simulation parameters (before `--ros-args` parameters).
     pub session: SessionParams,
+    /// Free-running simulated time (as fast as possible, `/clock` published).
+    pub fast: bool,
+    /// Arguments for ROS (`--ros-args ...`), as rcl takes them.
+    pub ros_args: Vec<String>,
     /// Capacity of the publishing queue, messages.
     pub queue: usize,
     /// Stop after this many seconds of wall time (None: until a signal).
@@ -113,6 +127,8 @@ impl Default for NodeOptionsArgs {
             localhost: false,
             name: "shatter".into(),
             session: SessionParams::default(),
+            fast: false,
+            ros_args: vec![],
             queue: 64,
             run_for: None,
         }
@@ -124,6 +140,8 @@ impl Default for NodeOptionsArgs {
 pub struct NodeReport {
     /// DDS domain id used.
     pub domain_id: u16,
+    /// Fully qualified node name.
+    pub node: String,
     /// Objects in the scene.
     pub objects: Vec<String>,
     /// What the simulation received, rejected and did.
@@ -180,7 +198,8 @@ fn publisher<M: Serialize>(
     ty: &str,
     q: QosProfile,
 ) -> Result<ros2_client::Publisher<M>, RosError> {
-    let name = Name::new("/", topic).map_err(setup(topic))?;
+    let (ns, base) = args::Names::split(topic);
+    let name = Name::new(&ns, &base).map_err(setup(topic))?;
     let t = node.create_topic(&name, MessageTypeName::new(pkg, ty), &q).map_err(setup(topic))?;
     node.create_publisher::<M>(&t, Some(q)).map_err(setup(topic))
 }
@@ -217,29 +236,152 @@ fn send(tx: &SyncSender<Outgoing>, m: Outgoing, counters: &Counters) {
     }
 }
 
-/// The simulation thread's loop: a [`Session`] stepped in real time.
-/// Inputs are taken at step boundaries; a step that takes longer than its
-/// period (a fracture window: seconds for the glass) delays the next, and
-/// the stamps' epoch moves by the lag so that stamps stay close to wall
-/// time (RViz keeps 10 s of /tf).
-fn sim_loop(
-    mut session: Session,
-    inputs: Receiver<Input>,
-    out: SyncSender<Outgoing>,
-    counters: Arc<Counters>,
-    stop: Arc<AtomicBool>,
-) -> Result<Stats, Error> {
+/// How simulated time advances.
+#[derive(Debug, Clone)]
+enum Pace {
+    /// One step per step period of wall time (stamps: wall time).
+    RealTime,
+    /// Steps follow `/clock` (ns since its epoch; 0: no clock yet).
+    SimTime(Arc<AtomicU64>),
+    /// Steps back to back; the node publishes `/clock` (stamps: from 0).
+    Fast,
+}
+
+/// Requests to the simulation thread from the executor.
+enum Control {
+    /// New parameter values (validated).
+    Params(Box<SessionParams>),
+    /// Restore the scene (`~/reset`); the reply says how it went.
+    Reset(smol::channel::Sender<Result<String, String>>),
+    /// A new scene (`/robot_description`).
+    Scene(Box<crate::scene::Scene>),
+}
+
+/// What the simulation thread needs besides its channels.
+struct SimSetup {
+    scene: crate::scene::Scene,
+    config: Config,
+    params: SessionParams,
+    pace: Pace,
+}
+
+fn build_session(setup: &SimSetup) -> Result<Session, Error> {
+    let t = Instant::now();
+    let mut p = setup.params.clone();
+    match setup.pace {
+        Pace::RealTime => p.epoch = wall_now(),
+        Pace::SimTime(_) | Pace::Fast => p.epoch = 0.0,
+    }
+    if let Pace::Fast = setup.pace {
+        p.clock = true;
+    }
+    let s = Session::new(&setup.scene, &setup.config, &p)?;
+    tracing::info!(
+        "scene '{}' ready in {:.2} s: objects {}",
+        setup.scene.name,
+        t.elapsed().as_secs_f64(),
+        s.object_names().join(", ")
+    );
+    Ok(s)
+}
+
+/// Publishes a new session's latched state, replacing the old markers.
+fn announce(session: &mut Session, out: &SyncSender<Outgoing>, counters: &Counters, replace: bool) {
+    let mut msgs = vec![];
+    if replace {
+        msgs.push(Outgoing::Markers(msgs::MarkerArray {
+            markers: vec![msgs::Marker {
+                header: msgs::Header { stamp: session.stamp(), frame_id: session.params.frame.clone() },
+                action: msgs::Marker::DELETEALL,
+                ..Default::default()
+            }],
+        }));
+    }
+    msgs.extend(session.start());
     // Startup state is what late subscribers need (transient local): wait
-    // for queue space rather than drop it (no loop runs yet).
-    for m in session.start() {
+    // for queue space rather than drop it.
+    for m in msgs {
         if out.send(m).is_err() {
             Counters::inc(&counters.dropped);
         }
     }
-    let period = session.step_length();
-    let step = Duration::from_secs_f64(period);
+}
+
+/// The simulation thread's loop: a [`Session`] stepped at `setup.pace`.
+/// Inputs are taken at step boundaries. In real time, a step that takes
+/// longer than its period (a fracture window: seconds for the glass) delays
+/// the next, and the stamps' epoch moves by the lag so that stamps stay
+/// close to wall time (RViz keeps 10 s of /tf).
+fn sim_loop(
+    mut setup: SimSetup,
+    inputs: Receiver<Input>,
+    control: Receiver<Control>,
+    out: SyncSender<Outgoing>,
+    counters: Arc<Counters>,
+    stop: Arc<AtomicBool>,
+) -> Result<(Vec<String>, Stats), Error> {
+    let mut session = build_session(&setup)?;
+    let names = session.object_names();
+    announce(&mut session, &out, &counters, false);
+    let mut totals = Stats::default();
     let mut next = Instant::now();
+    let mut clock0: Option<u64> = None;
     while !stop.load(Ordering::Relaxed) {
+        while let Ok(c) = control.try_recv() {
+            match c {
+                Control::Params(p) => {
+                    let epoch = session.params.epoch;
+                    let clock = session.params.clock;
+                    session.params = SessionParams { epoch, clock, ..*p.clone() };
+                    setup.params = *p;
+                    session.world.params = WorldParams {
+                        rigid: session.world.params.rigid.clone(),
+                        ..setup.params.world.clone()
+                    };
+                }
+                Control::Reset(reply) => {
+                    let r = build_session(&setup).map(|mut s| {
+                        add_stats(&mut totals, session.stats());
+                        announce(&mut s, &out, &counters, true);
+                        session = s;
+                        clock0 = None;
+                        format!("scene '{}' restored", setup.scene.name)
+                    });
+                    let _ = reply.try_send(r.map_err(|e| e.to_string()));
+                }
+                Control::Scene(scene) => {
+                    let old = std::mem::replace(&mut setup.scene, *scene);
+                    match build_session(&setup) {
+                        Ok(mut s) => {
+                            add_stats(&mut totals, session.stats());
+                            announce(&mut s, &out, &counters, true);
+                            session = s;
+                            clock0 = None;
+                        }
+                        Err(e) => {
+                            tracing::error!("/robot_description rejected: {e}; keeping scene '{}'", old.name);
+                            setup.scene = old;
+                        }
+                    }
+                }
+            }
+        }
+        // Sim time: step only while the clock is ahead of the session.
+        if let Pace::SimTime(clock) = &setup.pace {
+            let now = clock.load(Ordering::Relaxed);
+            if now == 0 {
+                thread::sleep(Duration::from_millis(5));
+                continue;
+            }
+            let c0 = *clock0.get_or_insert_with(|| {
+                session.params.epoch = now as f64 * 1e-9;
+                now
+            });
+            if ((now - c0.min(now)) as f64) * 1e-9 < session.time() + session.step_length() - 1e-9 {
+                thread::sleep(Duration::from_millis(1));
+                continue;
+            }
+        }
         while let Ok(m) = inputs.try_recv() {
             if let Err(why) = session.submit(m) {
                 session.warn_rejected(&why);
@@ -260,78 +402,226 @@ fn sim_loop(
         for m in res.out {
             send(&out, m, &counters);
         }
-        next += step;
-        let now = Instant::now();
-        if next > now {
-            thread::sleep(next - now);
-        } else {
-            let lag = (now - next).as_secs_f64();
-            if lag > 2.0 * period {
-                session.params.epoch += lag;
-                next = now;
+        if let Pace::RealTime = setup.pace {
+            let period = session.step_length();
+            next += Duration::from_secs_f64(period);
+            let now = Instant::now();
+            if next > now {
+                thread::sleep(next - now);
+            } else {
+                let lag = (now - next).as_secs_f64();
+                if lag > 2.0 * period {
+                    session.params.epoch += lag;
+                    next = now;
+                }
             }
         }
     }
-    Ok(session.stats().clone())
+    add_stats(&mut totals, session.stats());
+    Ok((names, totals))
 }
+
+fn add_stats(t: &mut Stats, s: &Stats) {
+    t.impacts_received += s.impacts_received;
+    t.impacts_rejected += s.impacts_rejected;
+    t.impacts_applied += s.impacts_applied;
+    t.projectiles_received += s.projectiles_received;
+    t.projectiles_rejected += s.projectiles_rejected;
+    t.projectiles_launched += s.projectiles_launched;
+    t.hits += s.hits;
+    t.fractures += s.fractures;
+    t.steps += s.steps;
+    t.oversized += s.oversized;
+}
+
+/// std_srvs/Trigger request (an empty ROS message carries one placeholder byte).
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
+pub struct TriggerRequest {
+    /// rosidl's placeholder member of an empty message.
+    pub structure_needs_at_least_one_member: u8,
+}
+impl ros2_client::Message for TriggerRequest {}
+
+/// std_srvs/Trigger response.
+#[derive(Debug, Clone, Default, Serialize, serde::Deserialize)]
+pub struct TriggerResponse {
+    /// Whether the reset worked.
+    pub success: bool,
+    /// What happened.
+    pub message: String,
+}
+impl ros2_client::Message for TriggerResponse {}
 
 /// Runs `shatter node` until a signal (or `run_for`), then shuts down cleanly.
 pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error> {
     let t0 = Instant::now();
     let domain_id = domain_id_from_env()?;
-    let scene_path = opts.scene.clone().unwrap_or_else(crate::app::default_scene);
+    let ra = args::parse(&opts.ros_args).map_err(RosError::Args)?;
+    let names = ra.names(&opts.name, "/").map_err(RosError::Args)?;
+    // Parameters: the config's session section, the command line's flags,
+    // then --params-file and -p (rclcpp's order).
+    let mut session_params = opts.session.clone();
+    let mut scene_path = opts.scene.clone();
+    let mut fast = opts.fast;
+    let mut use_sim_time = false;
+    for (k, v) in ra.params_for(&names.node) {
+        let bad = |what: &str| RosError::Param(format!("parameter '{k}': {what}"));
+        match (k.as_str(), &v) {
+            ("scene", args::Value::String(s)) => scene_path = Some(PathBuf::from(s)),
+            ("fast", args::Value::Bool(b)) => fast = *b,
+            ("use_sim_time", args::Value::Bool(b)) => use_sim_time = *b,
+            ("scene" | "fast" | "use_sim_time", _) => return Err(bad("wrong type").into()),
+            _ => {
+                session_params =
+                    params::apply(&session_params, &k, &params::from_arg(&v)).map_err(|e| bad(&e))?
+            }
+        }
+    }
+    if fast && use_sim_time {
+        return Err(RosError::Param("fast and use_sim_time exclude each other".into()).into());
+    }
+    let localhost = opts.localhost
+        || std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"));
+    let scene_path = scene_path.unwrap_or_else(crate::app::default_scene);
     // Bad input fails before joining the graph; the world is built in the
     // simulation thread (seconds: a thick shell per object).
     let scene = crate::scene::load(&scene_path, config)?;
     if scene.breakables().next().is_none() {
-        return Err(Error::Scene(crate::scene::SceneError::Urdf {
-            path: scene_path.clone(),
-            line: None,
-            message: "no breakable link with geometry".into(),
-        }));
+        return Err(no_breakables(&scene_path).into());
     }
 
     let mut builder = DomainParticipantBuilder::new(domain_id);
-    if opts.localhost {
+    if localhost {
         builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
     }
     let participant = builder.build().map_err(setup("DDS participant"))?;
     let context = Context::from_domain_participant(participant).map_err(setup("ROS context"))?;
+
+    // Parameters served to `ros2 param`: validated against the whole set;
+    // accepted values go to the simulation thread.
+    let shared = Arc::new(std::sync::Mutex::new(session_params.clone()));
+    let (ctl_tx, ctl_rx) = mpsc::channel::<Control>();
+    let mut options = NodeOptions::new()
+        .enable_rosout(true)
+        .declare_parameter("use_sim_time", ParameterValue::Boolean(use_sim_time))
+        .declare_parameter("scene", ParameterValue::String(scene_path.display().to_string()))
+        .declare_parameter("fast", ParameterValue::Boolean(fast));
+    for (k, v) in params::flatten(&session_params) {
+        options = options.declare_parameter(&k, v);
+    }
+    let fixed = [
+        ("use_sim_time", ParameterValue::Boolean(use_sim_time)),
+        ("scene", ParameterValue::String(scene_path.display().to_string())),
+        ("fast", ParameterValue::Boolean(fast)),
+    ];
+    let vshared = shared.clone();
+    let ashared = shared.clone();
+    let actl = std::sync::Mutex::new(ctl_tx.clone());
+    options = options
+        .parameter_validator(Box::new(move |name, value| match name {
+            "use_sim_time" | "scene" | "fast" => {
+                if fixed.iter().any(|(k, v)| *k == name && v == value) {
+                    Ok(())
+                } else {
+                    Err(format!("'{name}' is read-only (a startup setting)"))
+                }
+            }
+            _ => {
+                let cur = vshared.lock().map_err(|e| e.to_string())?.clone();
+                params::apply(&cur, name, value).map(|_| ())
+            }
+        }))
+        .parameter_set_action(Box::new(move |name, value| {
+            if matches!(name, "use_sim_time" | "scene" | "fast") {
+                return Ok(());
+            }
+            let mut cur = ashared.lock().map_err(|e| e.to_string())?;
+            let next = params::apply(&cur, name, value)?;
+            *cur = next.clone();
+            if params::NEED_RESET.iter().any(|p| name.starts_with(p)) {
+                tracing::info!("parameter '{name}' takes effect at the next ~/reset");
+            }
+            actl.lock()
+                .map_err(|e| e.to_string())?
+                .send(Control::Params(Box::new(next)))
+                .map_err(|e| e.to_string())
+        }));
     let mut node = context
-        .new_node(
-            NodeName::new("/", &opts.name).map_err(setup("node name"))?,
-            NodeOptions::new().enable_rosout(false),
-        )
+        .new_node(NodeName::new(&names.namespace, &names.node).map_err(setup("node name"))?, options)
         .map_err(setup("node"))?;
 
+    let resolve = |n: &str| names.resolve(n).map_err(RosError::Args);
     let volatile = qos(Durability::Volatile, 10);
     let latched = qos(Durability::TransientLocal, 10);
     let pubs = Publishers {
-        fragments: publisher(&mut node, "fragments", "shatter", "FragmentArray", volatile.clone())?,
-        events: publisher(&mut node, "fracture_events", "shatter", "FractureEvent", volatile.clone())?,
-        tf: publisher(&mut node, "tf", "tf2_msgs", "TFMessage", volatile.clone())?,
-        tf_static: publisher(&mut node, "tf_static", "tf2_msgs", "TFMessage", latched.clone())?,
+        fragments: publisher(
+            &mut node,
+            &resolve("fragments")?,
+            "shatter",
+            "FragmentArray",
+            volatile.clone(),
+        )?,
+        events: publisher(
+            &mut node,
+            &resolve("fracture_events")?,
+            "shatter",
+            "FractureEvent",
+            volatile.clone(),
+        )?,
+        tf: publisher(&mut node, &resolve("/tf")?, "tf2_msgs", "TFMessage", volatile.clone())?,
+        tf_static: publisher(&mut node, &resolve("/tf_static")?, "tf2_msgs", "TFMessage", latched.clone())?,
         markers: publisher(
             &mut node,
-            "markers",
+            &resolve("markers")?,
             "visualization_msgs",
             "MarkerArray",
             qos(Durability::TransientLocal, MARKER_HISTORY),
         )?,
-        clock: publisher(&mut node, "clock", "rosgraph_msgs", "Clock", volatile.clone())?,
+        clock: publisher(&mut node, &resolve("/clock")?, "rosgraph_msgs", "Clock", volatile.clone())?,
     };
-    let topic = |node: &mut Node, name: &str, ty: &str| -> Result<_, RosError> {
-        let n = Name::new("/", name).map_err(setup(name))?;
-        node.create_topic(&n, MessageTypeName::new("shatter", ty), &volatile).map_err(setup(name))
+    let impacts =
+        subscription::<msgs::Impact>(&mut node, &resolve("impacts")?, "shatter", "Impact", &volatile)?;
+    let projectiles = subscription::<msgs::Projectile>(
+        &mut node,
+        &resolve("projectiles")?,
+        "shatter",
+        "Projectile",
+        &volatile,
+    )?;
+    let description = subscription::<msgs::StringMsg>(
+        &mut node,
+        &resolve("/robot_description")?,
+        "std_msgs",
+        "String",
+        &qos(Durability::TransientLocal, 1),
+    )?;
+    let best_effort = QosProfile::publisher_default()
+        .reliability(Reliability::BestEffort)
+        .durability(Durability::Volatile)
+        .history(History::KeepLast { depth: 1 });
+    let clock_sub = if use_sim_time {
+        Some(subscription::<msgs::Clock>(
+            &mut node,
+            &resolve("/clock")?,
+            "rosgraph_msgs",
+            "Clock",
+            &best_effort,
+        )?)
+    } else {
+        None
     };
-    let impacts_topic = topic(&mut node, "impacts", "Impact")?;
-    let projectiles_topic = topic(&mut node, "projectiles", "Projectile")?;
-    let impacts = node
-        .create_subscription::<msgs::Impact>(&impacts_topic, Some(volatile.clone()))
-        .map_err(setup("impacts"))?;
-    let projectiles = node
-        .create_subscription::<msgs::Projectile>(&projectiles_topic, Some(volatile.clone()))
-        .map_err(setup("projectiles"))?;
+    let service_qos = qos(Durability::Volatile, 10);
+    let reset_name = resolve("~/reset")?;
+    let (rns, rbase) = args::Names::split(&reset_name);
+    let reset = node
+        .create_server::<TriggerRequest, TriggerResponse>(
+            ServiceMapping::Enhanced,
+            &Name::new(&rns, &rbase).map_err(setup("~/reset"))?,
+            &ServiceTypeName::new("std_srvs", "Trigger"),
+            service_qos.clone(),
+            service_qos,
+        )
+        .map_err(setup("~/reset"))?;
 
     let stop = Arc::new(AtomicBool::new(false));
     let (sig_tx, sig_rx) = smol::channel::bounded::<()>(1);
@@ -352,25 +642,27 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         .name("shatter-publish".into())
         .spawn(move || publish_loop(pubs, out_rx, pc))
         .map_err(|e| RosError::Thread(e.to_string()))?;
+    let clock_ns = Arc::new(AtomicU64::new(0));
+    let pace = if fast {
+        Pace::Fast
+    } else if use_sim_time {
+        Pace::SimTime(clock_ns.clone())
+    } else {
+        Pace::RealTime
+    };
+    let sim_setup = SimSetup { scene, config: config.clone(), params: session_params, pace };
     let (sc, ss) = (counters.clone(), stop.clone());
-    let mut params = opts.session.clone();
-    params.epoch = wall_now();
-    let cfg = config.clone();
     let sim_thread = thread::Builder::new()
         .name("shatter-sim".into())
-        .spawn(move || {
-            let t = Instant::now();
-            let session = Session::new(&scene, &cfg, &params)?;
-            let names = session.object_names();
-            tracing::info!("scene ready in {:.2} s: objects {}", t.elapsed().as_secs_f64(), names.join(", "));
-            sim_loop(session, in_rx, out_tx, sc, ss).map(|stats| (names, stats))
-        })
+        .spawn(move || sim_loop(sim_setup, in_rx, ctl_rx, out_tx, sc, ss))
         .map_err(|e| RosError::Thread(e.to_string()))?;
 
     tracing::info!(
-        "node '/{}' up on domain {domain_id}{}",
-        opts.name,
-        if opts.localhost { " (loopback only)" } else { "" },
+        "node '{}{}{}' up on domain {domain_id}{}",
+        if names.namespace == "/" { "" } else { &names.namespace },
+        "/",
+        names.node,
+        if localhost { " (loopback only)" } else { "" },
     );
     let executor = smol::LocalExecutor::new();
     let spinner = node.spinner().map_err(setup("spinner"))?;
@@ -383,6 +675,62 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         .detach();
     let receive_impacts = forward(&impacts, &in_tx, &counters, Input::Impact);
     let receive_projectiles = forward(&projectiles, &in_tx, &counters, Input::Projectile);
+    let dctl = ctl_tx.clone();
+    let base_dir = std::env::current_dir().unwrap_or_default();
+    let receive_description = async {
+        let mut stream = std::pin::pin!(description.async_stream());
+        while let Some(r) = stream.next().await {
+            match r {
+                Ok((m, _)) => {
+                    match crate::scene::load_urdf_str("robot_description", &m.data, &base_dir, config) {
+                        Ok(sc) if sc.breakables().next().is_some() => {
+                            tracing::info!("/robot_description: loading '{}'", sc.name);
+                            let _ = dctl.send(Control::Scene(Box::new(sc)));
+                        }
+                        Ok(sc) => {
+                            tracing::warn!("/robot_description '{}' has no breakable link; ignored", sc.name)
+                        }
+                        Err(e) => tracing::error!("/robot_description rejected: {e}"),
+                    }
+                }
+                Err(e) => tracing::warn!("undecodable /robot_description: {e}"),
+            }
+        }
+        "robot_description ended".to_string()
+    };
+    let cns = clock_ns.clone();
+    let receive_clock = async {
+        if let Some(sub) = &clock_sub {
+            let mut stream = std::pin::pin!(sub.async_stream());
+            while let Some(r) = stream.next().await {
+                if let Ok((m, _)) = r {
+                    let t = m.clock.sec.max(0) as u64 * 1_000_000_000 + m.clock.nanosec as u64;
+                    cns.fetch_max(t.max(1), Ordering::Relaxed);
+                }
+            }
+        }
+        std::future::pending::<String>().await
+    };
+    let rctl = ctl_tx.clone();
+    let serve_reset = async {
+        let mut stream = std::pin::pin!(reset.receive_request_stream());
+        while let Some(r) = stream.next().await {
+            let Ok((id, _req)) = r else { continue };
+            let (tx, rx) = smol::channel::bounded(1);
+            let resp = match rctl.send(Control::Reset(tx)) {
+                Err(_) => TriggerResponse { success: false, message: "simulation not running".into() },
+                Ok(()) => match rx.recv().await {
+                    Ok(Ok(message)) => TriggerResponse { success: true, message },
+                    Ok(Err(message)) => TriggerResponse { success: false, message },
+                    Err(_) => TriggerResponse { success: false, message: "simulation stopped".into() },
+                },
+            };
+            if let Err(e) = reset.async_send_response(id, resp).await {
+                tracing::warn!("~/reset: cannot answer: {e:?}");
+            }
+        }
+        "reset service ended".to_string()
+    };
     let signal = async {
         let _ = sig_rx.recv().await;
         "signal".to_string()
@@ -403,19 +751,17 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         }
         "simulation ended".to_string()
     };
-    let receive = smol::future::or(receive_impacts, receive_projectiles);
-    let stopped_by = smol::block_on(
-        executor
-            .run(smol::future::or(smol::future::or(signal, timeout), smol::future::or(receive, sim_watch))),
-    );
+    use smol::future::or;
+    let inputs = or(or(receive_impacts, receive_projectiles), or(receive_description, receive_clock));
+    let stopped_by =
+        smol::block_on(executor.run(or(or(signal, timeout), or(or(inputs, serve_reset), sim_watch))));
     tracing::info!("shutting down ({stopped_by})");
     stop.store(true, Ordering::Relaxed);
     let sim_result = sim_thread.join().map_err(|_| RosError::Thread("simulation thread panicked".into()))?;
     publisher_thread.join().map_err(|_| RosError::Thread("publishing thread panicked".into()))?;
     // The node first (its drop stops the spinner, still owned by the
     // executor), then the executor, then the DDS participant.
-    drop(impacts);
-    drop(projectiles);
+    drop((impacts, projectiles, description, clock_sub, reset));
     drop(node);
     drop(executor);
     drop(context);
@@ -424,6 +770,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let (objects, stats) = sim_result.as_ref().map(|r| r.clone()).unwrap_or_default();
     let report = NodeReport {
         domain_id,
+        node: format!("{}/{}", if names.namespace == "/" { "" } else { &names.namespace }, names.node),
         objects,
         stats,
         undecodable: ld(&c.undecodable),
@@ -437,6 +784,27 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         wall_s: t0.elapsed().as_secs_f64(),
     };
     sim_result.map(|_| report)
+}
+
+fn no_breakables(path: &std::path::Path) -> crate::scene::SceneError {
+    crate::scene::SceneError::Urdf {
+        path: path.to_path_buf(),
+        line: None,
+        message: "no breakable link with geometry".into(),
+    }
+}
+
+fn subscription<M: 'static + serde::de::DeserializeOwned>(
+    node: &mut Node,
+    full: &str,
+    pkg: &str,
+    ty: &str,
+    q: &QosProfile,
+) -> Result<ros2_client::Subscription<M>, RosError> {
+    let (ns, base) = args::Names::split(full);
+    let name = Name::new(&ns, &base).map_err(setup(full))?;
+    let t = node.create_topic(&name, MessageTypeName::new(pkg, ty), q).map_err(setup(full))?;
+    node.create_subscription::<M>(&t, Some(q.clone())).map_err(setup(full))
 }
 
 /// Wall time now since the Unix epoch, s.

@@ -29,7 +29,7 @@ use crate::{
     Error,
 };
 
-/// The world frame every pose is expressed in.
+/// The default fixed frame every pose is expressed in ([`SessionParams::frame`]).
 pub const WORLD: &str = "world";
 
 /// Largest serialized size of one MarkerArray message, bytes. A sample that
@@ -97,6 +97,9 @@ pub struct SessionParams {
     pub epoch: f64,
     /// Publish `/clock` every step.
     pub clock: bool,
+    /// The fixed frame: parent of every /tf frame and the frame of every
+    /// pose; inputs must be in it (or say no frame).
+    pub frame: String,
 }
 
 impl Default for SessionParams {
@@ -109,7 +112,57 @@ impl Default for SessionParams {
             tf_refresh: 1.0,
             epoch: 0.0,
             clock: false,
+            frame: WORLD.into(),
         }
+    }
+}
+
+impl SessionParams {
+    /// Checks every value (positive periods and bounds, the world's and
+    /// the rigid stage's own checks); the error names the key.
+    pub fn validate(&self) -> Result<(), String> {
+        let pos = |k: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("{k} = {v}: must be finite and positive"))
+            }
+        };
+        let l = &self.limits;
+        let w = &self.world;
+        for (k, v) in [
+            ("step", self.step),
+            ("fragments_period", self.fragments_period),
+            ("tf_refresh", self.tf_refresh),
+            ("limits.max_impulse", l.max_impulse),
+            ("limits.max_duration", l.max_duration),
+            ("limits.default_radius", l.default_radius),
+            ("limits.max_radius", l.max_radius),
+            ("limits.max_projectile_mass", l.max_projectile_mass),
+            ("limits.max_projectile_radius", l.max_projectile_radius),
+            ("limits.max_projectile_speed", l.max_projectile_speed),
+            ("world.window", w.window),
+            ("world.contact_radius", w.contact_radius),
+            ("world.contact_time", w.contact_time),
+            ("world.projectile_lifetime", w.projectile_lifetime),
+        ] {
+            pos(k, v)?;
+        }
+        if !(w.min_impulse.is_finite() && w.min_impulse >= 0.0) {
+            return Err(format!("world.min_impulse = {}: must be finite and >= 0", w.min_impulse));
+        }
+        if !(0.0..=1.0).contains(&w.rehit_fraction) {
+            return Err(format!("world.rehit_fraction = {}: must be in [0, 1]", w.rehit_fraction));
+        }
+        if !self.epoch.is_finite() {
+            return Err(format!("epoch = {}: must be finite", self.epoch));
+        }
+        let name_ok = !self.frame.is_empty()
+            && self.frame.chars().all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '/');
+        if !name_ok {
+            return Err(format!("frame = '{}': must be a non-empty frame name", self.frame));
+        }
+        w.rigid.validate().map_err(|e| format!("world.rigid: {e}"))
     }
 }
 
@@ -186,8 +239,8 @@ pub enum Rejected {
     /// A projectile's mass (kg), radius (m) or speed (m/s) is out of bounds.
     #[error("projectile {0}")]
     Projectile(String),
-    /// The frame is neither empty nor the world frame.
-    #[error("frame '{0}' is not '{WORLD}' (no tf lookup yet)")]
+    /// The frame is neither empty nor the fixed frame.
+    #[error("frame '{0}' is not the fixed frame (no tf lookup yet)")]
     Frame(String),
     /// No object of that name.
     #[error("no breakable object '{0}'")]
@@ -289,9 +342,13 @@ impl Session {
     /// The session of `scene`: its world built (every breakable object's
     /// thick shell as one rigid body; seconds for the bundled scene).
     pub fn new(scene: &Scene, config: &Config, params: &SessionParams) -> Result<Session, Error> {
-        if !(params.step.is_finite() && params.step > 0.0) {
-            return Err(Error::Internal(format!("session step {} s must be positive", params.step)));
-        }
+        params.validate().map_err(|message| {
+            Error::Config(crate::config::ConfigError::Invalid {
+                file: "session parameters".into(),
+                key: "session".into(),
+                message,
+            })
+        })?;
         let world = World::from_scene(scene, config, &params.world)?;
         let mut fixed = vec![];
         for l in scene.links.iter().filter(|l| l.breakable.is_none() && !l.mesh.triangles.is_empty()) {
@@ -362,7 +419,7 @@ impl Session {
                 .fixed
                 .iter()
                 .map(|f| msgs::TransformStamped {
-                    header: header(WORLD, stamp),
+                    header: header(&self.params.frame, stamp),
                     child_frame_id: f.name.clone(),
                     transform: (&f.pose).into(),
                 })
@@ -467,7 +524,7 @@ impl Session {
                 self.stats.fractures += 1;
                 let o = &self.world.objects[*i];
                 events.push(msgs::FractureEvent {
-                    header: header(WORLD, self.stamp_at(hit.time)),
+                    header: header(&self.params.frame, self.stamp_at(hit.time)),
                     object: o.name.clone(),
                     splits: hit.splits.min(u32::MAX as usize) as u32,
                     new_fragment_ids: if hit.broke {
@@ -535,7 +592,7 @@ impl Session {
         if !(0.0..=l.max_radius).contains(&m.radius) {
             return Err(Rejected::Radius(m.radius));
         }
-        check_frame(&m.header)?;
+        check_frame(&m.header, &self.params.frame)?;
         let point = P3::new(m.point.x, m.point.y, m.point.z);
         let object = if m.object.is_empty() {
             self.nearest_object(&point).ok_or_else(|| Rejected::UnknownObject(String::new()))?
@@ -584,7 +641,7 @@ impl Session {
                 l.max_projectile_speed
             )));
         }
-        check_frame(&m.header)?;
+        check_frame(&m.header, &self.params.frame)?;
         let position = P3::new(m.position.x, m.position.y, m.position.z);
         Ok(Valid::Projectile { position, velocity, mass: m.mass, radius: m.radius })
     }
@@ -616,7 +673,7 @@ impl Session {
         let mut transforms = vec![];
         let mut push = |frame: String, pose: Isometry3<f64>| {
             transforms.push(msgs::TransformStamped {
-                header: header(WORLD, stamp),
+                header: header(&self.params.frame, stamp),
                 child_frame_id: frame,
                 transform: (&pose).into(),
             })
@@ -667,7 +724,7 @@ impl Session {
                 });
             }
         }
-        msgs::FragmentArray { header: header(WORLD, stamp), fragments }
+        msgs::FragmentArray { header: header(&self.params.frame, stamp), fragments }
     }
 
     /// Markers replacing everything previously published for object `i`:
@@ -679,7 +736,7 @@ impl Session {
             .ids
             .drain(..)
             .map(|id| Marker {
-                header: header(WORLD, stamp),
+                header: header(&self.params.frame, stamp),
                 ns: o.name.clone(),
                 id,
                 action: Marker::DELETE,
@@ -712,7 +769,7 @@ impl Session {
             let keep = alive.contains(&pid);
             if !keep {
                 out.push(Marker {
-                    header: header(WORLD, stamp),
+                    header: header(&self.params.frame, stamp),
                     ns: PROJECTILES.into(),
                     id: mid,
                     action: Marker::DELETE,
@@ -763,9 +820,9 @@ pub fn projectile_frame(id: u32) -> String {
     format!("projectile_{id}")
 }
 
-fn check_frame(h: &Header) -> Result<(), Rejected> {
+fn check_frame(h: &Header, fixed: &str) -> Result<(), Rejected> {
     let frame = h.frame_id.trim_start_matches('/');
-    if frame.is_empty() || frame == WORLD {
+    if frame.is_empty() || frame == fixed {
         Ok(())
     } else {
         Err(Rejected::Frame(h.frame_id.clone()))
