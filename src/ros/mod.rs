@@ -322,7 +322,13 @@ fn sim_loop(
 ) -> Result<(Vec<String>, Stats), Error> {
     let mut session = build_session(&setup)?;
     let names = session.object_names();
-    announce(&mut session, &out, &counters, false);
+    // Sim time: the latched state goes out once the clock has started (its
+    // stamps are clock times).
+    let mut announced = false;
+    if !matches!(setup.pace, Pace::SimTime(_)) {
+        announce(&mut session, &out, &counters, false);
+        announced = true;
+    }
     let mut totals = Stats::default();
     let mut next = Instant::now();
     let mut clock0: Option<u64> = None;
@@ -377,6 +383,10 @@ fn sim_loop(
                 session.params.epoch = now as f64 * 1e-9;
                 now
             });
+            if !announced {
+                announce(&mut session, &out, &counters, false);
+                announced = true;
+            }
             if ((now - c0.min(now)) as f64) * 1e-9 < session.time() + session.step_length() - 1e-9 {
                 thread::sleep(Duration::from_millis(1));
                 continue;
@@ -399,8 +409,28 @@ fn sim_loop(
                 h.wall_s
             );
         }
+        // Catching up with /clock after a long step: periodic messages of
+        // the intermediate steps are superseded by the next ones, so only
+        // state changes (markers, events) go out until the session is level.
+        let behind = match &setup.pace {
+            Pace::SimTime(clock) => {
+                let c = clock.load(Ordering::Relaxed) as f64 * 1e-9;
+                c - session.params.epoch - session.time() > 2.0 * session.step_length()
+            }
+            _ => false,
+        };
         for m in res.out {
-            send(&out, m, &counters);
+            if behind && matches!(m, Outgoing::Tf(_) | Outgoing::Fragments(_) | Outgoing::Clock(_)) {
+                continue;
+            }
+            if let Pace::Fast = setup.pace {
+                // Free-running: the publisher paces the simulation (lossless).
+                if out.send(m).is_err() {
+                    Counters::inc(&counters.dropped);
+                }
+            } else {
+                send(&out, m, &counters);
+            }
         }
         if let Pace::RealTime = setup.pace {
             let period = session.step_length();

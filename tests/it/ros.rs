@@ -239,3 +239,123 @@ fn tail(s: &str) -> String {
         s.lines().filter(|l| !l.contains("No locators") && !l.contains("Message size")).collect();
     lines[lines.len().saturating_sub(30)..].join("\n") + "\n"
 }
+
+/// Runs `shatter node NODE_ARGS` and `PEER` (a shell command run with the
+/// peer environment) in a fresh loopback-only namespace; SIGTERM to the node
+/// when the peer ends. Returns the peer's RESULT JSON, the node's report
+/// JSON and the logs (for messages).
+fn node_with_peer(tag: &str, node_args: &str, peer: &str) -> (Value, Value, String) {
+    let repo = repo();
+    let prov =
+        Command::new(repo.join("tests/ros/provision.sh")).status().expect("run tests/ros/provision.sh");
+    assert!(prov.success(), "tests/ros/provision.sh failed");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    let script = format!(
+        r#"set -u
+cd '{repo}'
+env -u RUST_LOG ROS_DOMAIN_ID={DOMAIN} '{bin}' node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
+NP=$!
+( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN}
+  exec timeout 90 {peer}
+) >'{d}/peer.out' 2>'{d}/peer.err'
+echo "peer_rc=$?" >'{d}/rc'
+kill -TERM $NP
+for _ in $(seq 100); do kill -0 $NP 2>/dev/null || break; sleep 0.1; done
+wait $NP
+echo "node_rc=$?" >>'{d}/rc'
+"#,
+        repo = repo.display(),
+        bin = env!("CARGO_BIN_EXE_shatter"),
+        d = d.display(),
+    );
+    let netns = format!("shatter-{tag}-{}", std::process::id());
+    let child = Command::new(repo.join("tests/ros/netns.sh"))
+        .args([&netns, "--", "bash", "-c", &script])
+        .stdin(Stdio::null())
+        .spawn()
+        .expect("run tests/ros/netns.sh");
+    let mut guard = Guard { child: Some(child), netns };
+    let start = Instant::now();
+    let status = loop {
+        if let Some(s) = guard.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
+            break Some(s);
+        }
+        if start.elapsed() > Duration::from_secs(120) {
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    drop(guard);
+    let logs = format!(
+        "--- rc\n{}--- peer.out\n{}--- peer.err (tail)\n{}--- node.out\n{}--- node.err (tail)\n{}",
+        read(&d.join("rc")),
+        read(&d.join("peer.out")),
+        tail(&read(&d.join("peer.err"))),
+        read(&d.join("node.out")),
+        tail(&read(&d.join("node.err")))
+    );
+    let status = status.unwrap_or_else(|| panic!("timed out\n{logs}"));
+    assert!(status.success(), "netns run failed: {status}\n{logs}");
+    let rc = read(&d.join("rc"));
+    assert!(rc.contains("peer_rc=0") && rc.contains("node_rc=0"), "exit codes: {rc}\n{logs}");
+    let peer = read(&d.join("peer.out"));
+    let line =
+        peer.lines().find_map(|l| l.strip_prefix("RESULT ")).unwrap_or_else(|| panic!("no RESULT\n{logs}"));
+    let r: Value = serde_json::from_str(line).expect("peer JSON");
+    let node = read(&d.join("node.out"));
+    let report: Value =
+        serde_json::from_str(node.lines().last().unwrap_or("")).unwrap_or_else(|_| panic!("{logs}"));
+    (r, report, logs)
+}
+
+#[test]
+fn node_in_a_namespace_with_remaps_parameters_sim_time_projectiles_and_reset() {
+    if !is_root() {
+        eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
+        return;
+    }
+    let (r, report, logs) = node_with_peer(
+        "graph",
+        "--localhost --ros-args -r __ns:=/lab -r __node:=breaker -r impacts:=hits \
+         -p use_sim_time:=true -p world.window:=0.001",
+        "python3 tests/ros/graph_peer.py 60",
+    );
+    assert_eq!(r["matched"], true, "{logs}");
+    // Names: the node and its remapped, namespaced topics.
+    let nodes = r["nodes"].as_array().unwrap();
+    assert!(nodes.iter().any(|n| n[0] == "breaker" && n[1] == "/lab"), "{nodes:?}");
+    let topics: Vec<&str> = r["topics"].as_array().unwrap().iter().filter_map(|t| t.as_str()).collect();
+    for t in
+        ["/lab/hits", "/lab/projectiles", "/lab/fragments", "/lab/markers", "/lab/fracture_events", "/tf"]
+    {
+        assert!(topics.contains(&t), "no {t} in {topics:?}");
+    }
+    assert!(!topics.contains(&"/impacts") && !topics.contains(&"/lab/impacts"), "{topics:?}");
+    // Sim time: stamps follow the peer's /clock (from 100 s), not the wall clock.
+    let stamp = r["tile_stamp"].as_f64().unwrap();
+    assert!((100.0..1000.0).contains(&stamp), "tile /tf stamped {stamp}: not sim time\n{logs}");
+    // Parameters: -p reached the node; a good set is taken, a bad one refused.
+    assert_eq!(r["param_services"], true, "{logs}");
+    assert_eq!(r["window"].as_f64(), Some(0.001), "{r}");
+    assert_eq!(r["set_ok"], serde_json::json!([true]), "{r}");
+    assert_eq!(r["set_bad"][0][0], false, "{r}");
+    assert!(r["set_bad"][0][1].as_str().unwrap_or("").contains("max_impulse"), "{r}");
+    // The projectile broke the tile; the event is stamped in sim time.
+    let ev = r["events"].as_array().unwrap();
+    let e = ev.iter().find(|e| e["object"] == "tile").unwrap_or_else(|| panic!("no fracture event\n{logs}"));
+    assert!(e["splits"].as_u64() > Some(0) && e["energy"].as_f64() > Some(0.0), "{e}");
+    let at = e["stamp"].as_f64().unwrap();
+    assert!((100.0..r["sim_at_shot"].as_f64().unwrap() + 30.0).contains(&at), "event at {at}\n{logs}");
+    assert!(r["fragments_after_shot"].as_u64() >= Some(2), "{r}");
+    // Reset: success, DELETEALL, the intact tile again, no fragments.
+    assert_eq!(r["reset"][0], true, "{r}\n{logs}");
+    assert_eq!(r["deleteall_after_reset"], true, "{r}");
+    assert_eq!(r["tile_marker_after_reset"], true, "{r}");
+    assert_eq!(r["fragments_after_reset"], 0, "{r}");
+    // The node counted the two bad impacts (NaN; 50 N*s over the new 5 N*s bound).
+    assert_eq!(report["node"], "/lab/breaker", "{report}");
+    assert_eq!(report["stats"]["impacts_rejected"].as_u64(), Some(2), "{report}");
+    assert_eq!(report["stats"]["projectiles_launched"].as_u64(), Some(1), "{report}");
+    assert_eq!(report["dropped"], 0, "{report}");
+}
