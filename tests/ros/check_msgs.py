@@ -18,6 +18,8 @@ for `T[N]`, or "<=N" for `T[<=N]`; "unit" is the ROS `[unit]` of the field's
 comment (null if none), "comment" the rest of it. Exits 1 with a message on a parse error.
 
 Run with the provisioned environment:  . target/ros/env.sh && python3 tests/ros/check_msgs.py [MSG_DIR]
+(MSG_DIR default: the repository's msg/, package shatter; otherwise PKG/msg,
+package PKG, e.g. target/ros/venv/share/geometry_msgs/msg).
 """
 
 import contextlib
@@ -33,7 +35,8 @@ def main() -> int:
     args = [a for a in sys.argv[1:] if a != "-v"]
     verbose = "-v" in sys.argv[1:]
     msg_dir = (pathlib.Path(args[0]) if args else root / "msg").resolve()
-    package = "shatter"
+    # share/<package>/msg (or the repository's msg/: shatter).
+    package = "shatter" if msg_dir == (root / "msg").resolve() else msg_dir.parent.name
     try:
         from rosidl_adapter.parser import parse_message_file
         from rosidl_adapter.msg import convert_msg_to_idl
@@ -64,6 +67,9 @@ def main() -> int:
                     raise ValueError(f"expected one message in the IDL, got {len(idl_msgs)}")
                 idl_names = [m.name for m in idl_msgs[0].structure.members]
                 spec_names = [f.name for f in spec.fields]
+                # An empty message gets rosidl's placeholder member in IDL.
+                if not spec_names and idl_names == ["structure_needs_at_least_one_member"]:
+                    idl_names = []
                 if idl_names != spec_names:
                     raise ValueError(f"IDL members {idl_names} != msg fields {spec_names}")
             except Exception as e:  # noqa: BLE001 - any parse failure is fatal
