@@ -134,14 +134,9 @@ pub fn load_object(
     link: Option<&str>,
     config: &Config,
 ) -> Result<(String, TriMesh, String, f64), Error> {
-    let first = load_object_with(scene, link, config)?;
-    if config.tessellation.max_edge.is_some() {
-        return Ok(first);
-    }
-    let target = crate::pipeline::auto_resolution(first.1.aabb().diagonal(), first.3);
-    let mut cfg = config.clone();
-    cfg.tessellation.max_edge = Some(target / 1.5);
-    load_object_with(scene, link, &cfg)
+    // (The scene loader tessellates breakable primitives at the simulation's
+    // resolution.)
+    load_object_with(scene, link, config)
 }
 
 fn load_object_with(

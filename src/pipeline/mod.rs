@@ -39,12 +39,7 @@ pub enum Resolution {
     Input,
 }
 
-/// The automatic edge-length target, m, of an object of bounding-box
-/// diagonal `diagonal` and shell thickness `thickness` (m):
-/// max(diagonal / 40, 2 * thickness).
-pub fn auto_resolution(diagonal: f64, thickness: f64) -> f64 {
-    (diagonal / 40.0).max(2.0 * thickness)
-}
+pub use crate::mesh::auto_resolution;
 
 /// Everything that sets up one object's simulation (config struct, not a
 /// list of flags).

@@ -305,6 +305,41 @@ pub(super) fn load_urdf(
             });
         }
         let breakable = breakable_for(&l.name, lx.tag.as_ref(), config)?;
+        // Breakable primitives are tessellated at the simulation's
+        // resolution (a 12-triangle box would be regularized into a poorer
+        // mesh), unless the config fixes the tessellation.
+        if let Some(b) = &breakable {
+            let prims =
+                !visuals.is_empty() && visuals.iter().all(|v| !matches!(v.geometry, Geometry::Mesh { .. }));
+            if prims && config.tessellation.max_edge.is_none() && !mesh.triangles.is_empty() {
+                let target = crate::mesh::auto_resolution(mesh.aabb().diagonal(), b.thickness);
+                let tess =
+                    primitives::Tessellation { max_edge: Some(target / 1.5), ..config.tessellation.clone() };
+                let mut fine = TriMesh::default();
+                for v in &visuals {
+                    let at = format!("{}:{}: ", path.display(), v.line.unwrap_or(lx.line));
+                    let mut part = match v.geometry {
+                        Geometry::Box { size } => primitives::cuboid(size, &tess),
+                        Geometry::Cylinder { radius, length } => primitives::cylinder(radius, length, &tess),
+                        Geometry::Capsule { radius, length } => primitives::capsule(radius, length, &tess),
+                        Geometry::Sphere { radius } => primitives::sphere(radius, &tess),
+                        Geometry::Mesh { .. } => unreachable!("checked above"),
+                    }
+                    .map_err(|source| SceneError::Mesh {
+                        at,
+                        link: l.name.clone(),
+                        source,
+                    })?;
+                    part.transform(&v.origin);
+                    let fill = v.color.unwrap_or([0.8, 0.8, 0.8, 1.0]);
+                    if v.color.is_some() {
+                        part.colors = vec![fill; part.triangles.len()];
+                    }
+                    fine.append(&part, fill);
+                }
+                mesh = fine;
+            }
+        }
         links.push(Link {
             name: l.name.clone(),
             parent: parents.get(l.name.as_str()).map(|(j, p)| (j.to_string(), p.to_string())),

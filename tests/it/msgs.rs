@@ -162,7 +162,12 @@ fn rust_mirrors_match_the_official_msg_definitions() {
             .as_array()
             .unwrap()
             .iter()
-            .map(|f| (f["name"].as_str().unwrap().to_string(), kind_of_msg(f["base"].as_str().unwrap(), &f["array"])))
+            .map(|f| {
+                (
+                    f["name"].as_str().unwrap().to_string(),
+                    kind_of_msg(f["base"].as_str().unwrap(), &f["array"]),
+                )
+            })
             .collect();
         assert_eq!(rust, &official, "{name}: Rust mirror (left) differs from the .msg (right)");
     }

@@ -3,7 +3,8 @@
 //!
 //! The peer hits the bundled scene's ceramic tile (20 x 20 x 0.8 cm at
 //! (-0.3, -0.15, 0.75) m, top face at z = 0.758 m) at its centre with
-//! 2 N*s downwards; with a 1 ms window the tile cracks in about 0.5 s of wall
+//! 4 N*s downwards (2 N*s breaks it or only cracks it, depending on the
+//! tessellation's rounding); with a 1 ms window the tile cracks in about 0.5 s of wall
 //! time (the glass needs seconds per simulated ms, so it is not used here).
 
 use std::{
@@ -16,7 +17,7 @@ use serde_json::Value;
 
 const OBJECT: &str = "tile";
 const POINT: &str = "-0.3,-0.15,0.758";
-const IMPULSE: &str = "0,0,-2";
+const IMPULSE: &str = "0,0,-4";
 const WINDOW: &str = "0.001";
 const DOMAIN: u16 = 7;
 /// The whole test (provisioning excluded when cached) must end well within 2 min.
@@ -358,4 +359,23 @@ fn node_in_a_namespace_with_remaps_parameters_sim_time_projectiles_and_reset() {
     assert_eq!(report["stats"]["impacts_rejected"].as_u64(), Some(2), "{report}");
     assert_eq!(report["stats"]["projectiles_launched"].as_u64(), Some(1), "{report}");
     assert_eq!(report["dropped"], 0, "{report}");
+}
+
+#[test]
+fn node_fractures_the_tile_for_a_cyclone_dds_peer() {
+    if !is_root() {
+        eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
+        return;
+    }
+    let (r, report, logs) = node_with_peer(
+        "cyclone",
+        &format!("--localhost --window {WINDOW}"),
+        &format!("python3 tests/ros/cyclone_peer.py {OBJECT} {POINT} {IMPULSE} 60"),
+    );
+    assert_eq!(r["matched"], true, "{logs}");
+    let e = &r["events"][0];
+    assert_eq!(e["object"], OBJECT, "{logs}");
+    assert!(e["splits"].as_u64() > Some(0) && e["ids"].as_array().map_or(0, |a| a.len()) >= 2, "{e}\n{logs}");
+    assert_eq!(e["frame"], "world");
+    assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
 }

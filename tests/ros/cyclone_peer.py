@@ -1,0 +1,87 @@
+#!/usr/bin/env python3
+"""Eclipse Cyclone DDS peer of the node test (no ROS at all: raw DDS names
+and IDL types), run inside a loopback-only netns.
+
+Publishes a shatter/Impact on rt/impacts once both sides have matched (1 s
+after our writer matched: a volatile sample sent before the node's reader
+matched is lost; re-sent after 20 s without an answer)
+and waits for the shatter/FractureEvent on rt/fracture_events. Prints
+"RESULT {json}" and exits 0; 1 on a timeout; 2 outside a loopback-only namespace.
+
+  python3 tests/ros/cyclone_peer.py OBJECT X,Y,Z JX,JY,JZ [TIMEOUT_S]
+"""
+
+import dataclasses
+import json
+import os
+import sys
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import smoke  # noqa: E402  (the Cyclone config and the IDL types of the smoke test)
+
+
+def main():
+    if smoke.only_loopback():
+        print(f"cyclone_peer.py: refusing to run outside a loopback-only namespace ({smoke.only_loopback()})",
+              file=sys.stderr)
+        return 2
+    obj, point, impulse = sys.argv[1], sys.argv[2], sys.argv[3]
+    timeout = float(sys.argv[4]) if len(sys.argv) > 4 else 60.0
+    os.environ["CYCLONEDDS_URI"] = smoke.CYCLONE_CONFIG
+    import cyclonedds.idl.types as t
+    from cyclonedds.core import Policy, Qos
+    from cyclonedds.domain import DomainParticipant
+    from cyclonedds.idl import IdlStruct
+    from cyclonedds.pub import DataWriter
+    from cyclonedds.sub import DataReader
+    from cyclonedds.topic import Topic
+    from cyclonedds.util import duration
+
+    types = smoke.cyclone_types()
+    Impact = types["/shatter/impact"]
+    Header, Point, Vector3 = (Impact.__annotations__[k] for k in ("header", "point", "impulse"))
+    Time = Header.__annotations__["stamp"]
+
+    @dataclasses.dataclass
+    class FractureEvent(IdlStruct, typename="shatter::msg::dds_::FractureEvent_"):
+        header: Header
+        object: str
+        splits: t.uint32
+        new_fragment_ids: t.sequence[t.uint32]
+        location: Point
+        energy: t.float64
+
+    qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.Volatile,
+              Policy.History.KeepLast(10))
+    dp = DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0")))
+    writer = DataWriter(dp, Topic(dp, "rt/impacts", Impact, qos=qos), qos=qos)
+    reader = DataReader(dp, Topic(dp, "rt/fracture_events", FractureEvent, qos=qos), qos=qos)
+    p = [float(v) for v in point.split(",")]
+    j = [float(v) for v in impulse.split(",")]
+    sample = Impact(header=Header(stamp=Time(sec=0, nanosec=0), frame_id="world"), object=obj,
+                    point=Point(x=p[0], y=p[1], z=p[2]), impulse=Vector3(x=j[0], y=j[1], z=j[2]),
+                    duration=0.0, radius=0.0)
+    t0 = time.monotonic()
+    deadline = t0 + timeout
+    out = {"matched": False, "events": []}
+    while time.monotonic() < deadline and not writer.get_matched_subscriptions():
+        time.sleep(0.05)
+    out["matched"] = bool(writer.get_matched_subscriptions())
+    out["matched_s"] = time.monotonic() - t0
+    last = 0.0
+    while out["matched"] and not out["events"] and time.monotonic() < deadline:
+        if time.monotonic() - last > 20.0 and time.monotonic() - t0 > out["matched_s"] + 1.0:
+            writer.write(sample)
+            last = time.monotonic()
+        for e in reader.take(N=10):
+            out["events"].append({"object": e.object, "splits": e.splits, "ids": list(e.new_fragment_ids),
+                                  "energy": e.energy, "frame": e.header.frame_id})
+        time.sleep(0.01)
+    print("RESULT " + json.dumps(out), flush=True)
+    del dp
+    return 0 if out["events"] else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
