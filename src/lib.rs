@@ -19,6 +19,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod app;
+pub mod bag;
 pub mod config;
 pub mod error;
 pub mod fracture;

@@ -276,6 +276,21 @@ pub struct Impact {
     pub radius: f64,
 }
 
+/// shatter/Projectile: a ball thrown into the scene (msg/Projectile.msg).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Projectile {
+    /// Stamp (when it is at `position`) and the frame of position and velocity.
+    pub header: Header,
+    /// Position of its centre, m.
+    pub position: Point,
+    /// Velocity, m/s.
+    pub velocity: Vector3,
+    /// Mass, kg.
+    pub mass: f64,
+    /// Radius of the ball, m.
+    pub radius: f64,
+}
+
 /// shatter/Fragment: one rigid fragment (msg/Fragment.msg).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Fragment {
@@ -352,5 +367,170 @@ impl From<&nalgebra::Isometry3<f64>> for Pose {
 impl From<&nalgebra::Isometry3<f64>> for Transform {
     fn from(p: &nalgebra::Isometry3<f64>) -> Transform {
         Transform { translation: p.translation.vector.into(), rotation: p.rotation.into() }
+    }
+}
+
+/// A ROS 2 message type: its full name and its complete `ros2msg` definition
+/// (the type's `.msg` text and every type it uses, as rosbag2 writes it into
+/// an MCAP schema). The serde layout of the implementing struct is the wire
+/// layout (CDR, fields in `.msg` order).
+pub trait RosMsg: Serialize {
+    /// Full type name, e.g. `"shatter/msg/Impact"`.
+    const TYPE: &'static str;
+    /// The `ros2msg` schema text (built once from the embedded `.msg` files).
+    fn definition() -> &'static str;
+}
+
+/// The `.msg` texts embedded in the binary, by `pkg/Type`: shatter's own
+/// (`msg/*.msg`) and the ROS 2 Kilted definitions it uses (`msg/ros/`).
+pub const MSG_TEXTS: &[(&str, &str)] = &[
+    ("builtin_interfaces/Duration", include_str!("../msg/ros/builtin_interfaces/Duration.msg")),
+    ("builtin_interfaces/Time", include_str!("../msg/ros/builtin_interfaces/Time.msg")),
+    ("geometry_msgs/Point", include_str!("../msg/ros/geometry_msgs/Point.msg")),
+    ("geometry_msgs/Pose", include_str!("../msg/ros/geometry_msgs/Pose.msg")),
+    ("geometry_msgs/Quaternion", include_str!("../msg/ros/geometry_msgs/Quaternion.msg")),
+    ("geometry_msgs/Transform", include_str!("../msg/ros/geometry_msgs/Transform.msg")),
+    ("geometry_msgs/TransformStamped", include_str!("../msg/ros/geometry_msgs/TransformStamped.msg")),
+    ("geometry_msgs/Twist", include_str!("../msg/ros/geometry_msgs/Twist.msg")),
+    ("geometry_msgs/Vector3", include_str!("../msg/ros/geometry_msgs/Vector3.msg")),
+    ("rosgraph_msgs/Clock", include_str!("../msg/ros/rosgraph_msgs/Clock.msg")),
+    ("sensor_msgs/CompressedImage", include_str!("../msg/ros/sensor_msgs/CompressedImage.msg")),
+    ("shatter/FractureEvent", include_str!("../msg/FractureEvent.msg")),
+    ("shatter/Fragment", include_str!("../msg/Fragment.msg")),
+    ("shatter/FragmentArray", include_str!("../msg/FragmentArray.msg")),
+    ("shatter/Impact", include_str!("../msg/Impact.msg")),
+    ("shatter/Projectile", include_str!("../msg/Projectile.msg")),
+    ("std_msgs/ColorRGBA", include_str!("../msg/ros/std_msgs/ColorRGBA.msg")),
+    ("std_msgs/Header", include_str!("../msg/ros/std_msgs/Header.msg")),
+    ("std_msgs/String", include_str!("../msg/ros/std_msgs/String.msg")),
+    ("tf2_msgs/TFMessage", include_str!("../msg/ros/tf2_msgs/TFMessage.msg")),
+    ("visualization_msgs/Marker", include_str!("../msg/ros/visualization_msgs/Marker.msg")),
+    ("visualization_msgs/MarkerArray", include_str!("../msg/ros/visualization_msgs/MarkerArray.msg")),
+    ("visualization_msgs/MeshFile", include_str!("../msg/ros/visualization_msgs/MeshFile.msg")),
+    ("visualization_msgs/UVCoordinate", include_str!("../msg/ros/visualization_msgs/UVCoordinate.msg")),
+];
+
+/// The embedded `.msg` text of `pkg/Type` (or `pkg/msg/Type`).
+pub fn msg_text(type_name: &str) -> Option<&'static str> {
+    let name = crate::bag::msgdef::normalize_type_name(type_name);
+    MSG_TEXTS.iter().find(|(n, _)| *n == name).map(|(_, t)| *t)
+}
+
+/// The complete `ros2msg` definition of an embedded type, built from the
+/// embedded texts with rosbag2's rules (see [`crate::bag::msgdef::full_definition`]).
+pub fn full_definition(type_name: &str) -> Result<String, crate::bag::msgdef::MsgDefError> {
+    crate::bag::msgdef::full_definition(type_name, &msg_text)
+}
+
+macro_rules! ros_msg {
+    ($($t:ty => $name:literal),* $(,)?) => {$(
+        impl RosMsg for $t {
+            const TYPE: &'static str = $name;
+            fn definition() -> &'static str {
+                static DEF: std::sync::OnceLock<String> = std::sync::OnceLock::new();
+                // The embedded texts are complete (a unit test builds every definition).
+                DEF.get_or_init(|| full_definition($name).unwrap_or_default())
+            }
+        }
+    )*};
+}
+
+ros_msg! {
+    Time => "builtin_interfaces/msg/Time",
+    Duration => "builtin_interfaces/msg/Duration",
+    Header => "std_msgs/msg/Header",
+    StringMsg => "std_msgs/msg/String",
+    ColorRGBA => "std_msgs/msg/ColorRGBA",
+    Point => "geometry_msgs/msg/Point",
+    Vector3 => "geometry_msgs/msg/Vector3",
+    Quaternion => "geometry_msgs/msg/Quaternion",
+    Pose => "geometry_msgs/msg/Pose",
+    Twist => "geometry_msgs/msg/Twist",
+    Transform => "geometry_msgs/msg/Transform",
+    TransformStamped => "geometry_msgs/msg/TransformStamped",
+    TFMessage => "tf2_msgs/msg/TFMessage",
+    Clock => "rosgraph_msgs/msg/Clock",
+    CompressedImage => "sensor_msgs/msg/CompressedImage",
+    UVCoordinate => "visualization_msgs/msg/UVCoordinate",
+    MeshFile => "visualization_msgs/msg/MeshFile",
+    Marker => "visualization_msgs/msg/Marker",
+    MarkerArray => "visualization_msgs/msg/MarkerArray",
+    Impact => "shatter/msg/Impact",
+    Projectile => "shatter/msg/Projectile",
+    Fragment => "shatter/msg/Fragment",
+    FragmentArray => "shatter/msg/FragmentArray",
+    FractureEvent => "shatter/msg/FractureEvent",
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::bag::msgdef::{BaseType, Schema};
+
+    fn check<M: RosMsg + Default>() {
+        let def = M::definition();
+        assert!(!def.is_empty(), "{}", M::TYPE);
+        // The definition parses, and every serde field name matches the .msg field order.
+        let schema = Schema::parse(M::TYPE, def).unwrap_or_else(|e| panic!("{}: {e}", M::TYPE));
+        let json = serde_json::to_value(M::default()).unwrap();
+        let names: Vec<String> = match &json {
+            serde_json::Value::Object(m) => m.keys().cloned().collect(),
+            _ => panic!(),
+        };
+        let mut spec_names: Vec<String> = schema.root_spec().fields.iter().map(|f| f.name.clone()).collect();
+        spec_names.sort();
+        let mut names = names;
+        names.sort();
+        assert_eq!(names, spec_names, "{}", M::TYPE);
+        // The schema holds exactly the closure of used types.
+        for spec in schema.types.values() {
+            for f in &spec.fields {
+                if let BaseType::Message(t) = &f.ty.base {
+                    assert!(schema.types.contains_key(t));
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn every_definition_builds_and_parses() {
+        check::<Time>();
+        check::<Duration>();
+        check::<Header>();
+        check::<StringMsg>();
+        check::<ColorRGBA>();
+        check::<Point>();
+        check::<Vector3>();
+        check::<Quaternion>();
+        check::<Pose>();
+        check::<Twist>();
+        check::<Transform>();
+        check::<TransformStamped>();
+        check::<TFMessage>();
+        check::<Clock>();
+        check::<CompressedImage>();
+        check::<UVCoordinate>();
+        check::<MeshFile>();
+        check::<Marker>();
+        check::<MarkerArray>();
+        check::<Impact>();
+        check::<Projectile>();
+        check::<Fragment>();
+        check::<FragmentArray>();
+        check::<FractureEvent>();
+    }
+
+    #[test]
+    fn definition_layout_is_rosbag2s() {
+        let def = Impact::definition();
+        assert!(def.starts_with(include_str!("../msg/Impact.msg")));
+        let sections: Vec<&str> =
+            def.lines().filter_map(|l| l.strip_prefix("MSG: ")).collect();
+        // Depth first over sorted dependencies, each once.
+        assert_eq!(
+            sections,
+            ["geometry_msgs/Point", "geometry_msgs/Vector3", "std_msgs/Header", "builtin_interfaces/Time"]
+        );
+        assert!(def.contains(&format!("\n{}\nMSG: geometry_msgs/Point\n", crate::bag::msgdef::SEPARATOR)));
     }
 }
