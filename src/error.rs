@@ -36,6 +36,17 @@ pub enum Error {
     /// The ROS 2 node could not start or run.
     #[error(transparent)]
     Ros(#[from] crate::ros::RosError),
+    /// An MCAP bag could not be read or written.
+    #[error(transparent)]
+    Bag(#[from] crate::bag::BagError),
+    /// An experiment script does not parse or validate.
+    #[error("{}: {source}", path.display())]
+    Script {
+        /// The script file.
+        path: PathBuf,
+        /// What is wrong, and on which line.
+        source: crate::script::ScriptError,
+    },
     /// Writing an output file failed.
     #[error("cannot write {}: {source}", path.display())]
     Output {
@@ -60,6 +71,14 @@ impl Error {
             Error::Rigid(RigidError::NonFinite { .. }) => 1,
             Error::Ros(crate::ros::RosError::DomainId(_)) => 2,
             Error::Ros(_) => 1,
+            Error::Bag(e) => {
+                if e.is_bad_input() {
+                    2
+                } else {
+                    1
+                }
+            }
+            Error::Script { .. } => 2,
             Error::Springs(SpringError::NonFinite { .. })
             | Error::Fracture(FractureError::Invariant { .. })
             | Error::Output { .. }

@@ -31,6 +31,7 @@ pub mod pipeline;
 pub mod rigid;
 pub mod ros;
 pub mod scene;
+pub mod script;
 pub mod shell;
 pub mod springs;
 pub mod world;

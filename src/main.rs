@@ -145,6 +145,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Turn an experiment script (YAML: timed impacts and projectiles) into an
+    /// MCAP bag of input messages (/impacts, /projectiles), stamped with simulated time.
+    Impacts {
+        /// The experiment script (see scene/experiment.yaml).
+        script: PathBuf,
+        /// The bag to write (.mcap; a directory with --rosbag2-dir).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write a rosbag2 directory: OUT/OUT_0.mcap and OUT/metadata.yaml.
+        #[arg(long)]
+        rosbag2_dir: bool,
+    },
     /// Run the ROS 2 node: subscribes /impacts, publishes /fragments,
     /// /fracture_events, /tf and /markers; stops on Ctrl-C or SIGTERM.
     Node {
@@ -635,6 +647,16 @@ fn run(cli: Cli) -> Result<(), Error> {
             app::accuracy::plot(&rows, &png)?;
             emit!("{}", app::accuracy::csv(&rows));
             emitln!("wrote {} and {}", csv.display(), png.display());
+        }
+        Command::Impacts { script, out, rosbag2_dir } => {
+            let r = app::impacts::impacts(&app::impacts::ImpactsOptions { script, out, rosbag2_dir })?;
+            emitln!(
+                "wrote {}: {} impacts, {} projectiles over {} s",
+                r.file.display(),
+                r.impacts,
+                r.projectiles,
+                r.duration
+            );
         }
         Command::Node { scene, localhost, name, window, step, max_impulse, run_for } => {
             let cfg = g.config()?;

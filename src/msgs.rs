@@ -524,8 +524,7 @@ mod tests {
     fn definition_layout_is_rosbag2s() {
         let def = Impact::definition();
         assert!(def.starts_with(include_str!("../msg/Impact.msg")));
-        let sections: Vec<&str> =
-            def.lines().filter_map(|l| l.strip_prefix("MSG: ")).collect();
+        let sections: Vec<&str> = def.lines().filter_map(|l| l.strip_prefix("MSG: ")).collect();
         // Depth first over sorted dependencies, each once.
         assert_eq!(
             sections,

@@ -7,6 +7,7 @@ pub mod assets;
 pub mod bench;
 pub mod fracture;
 pub mod fracture_bench;
+pub mod impacts;
 pub mod inspect;
 pub mod output;
 pub mod plot;

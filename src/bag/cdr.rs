@@ -118,7 +118,9 @@ impl<'a> Decoder<'a> {
 
     fn take(&mut self, n: usize) -> Result<&'a [u8], CdrError> {
         if n > self.buf.len() - self.pos {
-            return Err(self.err(format!("payload ends: {n} bytes needed, {} left", self.buf.len() - self.pos)));
+            return Err(
+                self.err(format!("payload ends: {n} bytes needed, {} left", self.buf.len() - self.pos))
+            );
         }
         let s = &self.buf[self.pos..self.pos + n];
         self.pos += n;
@@ -154,9 +156,12 @@ impl<'a> Decoder<'a> {
         let u = self.uint(n)?;
         Ok(match p {
             Primitive::Bool => Value::Bool(u != 0),
-            Primitive::Byte | Primitive::Char | Primitive::UInt8 | Primitive::UInt16 | Primitive::UInt32 | Primitive::UInt64 => {
-                Value::UInt(u)
-            }
+            Primitive::Byte
+            | Primitive::Char
+            | Primitive::UInt8
+            | Primitive::UInt16
+            | Primitive::UInt32
+            | Primitive::UInt64 => Value::UInt(u),
             Primitive::Int8 => Value::Int(u as u8 as i8 as i64),
             Primitive::Int16 => Value::Int(u as u16 as i16 as i64),
             Primitive::Int32 => Value::Int(u as u32 as i32 as i64),
@@ -201,7 +206,11 @@ impl<'a> Decoder<'a> {
             BaseType::String(b) => self.string(*b),
             BaseType::WString(b) => self.wstring(*b),
             BaseType::Message(t) => {
-                let spec = self.schema.types.get(t).ok_or_else(|| self.err(format!("type {t} not in the schema")))?;
+                let spec = self
+                    .schema
+                    .types
+                    .get(t)
+                    .ok_or_else(|| self.err(format!("type {t} not in the schema")))?;
                 self.message(spec, depth + 1)
             }
         }
@@ -251,9 +260,16 @@ impl<'a> Decoder<'a> {
     }
 }
 
-fn decode_inner(schema: &Schema, payload: &[u8], padding: Option<&mut Vec<usize>>) -> Result<Value, CdrError> {
+fn decode_inner(
+    schema: &Schema,
+    payload: &[u8],
+    padding: Option<&mut Vec<usize>>,
+) -> Result<Value, CdrError> {
     if payload.len() < 4 {
-        return Err(CdrError { offset: 0, message: format!("{} bytes: shorter than the 4-byte encapsulation header", payload.len()) });
+        return Err(CdrError {
+            offset: 0,
+            message: format!("{} bytes: shorter than the 4-byte encapsulation header", payload.len()),
+        });
     }
     let big_endian = match (payload[0], payload[1]) {
         (0, 0) => true,

@@ -49,7 +49,10 @@ fn header(v: &Value) -> Header {
     let sec = num(h, &["stamp", "sec"]).unwrap_or(0.0);
     let nanosec = num(h, &["stamp", "nanosec"]).unwrap_or(0.0);
     Header {
-        stamp: Time { sec: sec.clamp(i32::MIN as f64, i32::MAX as f64) as i32, nanosec: nanosec.clamp(0.0, u32::MAX as f64) as u32 },
+        stamp: Time {
+            sec: sec.clamp(i32::MIN as f64, i32::MAX as f64) as i32,
+            nanosec: nanosec.clamp(0.0, u32::MAX as f64) as u32,
+        },
         frame_id: text(h, "frame_id").unwrap_or_default(),
     }
 }
@@ -97,11 +100,15 @@ pub fn inputs(bag: &Bag) -> Inputs {
     for m in &bag.messages {
         match normalize_type_name(&m.type_name).as_str() {
             "shatter/Impact" => match impact_from_value(&m.value) {
-                Ok(msg) => out.impacts.push(Stamped { log_time_ns: m.log_time_ns, topic: m.topic.clone(), msg }),
+                Ok(msg) => {
+                    out.impacts.push(Stamped { log_time_ns: m.log_time_ns, topic: m.topic.clone(), msg })
+                }
                 Err(e) => out.rejected.push((m.topic.clone(), m.log_time_ns, e)),
             },
             "shatter/Projectile" => match projectile_from_value(&m.value) {
-                Ok(msg) => out.projectiles.push(Stamped { log_time_ns: m.log_time_ns, topic: m.topic.clone(), msg }),
+                Ok(msg) => {
+                    out.projectiles.push(Stamped { log_time_ns: m.log_time_ns, topic: m.topic.clone(), msg })
+                }
                 Err(e) => out.rejected.push((m.topic.clone(), m.log_time_ns, e)),
             },
             _ => *out.other.entry(m.topic.clone()).or_insert(0) += 1,

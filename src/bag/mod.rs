@@ -135,7 +135,13 @@ impl BagError {
 
     /// True for input problems (exit code 2), false for environment ones.
     pub fn is_bad_input(&self) -> bool {
-        matches!(self, BagError::BadPath { .. } | BagError::Format { .. } | BagError::Schema { .. } | BagError::Decode { .. })
+        matches!(
+            self,
+            BagError::BadPath { .. }
+                | BagError::Format { .. }
+                | BagError::Schema { .. }
+                | BagError::Decode { .. }
+        )
     }
 
     /// True if the disk (or quota) is full.

@@ -11,7 +11,8 @@
 use std::collections::{BTreeMap, BTreeSet};
 
 /// The line of 80 `=` that introduces each dependency in a `ros2msg` schema.
-pub const SEPARATOR: &str = "================================================================================";
+pub const SEPARATOR: &str =
+    "================================================================================";
 
 /// A `.msg` text or `ros2msg` schema that does not parse.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -170,7 +171,8 @@ pub fn package_of(name: &str) -> &str {
 
 fn valid_name(s: &str) -> bool {
     let mut chars = s.chars();
-    matches!(chars.next(), Some(c) if c.is_ascii_alphabetic()) && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
+    matches!(chars.next(), Some(c) if c.is_ascii_alphabetic())
+        && chars.all(|c| c.is_ascii_alphanumeric() || c == '_')
 }
 
 /// Strips a comment (`#` outside quotes) from a line.
@@ -196,7 +198,9 @@ fn parse_type(token: &str, package: &str) -> Result<FieldType, String> {
     let (base_text, array) = match token.find('[') {
         None => (token, ArrayKind::Scalar),
         Some(i) => {
-            let inner = token[i + 1..].strip_suffix(']').ok_or_else(|| format!("unclosed array bracket in '{token}'"))?;
+            let inner = token[i + 1..]
+                .strip_suffix(']')
+                .ok_or_else(|| format!("unclosed array bracket in '{token}'"))?;
             let array = if inner.is_empty() {
                 ArrayKind::Unbounded
             } else if let Some(n) = inner.strip_prefix("<=") {
@@ -292,8 +296,8 @@ pub fn parse_msg(text: &str, package: &str, type_name: &str) -> Result<MsgSpec, 
 /// This is what decides the order of sections in a `ros2msg` schema.
 pub fn rosbag2_dependencies(text: &str, package: &str) -> BTreeSet<String> {
     const PRIMITIVES: [&str; 14] = [
-        "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32", "int64",
-        "uint64", "string",
+        "bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
+        "int64", "uint64", "string",
     ];
     let mut deps = BTreeSet::new();
     for line in text.lines() {
@@ -330,7 +334,10 @@ pub fn rosbag2_dependencies(text: &str, package: &str) -> BTreeSet<String> {
 /// the root's text, then, depth first over each text's sorted dependencies,
 /// every type not yet written, introduced by `\n`, a line of 80 `=` and
 /// `MSG: pkg/Type`. `lookup` gives the `.msg` text of a `pkg/Type`.
-pub fn full_definition(root: &str, lookup: &dyn Fn(&str) -> Option<&'static str>) -> Result<String, MsgDefError> {
+pub fn full_definition(
+    root: &str,
+    lookup: &dyn Fn(&str) -> Option<&'static str>,
+) -> Result<String, MsgDefError> {
     fn append(
         name: &str,
         lookup: &dyn Fn(&str) -> Option<&'static str>,
@@ -339,7 +346,11 @@ pub fn full_definition(root: &str, lookup: &dyn Fn(&str) -> Option<&'static str>
         out: &mut String,
     ) -> Result<(), MsgDefError> {
         if depth > 50 {
-            return Err(MsgDefError { type_name: name.to_string(), line: 0, message: "dependencies nest too deep".into() });
+            return Err(MsgDefError {
+                type_name: name.to_string(),
+                line: 0,
+                message: "dependencies nest too deep".into(),
+            });
         }
         let text = lookup(name).ok_or_else(|| MsgDefError {
             type_name: name.to_string(),
@@ -380,7 +391,8 @@ impl Schema {
     /// checking that every field type used is defined in it.
     pub fn parse(root: &str, text: &str) -> Result<Schema, MsgDefError> {
         let root = normalize_type_name(root);
-        let err = |t: &str, line: usize, message: String| MsgDefError { type_name: t.to_string(), line, message };
+        let err =
+            |t: &str, line: usize, message: String| MsgDefError { type_name: t.to_string(), line, message };
         let mut sections: Vec<(String, String, usize)> = Vec::new(); // (type, text, first line)
         let mut current = (root.clone(), String::new(), 1usize);
         let lines: Vec<&str> = text.lines().collect();
@@ -391,9 +403,17 @@ impl Schema {
                 let next = lines.get(i + 1).map(|l| l.trim()).unwrap_or("");
                 let Some(name) = next.strip_prefix("MSG:") else {
                     if next.starts_with("IDL:") {
-                        return Err(err(&root, i + 2, "IDL sections are not supported (ros2msg only)".into()));
+                        return Err(err(
+                            &root,
+                            i + 2,
+                            "IDL sections are not supported (ros2msg only)".into(),
+                        ));
                     }
-                    return Err(err(&root, i + 2, format!("expected 'MSG: pkg/Type' after the separator, got '{next}'")));
+                    return Err(err(
+                        &root,
+                        i + 2,
+                        format!("expected 'MSG: pkg/Type' after the separator, got '{next}'"),
+                    ));
                 };
                 let name = normalize_type_name(name.trim());
                 if !name.contains('/') {
@@ -432,14 +452,22 @@ impl Schema {
                         return Err(MsgDefError {
                             type_name: name.clone(),
                             line: 0,
-                            message: format!("field '{}' uses type {t}, which the schema does not define", f.name),
+                            message: format!(
+                                "field '{}' uses type {t}, which the schema does not define",
+                                f.name
+                            ),
                         });
                     }
                 }
             }
         }
         // Cycle check (depth-first with colours).
-        fn visit<'a>(s: &'a Schema, t: &'a str, stack: &mut Vec<&'a str>, done: &mut BTreeSet<&'a str>) -> bool {
+        fn visit<'a>(
+            s: &'a Schema,
+            t: &'a str,
+            stack: &mut Vec<&'a str>,
+            done: &mut BTreeSet<&'a str>,
+        ) -> bool {
             if done.contains(t) {
                 return true;
             }
@@ -462,11 +490,19 @@ impl Schema {
         let mut done = BTreeSet::new();
         for t in self.types.keys() {
             if !visit(self, t, &mut Vec::new(), &mut done) {
-                return Err(MsgDefError { type_name: t.clone(), line: 0, message: "the type contains itself".into() });
+                return Err(MsgDefError {
+                    type_name: t.clone(),
+                    line: 0,
+                    message: "the type contains itself".into(),
+                });
             }
         }
         if !self.types.contains_key(&self.root) {
-            return Err(MsgDefError { type_name: self.root.clone(), line: 0, message: "root type missing".into() });
+            return Err(MsgDefError {
+                type_name: self.root.clone(),
+                line: 0,
+                message: "root type missing".into(),
+            });
         }
         Ok(())
     }
@@ -506,7 +542,13 @@ mod tests {
 
     #[test]
     fn rosbag2_deps_sorted_and_relative() {
-        let d = rosbag2_dependencies("std_msgs/Header header\nUVCoordinate[] uv\nint32 X=1\n# geometry_msgs/Foo x\n", "v");
-        assert_eq!(d.into_iter().collect::<Vec<_>>(), vec!["std_msgs/Header".to_string(), "v/UVCoordinate".to_string()]);
+        let d = rosbag2_dependencies(
+            "std_msgs/Header header\nUVCoordinate[] uv\nint32 X=1\n# geometry_msgs/Foo x\n",
+            "v",
+        );
+        assert_eq!(
+            d.into_iter().collect::<Vec<_>>(),
+            vec!["std_msgs/Header".to_string(), "v/UVCoordinate".to_string()]
+        );
     }
 }

@@ -136,7 +136,12 @@ impl FileReader<'_> {
     }
 
     fn remap(&self, topic: &str) -> String {
-        self.opts.remap.iter().find(|(f, _)| f == topic).map(|(_, t)| t.clone()).unwrap_or_else(|| topic.to_string())
+        self.opts
+            .remap
+            .iter()
+            .find(|(f, _)| f == topic)
+            .map(|(_, t)| t.clone())
+            .unwrap_or_else(|| topic.to_string())
     }
 
     fn wanted(&self, type_name: &str) -> bool {
@@ -165,7 +170,12 @@ impl FileReader<'_> {
                 Ok(s) => Some(Arc::new(s)),
                 Err(source) => {
                     if !self.opts.lenient {
-                        return Err(BagError::Schema { path: self.path.to_path_buf(), topic, schema: type_name, source });
+                        return Err(BagError::Schema {
+                            path: self.path.to_path_buf(),
+                            topic,
+                            schema: type_name,
+                            source,
+                        });
                     }
                     self.report.damage.push(Damage {
                         file: self.path.to_path_buf(),
@@ -218,12 +228,19 @@ impl FileReader<'_> {
                     Err(e) => {
                         let (topic, log_time_ns) = (ch.topic.clone(), header.log_time);
                         if !self.opts.lenient {
-                            return Err(BagError::Decode { path: self.path.to_path_buf(), topic, log_time_ns, message: e.to_string() });
+                            return Err(BagError::Decode {
+                                path: self.path.to_path_buf(),
+                                topic,
+                                log_time_ns,
+                                message: e.to_string(),
+                            });
                         }
                         self.report.damage.push(Damage {
                             file: self.path.to_path_buf(),
                             offset,
-                            message: format!("topic {topic}, message at {log_time_ns} ns does not decode: {e}"),
+                            message: format!(
+                                "topic {topic}, message at {log_time_ns} ns does not decode: {e}"
+                            ),
                         });
                     }
                 }
@@ -237,12 +254,17 @@ impl FileReader<'_> {
         let (header, data) = match mcap::parse_record(OP_CHUNK, body) {
             Ok(mcap::records::Record::Chunk { header, data }) => (header, data),
             Ok(_) => unreachable!("parse_record(CHUNK) gives a chunk"),
-            Err(e) => return self.damage(offset, format!("chunk header does not parse ({e}); chunk skipped")),
+            Err(e) => {
+                return self.damage(offset, format!("chunk header does not parse ({e}); chunk skipped"))
+            }
         };
         if header.uncompressed_size > MAX_CHUNK
             || (header.compression.is_empty() && header.uncompressed_size != header.compressed_size)
         {
-            return self.damage(offset, format!("chunk claims {} uncompressed bytes; chunk skipped", header.uncompressed_size));
+            return self.damage(
+                offset,
+                format!("chunk claims {} uncompressed bytes; chunk skipped", header.uncompressed_size),
+            );
         }
         // Collect first: a chunk whose CRC fails at its end contributes nothing.
         let mut records = Vec::new();
@@ -264,7 +286,11 @@ impl FileReader<'_> {
 
     /// Walks the whole file. Returns whether it had a summary section.
     fn walk(&mut self, buf: &[u8]) -> Result<bool, BagError> {
-        let fmt = |offset: u64, message: &str| BagError::Format { path: self.path.to_path_buf(), offset, message: message.to_string() };
+        let fmt = |offset: u64, message: &str| BagError::Format {
+            path: self.path.to_path_buf(),
+            offset,
+            message: message.to_string(),
+        };
         if buf.is_empty() {
             return Err(fmt(0, "empty file (not an MCAP file)"));
         }
@@ -276,7 +302,10 @@ impl FileReader<'_> {
         loop {
             let left = buf.len() - pos;
             if left == 0 {
-                self.damage(pos as u64, "file ends without a footer (truncated; read without a summary)".into())?;
+                self.damage(
+                    pos as u64,
+                    "file ends without a footer (truncated; read without a summary)".into(),
+                )?;
                 return Ok(false);
             }
             if left < 9 {
@@ -309,7 +338,9 @@ impl FileReader<'_> {
                 OP_CHUNK if in_data => self.chunk(body, pos as u64)?,
                 OP_SCHEMA | OP_CHANNEL | OP_MESSAGE => match mcap::parse_record(op, body) {
                     Ok(rec) => self.record(rec, pos as u64, in_data)?,
-                    Err(e) => self.damage(pos as u64, format!("record (opcode 0x{op:02x}) does not parse: {e}"))?,
+                    Err(e) => {
+                        self.damage(pos as u64, format!("record (opcode 0x{op:02x}) does not parse: {e}"))?
+                    }
                 },
                 _ => {}
             }
@@ -320,20 +351,30 @@ impl FileReader<'_> {
 
 /// The `.mcap` files of a rosbag2 directory: those named in `metadata.yaml`
 /// (`relative_file_paths`), else every `*.mcap` in it, sorted.
-fn directory_files(dir: &Path, opts: &ReadOptions, report: &mut ReadReport) -> Result<Vec<PathBuf>, BagError> {
+fn directory_files(
+    dir: &Path,
+    opts: &ReadOptions,
+    report: &mut ReadReport,
+) -> Result<Vec<PathBuf>, BagError> {
     let meta = dir.join("metadata.yaml");
     if meta.is_file() {
-        let text = std::fs::read_to_string(&meta).map_err(|e| BagError::Read { path: meta.clone(), source: e })?;
-        let parsed: Result<Vec<PathBuf>, String> = serde_yaml_ng::from_str::<serde_yaml_ng::Value>(&text)
-            .map_err(|e| e.to_string())
-            .and_then(|v| {
+        let text =
+            std::fs::read_to_string(&meta).map_err(|e| BagError::Read { path: meta.clone(), source: e })?;
+        let parsed: Result<Vec<PathBuf>, String> =
+            serde_yaml_ng::from_str::<serde_yaml_ng::Value>(&text).map_err(|e| e.to_string()).and_then(|v| {
                 let info = &v["rosbag2_bagfile_information"];
                 let storage = info["storage_identifier"].as_str().unwrap_or("mcap");
                 if storage != "mcap" {
                     return Err(format!("storage_identifier is '{storage}', only mcap is supported"));
                 }
                 let list = info["relative_file_paths"].as_sequence().ok_or("no relative_file_paths list")?;
-                list.iter().map(|p| p.as_str().map(|s| dir.join(s)).ok_or_else(|| "a file path is not a string".to_string())).collect()
+                list.iter()
+                    .map(|p| {
+                        p.as_str()
+                            .map(|s| dir.join(s))
+                            .ok_or_else(|| "a file path is not a string".to_string())
+                    })
+                    .collect()
             });
         match parsed {
             Ok(files) if !files.is_empty() => return Ok(files),
@@ -355,7 +396,10 @@ fn directory_files(dir: &Path, opts: &ReadOptions, report: &mut ReadReport) -> R
         .collect();
     files.sort();
     if files.is_empty() {
-        return Err(BagError::BadPath { path: dir.to_path_buf(), message: "directory holds no .mcap file".into() });
+        return Err(BagError::BadPath {
+            path: dir.to_path_buf(),
+            message: "directory holds no .mcap file".into(),
+        });
     }
     Ok(files)
 }
@@ -363,18 +407,19 @@ fn directory_files(dir: &Path, opts: &ReadOptions, report: &mut ReadReport) -> R
 /// Reads an `.mcap` file or a rosbag2 directory (see the module doc).
 pub fn read_bag(path: &Path, opts: &ReadOptions) -> Result<Bag, BagError> {
     let mut report = ReadReport { summary_present: true, ..ReadReport::default() };
-    let files = if path.is_dir() {
-        directory_files(path, opts, &mut report)?
-    } else {
-        vec![path.to_path_buf()]
-    };
+    let files =
+        if path.is_dir() { directory_files(path, opts, &mut report)? } else { vec![path.to_path_buf()] };
     let mut topics = BTreeMap::new();
     let mut messages = Vec::new();
     for file in &files {
         let buf = match std::fs::read(file) {
             Ok(b) => b,
             Err(e) if opts.lenient && files.len() > 1 => {
-                report.damage.push(Damage { file: file.clone(), offset: 0, message: format!("cannot read: {e}") });
+                report.damage.push(Damage {
+                    file: file.clone(),
+                    offset: 0,
+                    message: format!("cannot read: {e}"),
+                });
                 continue;
             }
             Err(e) => return Err(BagError::Read { path: file.clone(), source: e }),

@@ -119,10 +119,16 @@ impl BagWriter {
                 let name = path
                     .file_name()
                     .and_then(|n| n.to_str())
-                    .ok_or_else(|| BagError::BadPath { path: path.to_path_buf(), message: "no directory name".into() })?
+                    .ok_or_else(|| BagError::BadPath {
+                        path: path.to_path_buf(),
+                        message: "no directory name".into(),
+                    })?
                     .to_string();
                 if path.exists() && std::fs::read_dir(path).map_err(|e| io(path, e))?.next().is_some() {
-                    return Err(BagError::BadPath { path: path.to_path_buf(), message: "directory exists and is not empty".into() });
+                    return Err(BagError::BadPath {
+                        path: path.to_path_buf(),
+                        message: "directory exists and is not empty".into(),
+                    });
                 }
                 std::fs::create_dir_all(path).map_err(|e| io(path, e))?;
                 (path.join(format!("{name}_0.mcap")), Some(path.to_path_buf()))
@@ -188,7 +194,11 @@ impl BagWriter {
     pub fn add_topic<M: RosMsg>(&mut self, topic: &str, qos: Qos) -> Result<(), BagError> {
         if let Some(c) = self.channels.get(topic) {
             if c.type_name != M::TYPE {
-                return Err(BagError::TopicType { topic: topic.to_string(), existing: c.type_name.to_string(), new: M::TYPE.to_string() });
+                return Err(BagError::TopicType {
+                    topic: topic.to_string(),
+                    existing: c.type_name.to_string(),
+                    new: M::TYPE.to_string(),
+                });
             }
             return Ok(());
         }
@@ -200,15 +210,20 @@ impl BagWriter {
                     return Err(BagError::Internal(format!("no embedded definition for {}", M::TYPE)));
                 }
                 let path = self.writing.clone();
-                let id = self.inner()?.add_schema(M::TYPE, "ros2msg", def.as_bytes()).map_err(|e| self.fail(&path, e))?;
+                let id = self
+                    .inner()?
+                    .add_schema(M::TYPE, "ros2msg", def.as_bytes())
+                    .map_err(|e| self.fail(&path, e))?;
                 self.schemas.insert(M::TYPE, id);
                 id
             }
         };
         let metadata = BTreeMap::from([("offered_qos_profiles".to_string(), qos.offered_profiles_yaml())]);
         let path = self.writing.clone();
-        let id = self.inner()?.add_channel(schema_id, topic, "cdr", &metadata).map_err(|e| self.fail(&path, e))?;
-        self.channels.insert(topic.to_string(), ChannelInfo { id, type_name: M::TYPE, qos, count: 0, sequence: 0 });
+        let id =
+            self.inner()?.add_channel(schema_id, topic, "cdr", &metadata).map_err(|e| self.fail(&path, e))?;
+        self.channels
+            .insert(topic.to_string(), ChannelInfo { id, type_name: M::TYPE, qos, count: 0, sequence: 0 });
         Ok(())
     }
 
@@ -226,16 +241,35 @@ impl BagWriter {
 
     /// Writes one message on `topic`, log time and publish time in ns
     /// (shatter stamps both with simulated time).
-    pub fn write<M: RosMsg>(&mut self, topic: &str, log_time_ns: u64, publish_time_ns: u64, msg: &M) -> Result<(), BagError> {
+    pub fn write<M: RosMsg>(
+        &mut self,
+        topic: &str,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        msg: &M,
+    ) -> Result<(), BagError> {
         if !self.channels.contains_key(topic) {
             self.add_topic::<M>(topic, Qos::for_topic(topic))?;
         }
-        let payload = cdr::encode(msg).map_err(|e| BagError::Cdr { topic: topic.to_string(), log_time_ns, source: e })?;
+        let payload = cdr::encode(msg).map_err(|e| BagError::Cdr {
+            topic: topic.to_string(),
+            log_time_ns,
+            source: e,
+        })?;
         let c = self.channels.get_mut(topic).expect("declared above");
         if c.type_name != M::TYPE {
-            return Err(BagError::TopicType { topic: topic.to_string(), existing: c.type_name.to_string(), new: M::TYPE.to_string() });
+            return Err(BagError::TopicType {
+                topic: topic.to_string(),
+                existing: c.type_name.to_string(),
+                new: M::TYPE.to_string(),
+            });
         }
-        let header = mcap::records::MessageHeader { channel_id: c.id, sequence: c.sequence, log_time: log_time_ns, publish_time: publish_time_ns };
+        let header = mcap::records::MessageHeader {
+            channel_id: c.id,
+            sequence: c.sequence,
+            log_time: log_time_ns,
+            publish_time: publish_time_ns,
+        };
         c.sequence = c.sequence.wrapping_add(1);
         c.count += 1;
         let path = self.writing.clone();
@@ -279,11 +313,15 @@ impl BagWriter {
         let mut buf = w.into_inner();
         use std::io::Write;
         buf.flush().map_err(|e| BagError::Write { path: path.clone(), source: e })?;
-        let file = buf.into_inner().map_err(|e| BagError::Write { path: path.clone(), source: e.into_error() })?;
+        let file =
+            buf.into_inner().map_err(|e| BagError::Write { path: path.clone(), source: e.into_error() })?;
         file.sync_all().map_err(|e| BagError::Write { path: path.clone(), source: e })?;
         drop(file);
         if let Some(t) = self.temp.take() {
-            t.persist(&self.target).map_err(|e| BagError::Write { path: self.target.clone(), source: e.error })?;
+            // A temporary file is created 0600; a bag is an ordinary output file.
+            set_readable(&path);
+            t.persist(&self.target)
+                .map_err(|e| BagError::Write { path: self.target.clone(), source: e.error })?;
         }
         let (t0, t1) = self.time_range.unwrap_or((0, 0));
         let topics: Vec<(String, String, u64)> =
@@ -293,7 +331,12 @@ impl BagWriter {
             let p = dir.join("metadata.yaml");
             std::fs::write(&p, yaml).map_err(|e| BagError::Write { path: p.clone(), source: e })?;
         }
-        Ok(BagSummary { file: self.target.clone(), message_count: self.count, topics, time_range_ns: (t0, t1) })
+        Ok(BagSummary {
+            file: self.target.clone(),
+            message_count: self.count,
+            topics,
+            time_range_ns: (t0, t1),
+        })
     }
 
     /// rosbag2's `metadata.yaml` (version 9) for this bag.
@@ -303,14 +346,19 @@ impl BagWriter {
         let duration = t1 - t0;
         let mut y = String::new();
         y.push_str("rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n");
-        y.push_str(&format!("  duration:\n    nanoseconds: {duration}\n  starting_time:\n    nanoseconds_since_epoch: {t0}\n"));
+        y.push_str(&format!(
+            "  duration:\n    nanoseconds: {duration}\n  starting_time:\n    nanoseconds_since_epoch: {t0}\n"
+        ));
         y.push_str(&format!("  message_count: {}\n  topics_with_message_count:\n", self.count));
         for (topic, c) in &self.channels {
+            // Version 9 (Jazzy, Kilted): the profiles as a YAML sequence (the
+            // MCAP channel metadata holds the same YAML as text).
+            let profiles: String =
+                c.qos.offered_profiles_yaml().lines().map(|l| format!("          {l}\n")).collect();
             y.push_str(&format!(
-                "    - topic_metadata:\n        name: {}\n        type: {}\n        serialization_format: cdr\n        offered_qos_profiles: {}\n        type_description_hash: \"\"\n      message_count: {}\n",
+                "    - topic_metadata:\n        name: {}\n        type: {}\n        serialization_format: cdr\n        offered_qos_profiles:\n{profiles}        type_description_hash: \"\"\n      message_count: {}\n",
                 q(topic),
                 c.type_name,
-                q(&c.qos.offered_profiles_yaml()),
                 c.count
             ));
         }
@@ -328,6 +376,15 @@ impl BagWriter {
         y
     }
 }
+
+#[cfg(unix)]
+fn set_readable(path: &Path) {
+    use std::os::unix::fs::PermissionsExt;
+    let _ = std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o644));
+}
+
+#[cfg(not(unix))]
+fn set_readable(_path: &Path) {}
 
 #[cfg(test)]
 mod tests {
