@@ -133,6 +133,8 @@ pub struct Field {
     pub ty: FieldType,
     /// Default value as written (text), if any.
     pub default: Option<String>,
+    /// 1-based line of the field in its text (in a schema: in the whole schema).
+    pub line: usize,
 }
 
 /// One constant of a message (`int32 ADD=0`).
@@ -285,7 +287,13 @@ pub fn parse_msg(text: &str, package: &str, type_name: &str) -> Result<MsgSpec, 
         if !names.insert(name.to_string()) {
             return Err(err(lineno, format!("duplicate field '{name}'")));
         }
-        spec.fields.push(Field { name: name.to_string(), ty, default });
+        if default.is_some() && matches!(ty.base, BaseType::Message(_)) {
+            return Err(err(
+                lineno,
+                format!("field '{name}': only builtin types take a default value (is this a field line?)"),
+            ));
+        }
+        spec.fields.push(Field { name: name.to_string(), ty, default, line: lineno });
     }
     Ok(spec)
 }
@@ -430,11 +438,14 @@ impl Schema {
         sections.push(current);
         let mut types = BTreeMap::new();
         for (name, body, first) in sections {
-            let spec = parse_msg(&body, package_of(&name), &name).map_err(|mut e| {
+            let mut spec = parse_msg(&body, package_of(&name), &name).map_err(|mut e| {
                 e.line += first - 1;
                 e.type_name = format!("{} (schema of {root})", e.type_name);
                 e
             })?;
+            for f in &mut spec.fields {
+                f.line += first - 1;
+            }
             // A type may appear twice (some writers repeat); the first wins.
             types.entry(name).or_insert(spec);
         }

@@ -25,6 +25,8 @@ const OP_FOOTER: u8 = 0x02;
 const OP_DATA_END: u8 = 0x0F;
 /// Chunks claiming more than this uncompressed are treated as corrupt, bytes.
 const MAX_CHUNK: u64 = 1 << 31;
+/// ... or more than this times their compressed size (zstd and lz4 stay far below).
+const MAX_RATIO: u64 = 4096;
 
 /// How to read.
 #[derive(Debug, Clone, Default)]
@@ -250,15 +252,20 @@ impl FileReader<'_> {
         Ok(())
     }
 
-    fn chunk(&mut self, body: &[u8], offset: u64) -> Result<(), BagError> {
-        let (header, data) = match mcap::parse_record(OP_CHUNK, body) {
-            Ok(mcap::records::Record::Chunk { header, data }) => (header, data),
-            Ok(_) => unreachable!("parse_record(CHUNK) gives a chunk"),
+    /// `whole`: the chunk record with its opcode and length; `body`: its content.
+    fn chunk(&mut self, whole: &[u8], body: &[u8], offset: u64) -> Result<(), BagError> {
+        let header = match mcap::parse_record(OP_CHUNK, body) {
+            Ok(mcap::records::Record::Chunk { header, .. }) => header,
+            Ok(_) => {
+                return self.damage(offset, "chunk record does not parse as a chunk; chunk skipped".into())
+            }
             Err(e) => {
                 return self.damage(offset, format!("chunk header does not parse ({e}); chunk skipped"))
             }
         };
+        // Sizes from a corrupt header must not become huge allocations.
         if header.uncompressed_size > MAX_CHUNK
+            || header.uncompressed_size > header.compressed_size.saturating_mul(MAX_RATIO).max(1 << 20)
             || (header.compression.is_empty() && header.uncompressed_size != header.compressed_size)
         {
             return self.damage(
@@ -267,17 +274,14 @@ impl FileReader<'_> {
             );
         }
         // Collect first: a chunk whose CRC fails at its end contributes nothing.
-        let mut records = Vec::new();
-        let reader = match mcap::read::ChunkReader::new(header, &data) {
+        // mcap's sans-io reader with a record length limit (no record inside
+        // a chunk is longer than the chunk), so corrupt lengths never become
+        // huge allocations; it decompresses and checks the chunk's CRC.
+        let limit = header.uncompressed_size.max(64) as usize;
+        let records = match chunk_records(whole, limit) {
             Ok(r) => r,
-            Err(e) => return self.damage(offset, format!("chunk cannot be read ({e}); chunk skipped")),
+            Err(e) => return self.damage(offset, format!("chunk is corrupt ({e}); chunk skipped")),
         };
-        for r in reader {
-            match r {
-                Ok(rec) => records.push(rec.into_owned()),
-                Err(e) => return self.damage(offset, format!("chunk is corrupt ({e}); chunk skipped")),
-            }
-        }
         for rec in records {
             self.record(rec, offset, true)?;
         }
@@ -335,7 +339,7 @@ impl FileReader<'_> {
                     return Ok(summary);
                 }
                 OP_DATA_END => in_data = false,
-                OP_CHUNK if in_data => self.chunk(body, pos as u64)?,
+                OP_CHUNK if in_data => self.chunk(&buf[pos..pos + 9 + len as usize], body, pos as u64)?,
                 OP_SCHEMA | OP_CHANNEL | OP_MESSAGE => match mcap::parse_record(op, body) {
                     Ok(rec) => self.record(rec, pos as u64, in_data)?,
                     Err(e) => {
@@ -347,6 +351,34 @@ impl FileReader<'_> {
             pos += 9 + len as usize;
         }
     }
+}
+
+/// The records inside one chunk record (`whole`: opcode, length, body).
+fn chunk_records(whole: &[u8], limit: usize) -> Result<Vec<mcap::records::Record<'static>>, String> {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut r = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_start_magic(true)
+            .with_skip_end_magic(true)
+            .with_validate_chunk_crcs(true)
+            .with_record_length_limit(limit),
+    );
+    let mut input = whole;
+    let mut out = Vec::new();
+    while let Some(ev) = r.next_event() {
+        match ev.map_err(|e| e.to_string())? {
+            LinearReadEvent::ReadRequest(need) => {
+                let n = need.min(input.len());
+                r.insert(n).copy_from_slice(&input[..n]);
+                r.notify_read(n);
+                input = &input[n..];
+            }
+            LinearReadEvent::Record { opcode, data } => {
+                out.push(mcap::parse_record(opcode, data).map_err(|e| e.to_string())?.into_owned());
+            }
+        }
+    }
+    Ok(out)
 }
 
 /// The `.mcap` files of a rosbag2 directory: those named in `metadata.yaml`

@@ -2,6 +2,7 @@
 
 mod assets;
 mod bad_input;
+mod bag;
 mod cli;
 mod common;
 mod fracture;
