@@ -80,7 +80,7 @@ pub enum BagError {
         /// The schema's name.
         schema: String,
         /// The parse error (type and line).
-        source: msgdef::MsgDefError,
+        source: Box<msgdef::MsgDefError>,
     },
     /// A message payload does not decode with its channel's schema.
     #[error("bag {}, topic {topic}, message at {log_time_ns} ns: {message}", path.display())]

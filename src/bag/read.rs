@@ -176,7 +176,7 @@ impl FileReader<'_> {
                             path: self.path.to_path_buf(),
                             topic,
                             schema: type_name,
-                            source,
+                            source: Box::new(source),
                         });
                     }
                     self.report.damage.push(Damage {

@@ -502,7 +502,7 @@ fn corrupt_bags_give_clear_errors_or_counted_damage_never_a_panic() {
     let b = read_bytes(d, "trunc.mcap", &good[..cut], true).unwrap();
     assert!(!b.report.summary_present);
     assert_eq!(b.report.damage.len(), 1);
-    assert!(b.messages.len() > 0 && b.messages.len() < n);
+    assert!(!b.messages.is_empty() && b.messages.len() < n);
     assert!(
         b.messages.iter().enumerate().all(|(k, m)| m.log_time_ns == k as u64 * 1_000_000),
         "the first chunks, complete"
