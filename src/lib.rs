@@ -4,7 +4,7 @@
 //!
 //! 1. [`scene`]: URDF (or a bare mesh file) to placed, raw triangle meshes per link.
 //! 2. [`mesh`]: raw meshes to clean, consistently oriented triangle meshes, with a report.
-//! 3. later stages (thick shells, springs, fracture, fragments, rigid bodies, ROS, bags)
+//! 3. later stages (thick shells, springs, fracture, fragments, rigid bodies, ROS, [`bag`]s)
 //!    are siblings of these, each with one entry point; [`ros`] is the ROS 2 node
 //!    (`shatter node`), the only module that knows ros2-client.
 //!

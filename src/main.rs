@@ -240,6 +240,12 @@ enum Bench {
         #[arg(long, default_value_os_t = app::source_dir().join("bench"))]
         out: PathBuf,
     },
+    /// MCAP bag write and read throughput on a synthetic node recording.
+    Bag {
+        /// Simulated seconds to record (100 Hz /tf and /fragments).
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
+    },
     /// Spring-integrator throughput on the cow (one and two layers).
     Springs {
         /// Steps per measurement.
@@ -616,6 +622,10 @@ fn run(cli: Cli) -> Result<(), Error> {
             } else {
                 emit!("{}", app::fracture_bench::convergence_table(&rows));
             }
+        }
+        Command::Bench { which: Bench::Bag { seconds } } => {
+            let r = app::bench::bag(seconds)?;
+            emitln!("{}", json(&r)?);
         }
         Command::Bench { which: Bench::Springs { steps } } => {
             let cfg = g.config()?;

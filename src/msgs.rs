@@ -477,7 +477,8 @@ mod tests {
             serde_json::Value::Object(m) => m.keys().cloned().collect(),
             _ => panic!(),
         };
-        let mut spec_names: Vec<String> = schema.root_spec().fields.iter().map(|f| f.name.clone()).collect();
+        let mut spec_names: Vec<String> =
+            schema.root_spec().fields.iter().map(|f| f.name.to_string()).collect();
         spec_names.sort();
         let mut names = names;
         names.sort();

@@ -310,3 +310,145 @@ pub fn springs(config: &Config, steps: usize) -> Result<Vec<SpringsBench>, Error
     }
     Ok(out)
 }
+
+/// Result of `bench bag`: a synthetic recording of what the node publishes.
+#[derive(Debug, Clone, Serialize)]
+pub struct BagBench {
+    /// Simulated seconds recorded.
+    pub seconds: f64,
+    /// Messages written.
+    pub messages: u64,
+    /// File size, bytes.
+    pub file_bytes: u64,
+    /// CDR payload bytes before compression.
+    pub payload_bytes: u64,
+    /// Mean wall time per `write` (serialize + buffer; chunks compressed inline), µs.
+    pub write_mean_us: f64,
+    /// Slowest single `write` or `maybe_flush`, µs.
+    pub write_max_us: f64,
+    /// Messages written per second of wall time.
+    pub write_msgs_per_s: f64,
+    /// Wall time to read the whole file back (decompress, CRC, decode every message), s.
+    pub read_s: f64,
+    /// Messages read and decoded per second.
+    pub read_msgs_per_s: f64,
+}
+
+/// Writes `seconds` of a synthetic node recording to a temporary bag and
+/// reads it back: /tf and /fragments (20 fragments) at 100 Hz, a
+/// 10,000-triangle MarkerArray and a fracture event once per second, an
+/// impact every 0.5 s; a flush check after every message.
+pub fn bag(seconds: f64) -> Result<BagBench, Error> {
+    use crate::bag::{read_bag, BagWriter, ReadOptions, WriterOptions};
+    use crate::msgs::*;
+    let dir = tempfile::tempdir().map_err(|e| Error::Internal(format!("tempdir: {e}")))?;
+    let path = dir.path().join("bench.mcap");
+    let mut w = BagWriter::create(&path, &WriterOptions::default())?;
+    let frag = |i: u32, t: f64| Fragment {
+        object: "glass".into(),
+        id: i,
+        frame_id: format!("glass/fragment_{i}"),
+        pose: Pose {
+            position: Point { x: 0.01 * i as f64, y: t, z: 0.8 },
+            orientation: Quaternion::default(),
+        },
+        twist: Twist::default(),
+        mass: 0.01,
+        half_extents: Vector3 { x: 0.01, y: 0.01, z: 0.01 },
+        triangle_count: 500,
+        created: Time::from_secs(0.1),
+    };
+    let tri =
+        |k: usize| Point { x: (k % 97) as f64 * 1e-3, y: (k % 89) as f64 * 1e-3, z: (k % 83) as f64 * 1e-3 };
+    let (mut n, mut payload, mut max_us, mut total_s) = (0u64, 0u64, 0f64, 0f64);
+    let steps = (seconds * 100.0).round() as u64;
+    let mut timed =
+        |w: &mut BagWriter, f: &mut dyn FnMut(&mut BagWriter) -> Result<usize, crate::bag::BagError>| {
+            let t0 = Instant::now();
+            let bytes = f(w)?;
+            w.maybe_flush(Instant::now())?;
+            let dt = t0.elapsed().as_secs_f64();
+            total_s += dt;
+            max_us = max_us.max(dt * 1e6);
+            n += 1;
+            payload += bytes as u64;
+            Ok::<(), crate::bag::BagError>(())
+        };
+    for s in 0..steps {
+        let t = s as f64 * 0.01;
+        let ns = s * 10_000_000;
+        let header = Header { stamp: Time::from_secs(t), frame_id: "world".into() };
+        let fa = FragmentArray { header: header.clone(), fragments: (0..20).map(|i| frag(i, t)).collect() };
+        timed(&mut w, &mut |w| {
+            w.write("/fragments", ns, ns, &fa)?;
+            Ok(crate::bag::cdr::encode(&fa).map(|b| b.len()).unwrap_or(0))
+        })?;
+        let tf = TFMessage {
+            transforms: (0..20)
+                .map(|i| TransformStamped {
+                    header: header.clone(),
+                    child_frame_id: format!("glass/fragment_{i}"),
+                    transform: Transform::default(),
+                })
+                .collect(),
+        };
+        timed(&mut w, &mut |w| {
+            w.write("/tf", ns, ns, &tf)?;
+            Ok(crate::bag::cdr::encode(&tf).map(|b| b.len()).unwrap_or(0))
+        })?;
+        if s % 50 == 0 {
+            let im = Impact {
+                header: header.clone(),
+                object: "glass".into(),
+                impulse: Vector3 { x: 0.2, y: 0.0, z: 0.0 },
+                ..Impact::default()
+            };
+            timed(&mut w, &mut |w| {
+                w.write("/impacts", ns, ns, &im)?;
+                Ok(100)
+            })?;
+        }
+        if s % 100 == 0 {
+            let mk = MarkerArray {
+                markers: vec![Marker {
+                    header: header.clone(),
+                    ns: "glass".into(),
+                    type_: Marker::TRIANGLE_LIST,
+                    points: (0..30_000).map(tri).collect(),
+                    ..Marker::default()
+                }],
+            };
+            timed(&mut w, &mut |w| {
+                w.write("/markers", ns, ns, &mk)?;
+                Ok(crate::bag::cdr::encode(&mk).map(|b| b.len()).unwrap_or(0))
+            })?;
+            let ev = FractureEvent {
+                header: header.clone(),
+                object: "glass".into(),
+                splits: 40,
+                new_fragment_ids: (0..20).collect(),
+                ..FractureEvent::default()
+            };
+            timed(&mut w, &mut |w| {
+                w.write("/fracture_events", ns, ns, &ev)?;
+                Ok(100)
+            })?;
+        }
+    }
+    let summary = w.finish()?;
+    let file_bytes = std::fs::metadata(&summary.file).map(|m| m.len()).unwrap_or(0);
+    let t0 = Instant::now();
+    let b = read_bag(&summary.file, &ReadOptions::default())?;
+    let read_s = t0.elapsed().as_secs_f64();
+    Ok(BagBench {
+        seconds,
+        messages: n,
+        file_bytes,
+        payload_bytes: payload,
+        write_mean_us: total_s / n.max(1) as f64 * 1e6,
+        write_max_us: max_us,
+        write_msgs_per_s: n as f64 / total_s.max(1e-12),
+        read_s,
+        read_msgs_per_s: b.messages.len() as f64 / read_s.max(1e-12),
+    })
+}

@@ -47,15 +47,15 @@ pub enum Value {
     Bytes(Vec<u8>),
     /// Any other array.
     Array(Vec<Value>),
-    /// A message: fields in wire order.
-    Struct(Vec<(String, Value)>),
+    /// A message: fields in wire order (names shared with the schema).
+    Struct(Vec<(std::sync::Arc<str>, Value)>),
 }
 
 impl Value {
     /// The field `name` of a struct value.
     pub fn get(&self, name: &str) -> Option<&Value> {
         match self {
-            Value::Struct(fields) => fields.iter().find(|(n, _)| n == name).map(|(_, v)| v),
+            Value::Struct(fields) => fields.iter().find(|(n, _)| &**n == name).map(|(_, v)| v),
             _ => None,
         }
     }

@@ -127,8 +127,8 @@ pub struct FieldType {
 /// One field of a message.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Field {
-    /// Field name.
-    pub name: String,
+    /// Field name (shared with every decoded value of the field).
+    pub name: std::sync::Arc<str>,
     /// Field type.
     pub ty: FieldType,
     /// Default value as written (text), if any.
@@ -293,7 +293,7 @@ pub fn parse_msg(text: &str, package: &str, type_name: &str) -> Result<MsgSpec, 
                 format!("field '{name}': only builtin types take a default value (is this a field line?)"),
             ));
         }
-        spec.fields.push(Field { name: name.to_string(), ty, default, line: lineno });
+        spec.fields.push(Field { name: name.into(), ty, default, line: lineno });
     }
     Ok(spec)
 }

@@ -68,7 +68,7 @@ fn to_json(v: &Value) -> serde_json::Value {
         Value::String(s) => J::String(s.clone()),
         Value::Bytes(b) => J::Array(b.iter().map(|x| J::from(*x)).collect()),
         Value::Array(a) => J::Array(a.iter().map(to_json).collect()),
-        Value::Struct(fields) => J::Object(fields.iter().map(|(k, v)| (k.clone(), to_json(v))).collect()),
+        Value::Struct(fields) => J::Object(fields.iter().map(|(k, v)| (k.to_string(), to_json(v))).collect()),
     }
 }
 
@@ -425,8 +425,8 @@ fn a_foreign_impact_schema_with_extra_fields_in_another_order_is_read_by_field_n
     let first = &b.messages.iter().find(|m| m.topic == "/impacts").unwrap().value;
     match first {
         Value::Struct(f) => {
-            assert_eq!(f[0].0, "radius");
-            assert!(f.iter().any(|(n, _)| n == "extra_ids"));
+            assert_eq!(&*f[0].0, "radius");
+            assert!(f.iter().any(|(n, _)| &**n == "extra_ids"));
         }
         other => panic!("{other:?}"),
     }
