@@ -185,19 +185,23 @@ impl<'a> Decoder<'a> {
     }
 
     fn wstring(&mut self, bound: Option<usize>) -> Result<Value, CdrError> {
-        // Fast CDR: u32 count of characters, then each as a 4-byte wchar (no terminator).
+        // As rmw_fastrtps writes it (measured with rclpy 9.1.2, Fast DDS 3.2.3):
+        // u32 count of UTF-16 code units, then each unit as a 4-byte wchar_t,
+        // no terminator.
         let n = self.len()?;
         if let Some(b) = bound {
             if n > b {
                 return Err(self.err(format!("wstring of {n} characters exceeds its bound {b}")));
             }
         }
-        let mut s = String::new();
-        for _ in 0..n {
-            let c = self.uint(4)? as u32;
-            s.push(char::from_u32(c).unwrap_or(char::REPLACEMENT_CHARACTER));
+        if n > (self.buf.len() - self.pos) / 4 {
+            return Err(self.err(format!("wstring of {n} characters exceeds the bytes left")));
         }
-        Ok(Value::String(s))
+        let mut units = Vec::with_capacity(n);
+        for _ in 0..n {
+            units.push(self.uint(4)? as u16);
+        }
+        Ok(Value::String(String::from_utf16_lossy(&units)))
     }
 
     fn element(&mut self, base: &BaseType, depth: usize) -> Result<Value, CdrError> {
@@ -282,12 +286,9 @@ fn decode_inner(
         }
     };
     let mut d = Decoder { buf: payload, pos: 4, big_endian, schema, padding };
-    let v = d.message(schema.root_spec(), 0)?;
-    // Trailing bytes beyond 3 of padding mean the schema does not fit the payload.
-    if payload.len() - d.pos > 3 {
-        return Err(d.err(format!("{} bytes left after the message", payload.len() - d.pos)));
-    }
-    Ok(v)
+    // Trailing bytes are ignored, as other readers do: rmw_fastrtps pads,
+    // and for wstrings even leaves a dozen bytes of its size estimate.
+    d.message(schema.root_spec(), 0)
 }
 
 /// Decodes a CDR payload (header included) of the schema's root type.
@@ -306,6 +307,26 @@ pub fn decode_with_padding(schema: &Schema, payload: &[u8]) -> Result<(Value, Ve
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn wstring_as_rclpy_writes_it() {
+        // rclpy 9.1.2 (Fast DDS 3.2.3) serialize_message of a message
+        // `uint8 a, wstring w, wstring[] ws, uint8 after` with a = 7,
+        // w = "h\u{e9}\u{1F600}", ws = ["ab", ""], after = 9 (padding and
+        // the 12 trailing bytes are Fast CDR's, left as they came).
+        let hex = "00010000077f00000400000068000000e90000003dd8000000de00000200000002000000610000006200000000000000090c800c800c730c0000008806";
+        let bytes: Vec<u8> =
+            (0..hex.len()).step_by(2).map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap()).collect();
+        let schema =
+            Schema::parse("wst_msgs/msg/W", "uint8 a\nwstring w\nwstring[] ws\nuint8 after\n").unwrap();
+        let v = decode(&schema, &bytes).unwrap();
+        assert_eq!(v.get("w").and_then(Value::as_str), Some("h\u{e9}\u{1F600}"));
+        assert_eq!(
+            v.get("ws"),
+            Some(&Value::Array(vec![Value::String("ab".into()), Value::String(String::new())]))
+        );
+        assert_eq!(v.get("after"), Some(&Value::UInt(9)));
+    }
 
     #[test]
     fn alignment_is_relative_to_the_header_and_big_endian_reads() {
@@ -335,6 +356,10 @@ mod tests {
         for n in 0..le.len() {
             assert!(decode(&schema, &le[..n]).is_err());
         }
+        // A foreign schema that asks for more than the payload holds is an error.
+        let longer =
+            Schema::parse("p/msg/T", "uint8 a\nfloat64 b\nstring s\nint16[2] c\nfloat64 d\n").unwrap();
+        assert!(decode(&longer, &le).is_err());
         let mut bad = le.clone();
         bad[20..24].copy_from_slice(&u32::MAX.to_le_bytes());
         assert!(decode(&schema, &bad).is_err());

@@ -734,3 +734,33 @@ fn impacts_command_writes_the_demo_experiment() {
     assert_eq!(stderr.trim().lines().count(), 1, "{stderr}");
     assert!(!out2.exists());
 }
+
+#[test]
+fn every_standard_msg_file_parses_and_its_rosbag2_schema_round_trips() {
+    use shatter::bag::msgdef::{full_definition, parse_msg, Schema};
+    use std::collections::BTreeMap;
+    provisioned();
+    // Every .msg the ROS 2 Kilted wheels ship (std_msgs, geometry_msgs, sensor_msgs,
+    // rcl_interfaces, ...: constants, defaults, bounded strings and arrays).
+    let share = repo().join("target/ros/venv/share");
+    let mut texts: BTreeMap<String, &'static str> = BTreeMap::new();
+    for pkg in std::fs::read_dir(&share).unwrap().map(|e| e.unwrap().path()) {
+        let Ok(files) = std::fs::read_dir(pkg.join("msg")) else { continue };
+        let pkg_name = pkg.file_name().unwrap().to_str().unwrap().to_string();
+        for f in files.map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|x| x == "msg")) {
+            let name = format!("{pkg_name}/{}", f.file_stem().unwrap().to_str().unwrap());
+            let text: &'static str = Box::leak(std::fs::read_to_string(&f).unwrap().into_boxed_str());
+            parse_msg(text, &pkg_name, &name).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+            texts.insert(name, text);
+        }
+    }
+    assert!(texts.len() > 100, "{} .msg files", texts.len());
+    let lookup = |n: &str| texts.get(n).copied();
+    let mut with_deps = 0;
+    for name in texts.keys() {
+        let def = full_definition(name, &lookup).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let schema = Schema::parse(name, &def).unwrap_or_else(|e| panic!("{name}: {e}\n{def}"));
+        with_deps += (schema.types.len() > 1) as usize;
+    }
+    assert!(with_deps > 50);
+}
