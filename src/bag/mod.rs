@@ -9,7 +9,8 @@
 //! - [`write`]: [`BagWriter`] (profile `ros2`, `ros2msg` schemas, `cdr`
 //!   channels with `offered_qos_profiles`, zstd chunks, message indexes,
 //!   summary; periodic flush for live recording; optional rosbag2 directory
-//!   with `metadata.yaml`).
+//!   with `metadata.yaml`); [`record`]: [`Recorder`], the writer on its own
+//!   thread behind a bounded queue, for recording live.
 //! - [`read`]: [`read_bag`] (an `.mcap` file or a rosbag2 directory; strict
 //!   or lenient; files without a summary read chunk by chunk) and
 //!   [`extract`]: our inputs (`shatter/msg/Impact`, `shatter/msg/Projectile`)
@@ -23,6 +24,7 @@ pub mod extract;
 pub mod msgdef;
 pub mod qos;
 pub mod read;
+pub mod record;
 pub mod write;
 
 use std::path::{Path, PathBuf};
@@ -30,7 +32,8 @@ use std::path::{Path, PathBuf};
 pub use extract::{inputs, Inputs, Stamped};
 pub use qos::Qos;
 pub use read::{read_bag, Bag, BagMessage, Damage, ReadOptions, ReadReport};
-pub use write::{BagSummary, BagWriter, ChunkCompression, Layout, WriterOptions};
+pub use record::{Recorder, RecorderReport};
+pub use write::{BagSummary, BagWriter, ChunkCompression, Encoded, Layout, WriterOptions};
 
 /// Any bag problem: every message names the file (and offset or topic).
 #[derive(Debug, thiserror::Error)]

@@ -63,6 +63,47 @@ impl Default for WriterOptions {
     }
 }
 
+/// A message serialized for a bag: topic, type, times and CDR payload.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Encoded {
+    /// Topic.
+    pub topic: String,
+    /// Full type name (`pkg/msg/Type`).
+    pub type_name: &'static str,
+    /// The type's `ros2msg` definition.
+    pub definition: &'static str,
+    /// Log time, ns.
+    pub log_time_ns: u64,
+    /// Publish time, ns.
+    pub publish_time_ns: u64,
+    /// CDR payload with its 4-byte header.
+    pub payload: Vec<u8>,
+}
+
+impl Encoded {
+    /// Serializes `msg` (CDR) for `topic`.
+    pub fn new<M: RosMsg>(
+        topic: &str,
+        log_time_ns: u64,
+        publish_time_ns: u64,
+        msg: &M,
+    ) -> Result<Encoded, BagError> {
+        let payload = cdr::encode(msg).map_err(|e| BagError::Cdr {
+            topic: topic.to_string(),
+            log_time_ns,
+            source: e,
+        })?;
+        Ok(Encoded {
+            topic: topic.to_string(),
+            type_name: M::TYPE,
+            definition: M::definition(),
+            log_time_ns,
+            publish_time_ns,
+            payload,
+        })
+    }
+}
+
 struct ChannelInfo {
     id: u16,
     type_name: &'static str,
@@ -192,29 +233,38 @@ impl BagWriter {
     /// Declares `topic` with type `M` and the QoS it is offered with. Optional:
     /// [`write`](Self::write) declares an unknown topic with [`Qos::for_topic`].
     pub fn add_topic<M: RosMsg>(&mut self, topic: &str, qos: Qos) -> Result<(), BagError> {
+        self.add_topic_raw(topic, M::TYPE, M::definition(), qos)
+    }
+
+    fn add_topic_raw(
+        &mut self,
+        topic: &str,
+        type_name: &'static str,
+        definition: &'static str,
+        qos: Qos,
+    ) -> Result<(), BagError> {
         if let Some(c) = self.channels.get(topic) {
-            if c.type_name != M::TYPE {
+            if c.type_name != type_name {
                 return Err(BagError::TopicType {
                     topic: topic.to_string(),
                     existing: c.type_name.to_string(),
-                    new: M::TYPE.to_string(),
+                    new: type_name.to_string(),
                 });
             }
             return Ok(());
         }
-        let schema_id = match self.schemas.get(M::TYPE) {
+        let schema_id = match self.schemas.get(type_name) {
             Some(&id) => id,
             None => {
-                let def = M::definition();
-                if def.is_empty() {
-                    return Err(BagError::Internal(format!("no embedded definition for {}", M::TYPE)));
+                if definition.is_empty() {
+                    return Err(BagError::Internal(format!("no embedded definition for {type_name}")));
                 }
                 let path = self.writing.clone();
                 let id = self
                     .inner()?
-                    .add_schema(M::TYPE, "ros2msg", def.as_bytes())
+                    .add_schema(type_name, "ros2msg", definition.as_bytes())
                     .map_err(|e| self.fail(&path, e))?;
-                self.schemas.insert(M::TYPE, id);
+                self.schemas.insert(type_name, id);
                 id
             }
         };
@@ -222,8 +272,7 @@ impl BagWriter {
         let path = self.writing.clone();
         let id =
             self.inner()?.add_channel(schema_id, topic, "cdr", &metadata).map_err(|e| self.fail(&path, e))?;
-        self.channels
-            .insert(topic.to_string(), ChannelInfo { id, type_name: M::TYPE, qos, count: 0, sequence: 0 });
+        self.channels.insert(topic.to_string(), ChannelInfo { id, type_name, qos, count: 0, sequence: 0 });
         Ok(())
     }
 
@@ -248,20 +297,24 @@ impl BagWriter {
         publish_time_ns: u64,
         msg: &M,
     ) -> Result<(), BagError> {
+        let e = Encoded::new(topic, log_time_ns, publish_time_ns, msg)?;
+        self.write_encoded(&e)
+    }
+
+    /// Writes a message serialized beforehand (e.g. in another thread, see
+    /// [`super::Recorder`]).
+    pub fn write_encoded(&mut self, e: &Encoded) -> Result<(), BagError> {
+        let (topic, log_time_ns, publish_time_ns) = (e.topic.as_str(), e.log_time_ns, e.publish_time_ns);
         if !self.channels.contains_key(topic) {
-            self.add_topic::<M>(topic, Qos::for_topic(topic))?;
+            self.add_topic_raw(topic, e.type_name, e.definition, Qos::for_topic(topic))?;
         }
-        let payload = cdr::encode(msg).map_err(|e| BagError::Cdr {
-            topic: topic.to_string(),
-            log_time_ns,
-            source: e,
-        })?;
+        let payload = &e.payload;
         let c = self.channels.get_mut(topic).expect("declared above");
-        if c.type_name != M::TYPE {
+        if c.type_name != e.type_name {
             return Err(BagError::TopicType {
                 topic: topic.to_string(),
                 existing: c.type_name.to_string(),
-                new: M::TYPE.to_string(),
+                new: e.type_name.to_string(),
             });
         }
         let header = mcap::records::MessageHeader {
@@ -273,7 +326,7 @@ impl BagWriter {
         c.sequence = c.sequence.wrapping_add(1);
         c.count += 1;
         let path = self.writing.clone();
-        self.inner()?.write_to_known_channel(&header, &payload).map_err(|e| self.fail(&path, e))?;
+        self.inner()?.write_to_known_channel(&header, payload).map_err(|e| self.fail(&path, e))?;
         self.count += 1;
         self.unflushed = true;
         self.time_range = Some(match self.time_range {

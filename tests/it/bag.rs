@@ -764,3 +764,42 @@ fn every_standard_msg_file_parses_and_its_rosbag2_schema_round_trips() {
     }
     assert!(with_deps > 50);
 }
+
+#[test]
+fn a_recorder_thread_records_and_survives_a_full_disk() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("rec.mcap");
+    let rec = bag::Recorder::start(&path, &WriterOptions::default(), 1000).unwrap();
+    let t = std::thread::scope(|s| {
+        s.spawn(|| {
+            for k in 0..300u32 {
+                assert!(rec.record("/impacts", k as u64 * 1000, k as u64 * 1000, &impact(k)));
+            }
+        })
+        .join()
+    });
+    assert!(t.is_ok());
+    let r = rec.stop();
+    assert!(r.error.is_none(), "{:?}", r.error);
+    assert_eq!((r.written, r.dropped), (300, 0));
+    assert_eq!(r.summary.unwrap().message_count, 300);
+    assert_eq!(bag::inputs(&bag::read_bag(&path, &ReadOptions::default()).unwrap()).impacts.len(), 300);
+
+    // Disk full: the recording stops with a typed error, the caller keeps going.
+    if Path::new("/dev/full").exists() {
+        let opts = WriterOptions { flush_interval: Duration::from_millis(10), ..WriterOptions::default() };
+        let rec = bag::Recorder::start(Path::new("/dev/full"), &opts, 100).unwrap();
+        let t0 = Instant::now();
+        let mut k = 0u32;
+        while !rec.failed() && t0.elapsed() < Duration::from_secs(10) {
+            rec.record("/impacts", k as u64, k as u64, &impact(k));
+            k += 1;
+            std::thread::sleep(Duration::from_millis(1));
+        }
+        assert!(rec.failed(), "writing to /dev/full never failed");
+        assert!(!rec.record("/impacts", 0, 0, &impact(0)), "dropped once stopped");
+        let r = rec.stop();
+        assert!(r.error.as_ref().is_some_and(|e| e.is_disk_full()), "{:?}", r.error);
+        assert!(r.dropped >= 1 && r.summary.is_none());
+    }
+}
