@@ -803,3 +803,38 @@ fn a_recorder_thread_records_and_survives_a_full_disk() {
         assert!(r.dropped >= 1 && r.summary.is_none());
     }
 }
+
+#[test]
+fn unchunked_and_lz4_bags_read_too() {
+    let dir = tempfile::tempdir().unwrap();
+    // Unchunked (schemas, channels and messages at the top level), as some writers do.
+    let path = dir.path().join("flat.mcap");
+    {
+        let f = std::io::BufWriter::new(std::fs::File::create(&path).unwrap());
+        let mut w = mcap::WriteOptions::new().profile("ros2").use_chunks(false).create(f).unwrap();
+        let s = w.add_schema(Impact::TYPE, "ros2msg", Impact::definition().as_bytes()).unwrap();
+        let c = w.add_channel(s, "/impacts", "cdr", &Default::default()).unwrap();
+        for k in 0..10u32 {
+            let h = mcap::records::MessageHeader {
+                channel_id: c,
+                sequence: k,
+                log_time: 10 - k as u64,
+                publish_time: 0,
+            };
+            w.write_to_known_channel(&h, &cdr::encode(&impact(k)).unwrap()).unwrap();
+        }
+        w.finish().unwrap();
+    }
+    let b = bag::read_bag(&path, &ReadOptions::default()).unwrap();
+    let ins = bag::inputs(&b);
+    assert_eq!(ins.impacts.len(), 10);
+    assert_eq!(ins.impacts[0].msg, impact(9), "sorted by log time");
+    // lz4 chunks.
+    let p2 = dir.path().join("lz4.mcap");
+    let expect =
+        write_sample(&p2, &WriterOptions { compression: ChunkCompression::Lz4, ..WriterOptions::default() });
+    assert_eq!(bag::read_bag(&p2, &ReadOptions::default()).unwrap().messages.len(), expect.len());
+    let out = py(&["decode", p2.to_str().unwrap()], None);
+    assert_eq!(out["compression"], serde_json::json!(["lz4"]));
+    assert_eq!(out["messages"].as_array().unwrap().len(), expect.len());
+}
