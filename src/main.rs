@@ -145,6 +145,18 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+    /// Turn an experiment script (YAML: timed impacts and projectiles) into an
+    /// MCAP bag of input messages (/impacts, /projectiles), stamped with simulated time.
+    Impacts {
+        /// The experiment script (see scene/experiment.yaml).
+        script: PathBuf,
+        /// The bag to write (.mcap; a directory with --rosbag2-dir).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write a rosbag2 directory: OUT/OUT_0.mcap and OUT/metadata.yaml.
+        #[arg(long)]
+        rosbag2_dir: bool,
+    },
     /// Run the ROS 2 node: subscribes /impacts and /projectiles, publishes
     /// /fragments, /fracture_events, /tf, /tf_static and /markers; stops on
     /// Ctrl-C or SIGTERM.
@@ -238,6 +250,12 @@ enum Bench {
         /// Output directory.
         #[arg(long, default_value_os_t = app::source_dir().join("bench"))]
         out: PathBuf,
+    },
+    /// MCAP bag write and read throughput on a synthetic node recording.
+    Bag {
+        /// Simulated seconds to record (100 Hz /tf and /fragments).
+        #[arg(long, default_value_t = 60.0)]
+        seconds: f64,
     },
     /// Spring-integrator throughput on the cow (one and two layers).
     Springs {
@@ -616,6 +634,10 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emit!("{}", app::fracture_bench::convergence_table(&rows));
             }
         }
+        Command::Bench { which: Bench::Bag { seconds } } => {
+            let r = app::bench::bag(seconds)?;
+            emitln!("{}", json(&r)?);
+        }
         Command::Bench { which: Bench::Springs { steps } } => {
             let cfg = g.config()?;
             let rows = app::bench::springs(&cfg, steps)?;
@@ -646,6 +668,16 @@ fn run(cli: Cli) -> Result<(), Error> {
             app::accuracy::plot(&rows, &png)?;
             emit!("{}", app::accuracy::csv(&rows));
             emitln!("wrote {} and {}", csv.display(), png.display());
+        }
+        Command::Impacts { script, out, rosbag2_dir } => {
+            let r = app::impacts::impacts(&app::impacts::ImpactsOptions { script, out, rosbag2_dir })?;
+            emitln!(
+                "wrote {}: {} impacts, {} projectiles over {} s",
+                r.file.display(),
+                r.impacts,
+                r.projectiles,
+                r.duration
+            );
         }
         Command::Node { scene, localhost, name, window, step, max_impulse, fast, run_for, ros_args } => {
             let cfg = g.config()?;
