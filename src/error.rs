@@ -33,6 +33,9 @@ pub enum Error {
     /// non-finite body.
     #[error(transparent)]
     Rigid(#[from] RigidError),
+    /// The renderer refused its camera or options.
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
     /// The ROS 2 node could not start or run.
     #[error(transparent)]
     Ros(#[from] crate::ros::RosError),
@@ -59,6 +62,7 @@ impl Error {
             Error::Rigid(RigidError::Params(_) | RigidError::Mass { .. } | RigidError::Static { .. }) => 2,
             Error::Rigid(RigidError::NonFinite { .. }) => 1,
             Error::Ros(crate::ros::RosError::DomainId(_)) => 2,
+            Error::Render(_) => 2,
             Error::Ros(_) => 1,
             Error::Springs(SpringError::NonFinite { .. })
             | Error::Fracture(FractureError::Invariant { .. })

@@ -27,6 +27,7 @@ pub mod geom;
 pub mod mesh;
 pub mod msgs;
 pub mod pipeline;
+pub mod render;
 pub mod rigid;
 pub mod ros;
 pub mod scene;

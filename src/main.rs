@@ -52,6 +52,47 @@ enum Command {
         #[arg(long, default_value = "demo_out")]
         out: PathBuf,
     },
+    /// Render a scene (URDF or mesh file) to a PNG: software rasteriser, shaded, shadows.
+    Render {
+        /// A URDF (.urdf, .xml) or a mesh (.stl, .obj, .dae).
+        scene: PathBuf,
+        /// The PNG to write.
+        #[arg(long)]
+        out: PathBuf,
+        /// Image width, px.
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        /// Image height, px.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Simulate the scene this many seconds first (no input: objects settle), s.
+        #[arg(long, value_name = "T")]
+        at: Option<f64>,
+        /// Camera eye X,Y,Z, m (default: framed from --azimuth and --elevation).
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, value_name = "X,Y,Z")]
+        eye: Option<[f64; 3]>,
+        /// Point looked at X,Y,Z, m (default: the centre of the scene).
+        #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, value_name = "X,Y,Z")]
+        target: Option<[f64; 3]>,
+        /// Camera azimuth, degrees from +x towards +y [default: -62].
+        #[arg(long, allow_hyphen_values = true)]
+        azimuth: Option<f64>,
+        /// Camera elevation, degrees [default: 28].
+        #[arg(long, allow_hyphen_values = true)]
+        elevation: Option<f64>,
+        /// Vertical field of view, degrees [default: 35].
+        #[arg(long)]
+        fov: Option<f64>,
+        /// Title in the top left corner.
+        #[arg(long)]
+        title: Option<String>,
+        /// Anti-aliasing: samples per pixel along each axis (1 to 4).
+        #[arg(long, default_value_t = 3)]
+        supersample: u32,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
+    },
     /// Show a scene (URDF or mesh file): links, poses, visuals, cleaned-mesh reports.
     Inspect {
         /// A URDF (.urdf, .xml) or a mesh (.stl, .obj, .dae).
@@ -386,6 +427,48 @@ fn run(cli: Cli) -> Result<(), Error> {
             let cfg = g.config()?;
             let r = app::demo(&out, &cfg, tty)?;
             emit!("{r}");
+        }
+        Command::Render {
+            scene,
+            out,
+            width,
+            height,
+            at,
+            eye,
+            target,
+            azimuth,
+            elevation,
+            fov,
+            title,
+            supersample,
+            json: as_json,
+        } => {
+            let cfg = g.config()?;
+            let args = app::render::RenderArgs {
+                scene,
+                out,
+                width,
+                height,
+                at,
+                camera: app::render::CameraArgs { eye, target, azimuth, elevation, fov },
+                title,
+                supersample,
+            };
+            let r = app::render::run(&args, &cfg)?;
+            if as_json {
+                emitln!("{}", json(&r)?);
+            } else {
+                emitln!(
+                    "wrote {} ({} x {} px, {} drawables, {} triangles, t = {:.3} s; render {:.0} ms)",
+                    r.file.display(),
+                    r.width,
+                    r.height,
+                    r.drawables,
+                    r.triangles,
+                    r.time,
+                    r.render_s * 1e3
+                );
+            }
         }
         Command::Inspect { scene, json: as_json } => {
             let cfg = g.config()?;

@@ -10,6 +10,7 @@ pub mod fracture_bench;
 pub mod inspect;
 pub mod output;
 pub mod plot;
+pub mod render;
 pub mod shell;
 
 use std::path::PathBuf;
@@ -122,6 +123,17 @@ pub fn demo_experiment(
     duration: f64,
     bar: &indicatif::ProgressBar,
 ) -> Result<(crate::world::World, Vec<(String, String)>), Error> {
+    demo_experiment_observed(config, duration, bar, &mut |_| {})
+}
+
+/// [`demo_experiment`], calling `observe` with the world before every
+/// step and once at the end (the demo's pictures and timeline).
+pub fn demo_experiment_observed(
+    config: &Config,
+    duration: f64,
+    bar: &indicatif::ProgressBar,
+    observe: &mut dyn FnMut(&crate::world::World),
+) -> Result<(crate::world::World, Vec<(String, String)>), Error> {
     use crate::geom::V3;
     let scene = crate::scene::load(&default_scene(), config)?;
     let mut w = crate::world::World::from_scene(&scene, config, &crate::world::WorldParams::default())?;
@@ -154,9 +166,11 @@ pub fn demo_experiment(
             }
             next += 1;
         }
+        observe(&w);
         w.step()?;
         bar.inc(1);
     }
+    observe(&w);
     Ok((w, actions))
 }
 
@@ -221,8 +235,9 @@ impl std::fmt::Display for DemoReport {
 /// `shatter demo`: runs the pipeline, as far as it is built, on the bundled
 /// scene: loads it, cleans and analyses each breakable object, builds its
 /// thick shell, runs the scripted experiment ([`demo_experiment`], one
-/// second simulated), and writes `scene.json`, `summary.json` and
-/// `OBJECT_outer.obj` / `OBJECT_inner.obj` into `out`.
+/// second simulated), and writes `scene.json`, `summary.json`,
+/// `OBJECT_outer.obj` / `OBJECT_inner.obj` and the pictures `before.png`,
+/// `after.png` and `timeline.png` ([`render::demo_pictures`]) into `out`.
 pub fn demo(out: &std::path::Path, config: &Config, progress: bool) -> Result<DemoReport, Error> {
     let t0 = std::time::Instant::now();
     let bar = if progress { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
@@ -253,7 +268,10 @@ pub fn demo(out: &std::path::Path, config: &Config, progress: bool) -> Result<De
         shells.push(DemoShell { object: l.name.clone(), stats: sh.stats });
     }
     bar.set_message("the experiment: push, projectile, hammer, push");
-    let (world, actions) = demo_experiment(config, 1.0, &bar)?;
+    let mut rec = render::Recorder::default();
+    let (world, actions) = demo_experiment_observed(config, 1.0, &bar, &mut |w| rec.observe(w))?;
+    bar.set_message("pictures: before.png, after.png, timeline.png");
+    files.extend(render::demo_pictures(out, &scene, &rec, &world)?);
     let mut experiment = vec![];
     for o in &world.objects {
         let masses: Vec<f64> =

@@ -135,6 +135,9 @@ pub struct Object {
     /// After a hit it survived: its cracked shell and the body pose then
     /// (the cracks stay for the next hit).
     pub cracked: Option<(Box<Breakable>, nalgebra::Isometry3<f64>)>,
+    /// Once broken: each fragment body with its surface as it was added
+    /// (world frame then, m; `RigidWorld::pose` places it now).
+    pub surfaces: Vec<(BodyId, TriMesh)>,
 }
 
 /// What one [`World::step`] did.
@@ -205,6 +208,7 @@ impl World {
                         hits: vec![],
                         mass,
                         cracked: None,
+                        surfaces: vec![],
                     });
                 }
             }
@@ -361,6 +365,8 @@ impl World {
             let o = &mut self.objects[i];
             o.body = None;
             o.fragments = rep.bodies.iter().flatten().copied().collect();
+            o.surfaces =
+                rep.bodies.iter().zip(&frags).filter_map(|(b, f)| Some(((*b)?, f.surface.clone()))).collect();
             o.state = State::Broken;
             hit.fragments = o.fragments.len();
             hit.removed_mass = rep.removed_mass;
@@ -380,5 +386,58 @@ impl World {
         hit.wall_s = t0.elapsed().as_secs_f64();
         self.objects[i].hits.push(hit.clone());
         Ok(hit)
+    }
+
+    /// What to draw of the objects now: each intact (or surviving) object
+    /// in its URDF colour (its mesh's first triangle colour, else its
+    /// material's), each fragment body in [`crate::render::fragment_color`]
+    /// of the object's name and its fragment id; meshes in the world frame
+    /// of their insertion, poses from the rigid world (m). Static scenery is
+    /// not included (it is in the scene).
+    pub fn drawables(&self) -> Vec<crate::render::Drawable<'_>> {
+        use std::borrow::Cow;
+        let mut out = vec![];
+        for o in &self.objects {
+            if let Some(pose) = o.body.and_then(|b| self.rigid.pose(b)) {
+                let c = o.mesh.colors.first().copied().unwrap_or(o.material.color);
+                out.push(crate::render::Drawable::new(o.name.clone(), Cow::Borrowed(&o.mesh), pose, c));
+            }
+            for (b, mesh) in &o.surfaces {
+                let Some(pose) = self.rigid.pose(*b) else { continue };
+                let id = self.rigid.origin(*b).and_then(|x| x.1).unwrap_or(0);
+                let c = crate::render::fragment_color(&o.name, id);
+                out.push(crate::render::Drawable::new(
+                    format!("{}/{id}", o.name),
+                    Cow::Borrowed(mesh),
+                    pose,
+                    c,
+                ));
+            }
+        }
+        out
+    }
+
+    /// Fragment bodies in the rigid world now (the debris budget may have
+    /// removed some).
+    pub fn fragment_count(&self) -> usize {
+        self.objects
+            .iter()
+            .map(|o| o.fragments.iter().filter(|&&b| self.rigid.pose(b).is_some()).count())
+            .sum()
+    }
+
+    /// Kinetic energy of all rigid bodies (objects and fragments), J:
+    /// translational of the centre of mass plus rotational about it.
+    pub fn kinetic_energy(&self) -> f64 {
+        let mut e = 0.0;
+        for b in self.rigid.bodies() {
+            let (Some((m, _, inertia)), Some((v, w))) =
+                (self.rigid.mass_properties(b), self.rigid.velocity(b))
+            else {
+                continue;
+            };
+            e += 0.5 * m * v.norm_squared() + 0.5 * w.dot(&(inertia * w));
+        }
+        e
     }
 }

@@ -1,0 +1,491 @@
+//! `shatter render` and the demo's pictures: scenes and worlds to
+//! [`crate::render::Drawable`]s, the camera from the command line, the
+//! title and legend (plotters' text on the rendered buffer), PNG output,
+//! and the demo's `before.png`, `after.png` and `timeline.png`.
+
+use std::{
+    borrow::Cow,
+    path::{Path, PathBuf},
+    time::Instant,
+};
+
+use serde::Serialize;
+
+use crate::{
+    config::Config,
+    geom::{Aabb, P3},
+    mesh::Rgba,
+    render::{self, Camera, Drawable, Image, Paint, RenderError, RenderOptions, View},
+    scene::Scene,
+    world::{State, World, WorldParams},
+    Error,
+};
+
+/// Default grey of a link without a colour (sRGB).
+const NO_COLOR: Rgba = [0.7, 0.7, 0.7, 1.0];
+
+/// The camera options of the command line.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct CameraArgs {
+    /// Eye position, m (world); `None`: framed from the view angles.
+    pub eye: Option<[f64; 3]>,
+    /// Point looked at, m (world); `None`: the centre of the framed box.
+    pub target: Option<[f64; 3]>,
+    /// Azimuth of the eye, degrees from +x towards +y (default -62).
+    pub azimuth: Option<f64>,
+    /// Elevation of the eye, degrees (default 28).
+    pub elevation: Option<f64>,
+    /// Vertical field of view, degrees (default 35).
+    pub fov: Option<f64>,
+}
+
+impl CameraArgs {
+    /// The camera these options give for `drawables` (framing
+    /// [`render::framing_box`] unless an eye is given).
+    pub fn camera(&self, drawables: &[Drawable], width: u32, height: u32) -> Result<Camera, Error> {
+        self.camera_for(&render::framing_box(drawables), width, height)
+    }
+
+    /// The camera these options give for a framed box `bbox`, m.
+    pub fn camera_for(&self, bbox: &Aabb, width: u32, height: u32) -> Result<Camera, Error> {
+        let d = View::default();
+        for (what, v) in [("azimuth", self.azimuth), ("elevation", self.elevation), ("fov", self.fov)] {
+            if let Some(v) = v {
+                if !v.is_finite() {
+                    return Err(RenderError::Camera(format!("--{what} {v}: must be finite")).into());
+                }
+            }
+        }
+        if let Some(e) = self.elevation {
+            if e.abs() > 89.9 {
+                return Err(
+                    RenderError::Camera(format!("--elevation {e} deg: must be within +-89.9 deg")).into()
+                );
+            }
+        }
+        let vfov = self.fov.map_or(d.vfov, f64::to_radians);
+        let cam = match self.eye {
+            Some(e) => {
+                let target = self.target.map(P3::from).unwrap_or_else(|| {
+                    if bbox.is_empty() {
+                        P3::origin()
+                    } else {
+                        P3::from(bbox.center())
+                    }
+                });
+                Camera::look_at(P3::from(e), target, vfov, width, height)
+            }
+            None => {
+                let view = View {
+                    azimuth: self.azimuth.map_or(d.azimuth, f64::to_radians),
+                    elevation: self.elevation.map_or(d.elevation, f64::to_radians),
+                    vfov,
+                    margin: d.margin,
+                };
+                let mut cam = Camera::framing(bbox, &view, width, height);
+                if let Some(t) = self.target {
+                    let shift = P3::from(t) - cam.target;
+                    cam.target += shift;
+                    cam.eye += shift;
+                }
+                cam
+            }
+        };
+        cam.validate()?;
+        Ok(cam)
+    }
+}
+
+/// Options of `shatter render`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderArgs {
+    /// A URDF or a mesh file.
+    pub scene: PathBuf,
+    /// The PNG to write.
+    pub out: PathBuf,
+    /// Image width, px.
+    pub width: u32,
+    /// Image height, px.
+    pub height: u32,
+    /// Run the scene through the world for this many simulated seconds
+    /// first (no input: objects settle), s.
+    pub at: Option<f64>,
+    /// Camera.
+    pub camera: CameraArgs,
+    /// Title drawn in the top left corner.
+    pub title: Option<String>,
+    /// Samples per pixel along each axis (1..=4).
+    pub supersample: u32,
+}
+
+/// What `shatter render` did.
+#[derive(Debug, Clone, Serialize)]
+pub struct RenderReport {
+    /// The file written.
+    pub file: PathBuf,
+    /// Image size, px.
+    pub width: u32,
+    /// Image size, px.
+    pub height: u32,
+    /// Drawables rendered.
+    pub drawables: usize,
+    /// Triangles rendered.
+    pub triangles: usize,
+    /// Simulated time of the picture, s.
+    pub time: f64,
+    /// Camera eye, m.
+    pub eye: [f64; 3],
+    /// Camera target, m.
+    pub target: [f64; 3],
+    /// Wall time of the render alone, s.
+    pub render_s: f64,
+    /// Wall time in all, s.
+    pub seconds: f64,
+}
+
+/// True for a flat fixed link that nothing reaches below the top of: a floor.
+fn is_floor(b: &Aabb, others: &[Aabb]) -> bool {
+    let (dx, dy, dz) = (b.max[0] - b.min[0], b.max[1] - b.min[1], b.max[2] - b.min[2]);
+    let flat = dz <= 0.05 * dx.max(dy);
+    let below = others.iter().filter(|o| !o.is_empty()).all(|o| o.min[2] >= b.max[2] - 1e-3 * dx.max(dy));
+    flat && below && others.iter().any(|o| !o.is_empty())
+}
+
+/// The links of `scene` as drawables, placed at their world poses, in
+/// their URDF colours (per visual): the fixed links, and the breakable ones
+/// too if `breakables`. A floor (flat, lowest) gets the grid and is left
+/// out of the framing.
+pub fn scene_drawables(scene: &Scene, breakables: bool) -> Vec<Drawable<'_>> {
+    let links: Vec<_> = scene
+        .links
+        .iter()
+        .filter(|l| !l.mesh.triangles.is_empty() && (breakables || l.breakable.is_none()))
+        .collect();
+    let mut out: Vec<Drawable> = links
+        .iter()
+        .map(|l| {
+            let c = l.visuals.iter().find_map(|v| v.color).unwrap_or(NO_COLOR);
+            let mut d = Drawable::new(l.name.clone(), Cow::Borrowed(&l.mesh), l.world_pose, c);
+            d.paint = Paint::PerTriangle(c);
+            d
+        })
+        .collect();
+    let boxes: Vec<Aabb> = out.iter().map(|d| d.world_aabb()).collect();
+    for (i, d) in out.iter_mut().enumerate() {
+        let others: Vec<Aabb> = boxes.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, b)| *b).collect();
+        if links[i].breakable.is_none() && is_floor(&boxes[i], &others) {
+            d.grid = true;
+            d.frame = false;
+        }
+    }
+    out
+}
+
+/// Draws a title (top left) and a legend (bottom left: swatches of one or
+/// more colours and a label per row) onto `img` with the embedded font.
+pub fn annotate(img: &mut Image, title: Option<&str>, legend: &[(Vec<Rgba>, String)]) -> Result<(), Error> {
+    use plotters::prelude::*;
+    crate::app::plot::fonts();
+    let err = |e: &dyn std::fmt::Display| Error::Internal(format!("text: {e}"));
+    let (w, h) = (img.width, img.height);
+    let px = (h as f64 / 720.0).clamp(0.4, 4.0);
+    let sz = |v: f64| (v * px).round().max(1.0) as i32;
+    let root = BitMapBackend::with_buffer(&mut img.rgb, (w, h)).into_drawing_area();
+    let ink = RGBColor(30, 34, 40);
+    if let Some(t) = title {
+        let style = ("sans-serif", sz(26.0) as f64).into_font().color(&ink);
+        root.draw(&Text::new(t.to_string(), (sz(18.0), sz(14.0)), style)).map_err(|e| err(&e))?;
+    }
+    if !legend.is_empty() {
+        let row = sz(26.0);
+        let font = ("sans-serif", sz(17.0) as f64).into_font();
+        let sw = sz(14.0);
+        let swatches = legend.iter().map(|l| l.0.len().clamp(1, 5)).max().unwrap_or(1) as i32;
+        let text_w = legend
+            .iter()
+            .map(|l| font.box_size(&l.1).map(|b| b.0 as i32).unwrap_or(8 * l.1.len() as i32))
+            .max()
+            .unwrap_or(0);
+        let pw = sz(12.0) * 3 + swatches * (sw + sz(3.0)) + text_w;
+        let ph = row * legend.len() as i32 + sz(12.0);
+        let (x0, y0) = (sz(16.0), h as i32 - ph - sz(16.0));
+        root.draw(&Rectangle::new([(x0, y0), (x0 + pw, y0 + ph)], WHITE.mix(0.78).filled()))
+            .map_err(|e| err(&e))?;
+        root.draw(&Rectangle::new([(x0, y0), (x0 + pw, y0 + ph)], RGBColor(170, 170, 170).stroke_width(1)))
+            .map_err(|e| err(&e))?;
+        for (k, (colors, label)) in legend.iter().enumerate() {
+            let y = y0 + sz(6.0) + row * k as i32 + (row - sw) / 2;
+            let mut x = x0 + sz(12.0);
+            for c in colors.iter().take(5) {
+                let rgb = RGBColor((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8);
+                root.draw(&Rectangle::new([(x, y), (x + sw, y + sw)], rgb.filled())).map_err(|e| err(&e))?;
+                root.draw(&Rectangle::new([(x, y), (x + sw, y + sw)], ink.mix(0.5).stroke_width(1)))
+                    .map_err(|e| err(&e))?;
+                x += sw + sz(3.0);
+            }
+            let tx = x0 + sz(12.0) * 2 + swatches * (sw + sz(3.0));
+            let style = font.clone().color(&ink).pos(plotters::style::text_anchor::Pos::new(
+                plotters::style::text_anchor::HPos::Left,
+                plotters::style::text_anchor::VPos::Center,
+            ));
+            root.draw(&Text::new(label.clone(), (tx, y + sw / 2), style)).map_err(|e| err(&e))?;
+        }
+    }
+    root.present().map_err(|e| err(&e))?;
+    Ok(())
+}
+
+/// Writes `img` as a PNG, atomically.
+pub fn write_image(path: &Path, img: &Image) -> Result<(), Error> {
+    crate::app::plot::write_png(path, &img.rgb, img.width, img.height)
+}
+
+/// `shatter render`: loads `args.scene` (URDF or mesh) through
+/// [`crate::scene::load`], optionally runs it through the world for
+/// `args.at` seconds (no input), renders it and writes the PNG.
+pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
+    let t0 = Instant::now();
+    // Check the cheap things before loading anything.
+    if !(1..=16384).contains(&args.width) || !(1..=16384).contains(&args.height) {
+        return Err(RenderError::Size { width: args.width, height: args.height }.into());
+    }
+    if let Some(t) = args.at {
+        if !(t.is_finite() && (0.0..=3600.0).contains(&t)) {
+            return Err(RenderError::Options(format!("--at {t} s: must be within 0 to 3600 s")).into());
+        }
+    }
+    let options = RenderOptions { supersample: args.supersample, ..Default::default() };
+    options.validate()?;
+    let scene = crate::scene::load(&args.scene, config)?;
+    let world = match args.at {
+        Some(t) => {
+            let mut w = World::from_scene(&scene, config, &WorldParams::default())?;
+            while w.time() < t - 1e-12 {
+                w.step()?;
+            }
+            Some(w)
+        }
+        None => None,
+    };
+    let mut drawables = scene_drawables(&scene, world.is_none());
+    if let Some(w) = &world {
+        drawables.extend(w.drawables());
+    }
+    let cam = args.camera.camera(&drawables, args.width, args.height)?;
+    let t1 = Instant::now();
+    let mut img = render::render(&drawables, &cam, &options)?;
+    let render_s = t1.elapsed().as_secs_f64();
+    annotate(&mut img, args.title.as_deref(), &[])?;
+    write_image(&args.out, &img)?;
+    Ok(RenderReport {
+        file: args.out.clone(),
+        width: img.width,
+        height: img.height,
+        drawables: drawables.len(),
+        triangles: drawables.iter().map(|d| d.mesh.triangles.len()).sum(),
+        time: world.as_ref().map_or(0.0, |w| w.time()),
+        eye: cam.eye.into(),
+        target: cam.target.into(),
+        render_s,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// One sample of the demo's timeline.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct TimelineSample {
+    /// Simulated time, s.
+    pub time: f64,
+    /// Fragment bodies.
+    pub fragments: usize,
+    /// Kinetic energy of all bodies, J.
+    pub kinetic_energy: f64,
+}
+
+/// What the demo records while it runs: the objects at the first
+/// observation (owned copies) and the timeline.
+#[derive(Debug, Clone, Default)]
+pub struct Recorder {
+    /// The objects' drawables when first observed (t = 0).
+    pub before: Vec<Drawable<'static>>,
+    /// One sample per observation.
+    pub timeline: Vec<TimelineSample>,
+}
+
+impl Recorder {
+    /// Records the world now (the first call also keeps its drawables).
+    pub fn observe(&mut self, w: &World) {
+        if self.timeline.is_empty() {
+            self.before = w
+                .drawables()
+                .into_iter()
+                .map(|d| Drawable { mesh: Cow::Owned(d.mesh.into_owned()), ..d })
+                .collect();
+        }
+        self.timeline.push(TimelineSample {
+            time: w.time(),
+            fragments: w.fragment_count(),
+            kinetic_energy: w.kinetic_energy(),
+        });
+    }
+}
+
+/// Picture size of the demo, px.
+pub const DEMO_SIZE: (u32, u32) = (1280, 720);
+
+/// The legend rows of `world`'s objects: intact ones in their colour,
+/// broken ones with their first fragments' colours and the count.
+fn legend(world: &World) -> Vec<(Vec<Rgba>, String)> {
+    world
+        .objects
+        .iter()
+        .map(|o| {
+            let mat = o.material.name.replace('_', " ");
+            match o.state {
+                State::Broken => {
+                    let ids: Vec<u32> =
+                        o.fragments.iter().filter_map(|&b| world.rigid.origin(b)?.1).collect();
+                    let colors = ids.iter().take(5).map(|&i| render::fragment_color(&o.name, i)).collect();
+                    (colors, format!("{} ({mat}): broken into {} fragments", o.name, o.fragments.len()))
+                }
+                s => {
+                    let c = o.mesh.colors.first().copied().unwrap_or(o.material.color);
+                    let what = if s == State::Survived { "hit, did not break" } else { "intact" };
+                    (vec![c], format!("{} ({mat}): {what}", o.name))
+                }
+            }
+        })
+        .collect()
+}
+
+/// The demo's pictures into `out`: `before.png` (the objects as first
+/// recorded), `after.png` (`world` now, fragments coloured, with a legend)
+/// and `timeline.png` (fragment count and kinetic energy over time), all
+/// from one camera framing the table and both states.
+pub fn demo_pictures(
+    out: &Path,
+    scene: &Scene,
+    rec: &Recorder,
+    world: &World,
+) -> Result<Vec<PathBuf>, Error> {
+    let (w, h) = DEMO_SIZE;
+    let fixed = scene_drawables(scene, false);
+    let mut before = fixed.clone();
+    before.extend(rec.before.iter().cloned());
+    let mut after = fixed;
+    after.extend(world.drawables());
+    let bbox = render::framing_box(&before).union(&render::framing_box(&after));
+    let cam = CameraArgs::default().camera_for(&bbox, w, h)?;
+    let options = RenderOptions::default();
+    let mut files = vec![];
+    let names: Vec<&str> = world.objects.iter().map(|o| o.name.as_str()).collect();
+    let t0 = rec.timeline.first().map_or(0.0, |s| s.time);
+    let mut img = render::render(&before, &cam, &options)?;
+    annotate(&mut img, Some(&format!("t = {t0:.2} s: {} on the table", names.join(", "))), &[])?;
+    let p = out.join("before.png");
+    write_image(&p, &img)?;
+    files.push(p);
+    let mut img = render::render(&after, &cam, &options)?;
+    let broken: Vec<&str> =
+        world.objects.iter().filter(|o| o.state == State::Broken).map(|o| o.name.as_str()).collect();
+    let title = if broken.is_empty() {
+        format!("t = {:.2} s: nothing broke", world.time())
+    } else {
+        format!(
+            "t = {:.2} s: {} broken, {} fragments",
+            world.time(),
+            broken.join(", "),
+            world.fragment_count()
+        )
+    };
+    annotate(&mut img, Some(&title), &legend(world))?;
+    let p = out.join("after.png");
+    write_image(&p, &img)?;
+    files.push(p);
+    let p = out.join("timeline.png");
+    timeline_plot(&rec.timeline, &breaks(world), &p)?;
+    files.push(p);
+    Ok(files)
+}
+
+/// The hits that broke an object: (time s, object name).
+fn breaks(world: &World) -> Vec<(f64, String)> {
+    let mut v: Vec<(f64, String)> = world
+        .objects
+        .iter()
+        .flat_map(|o| o.hits.iter().filter(|h| h.broke).map(|h| (h.time, o.name.clone())))
+        .collect();
+    v.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
+    v
+}
+
+/// Plots fragment count (top panel) and kinetic energy (J, bottom panel)
+/// over simulated time (s), with a marker line per breaking hit, to `path`.
+pub fn timeline_plot(samples: &[TimelineSample], events: &[(f64, String)], path: &Path) -> Result<(), Error> {
+    use plotters::prelude::*;
+    crate::app::plot::fonts();
+    let err = |e: &dyn std::fmt::Display| Error::Internal(format!("plot: {e}"));
+    let (w, h) = (1100u32, 700u32);
+    let mut buf = vec![0u8; (w * h * 3) as usize];
+    {
+        let root = BitMapBackend::with_buffer(&mut buf, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| err(&e))?;
+        let root = root.titled("The demo over simulated time", ("sans-serif", 24)).map_err(|e| err(&e))?;
+        let (top, bottom) = root.split_vertically(h as i32 / 2 - 20);
+        let t1 = samples.last().map_or(1.0, |s| s.time).max(1e-3);
+        let nmax = samples.iter().map(|s| s.fragments).max().unwrap_or(0).max(1) as f64 * 1.1;
+        let emax = samples.iter().map(|s| s.kinetic_energy).fold(0.0, f64::max).max(1e-6) * 1.1;
+        let event_color = RGBColor(200, 60, 40);
+        for (area, label, ymax, color, is_count) in [
+            (&top, "fragment bodies", nmax, RGBColor(40, 90, 180), true),
+            (&bottom, "kinetic energy, J", emax, RGBColor(30, 140, 80), false),
+        ] {
+            let mut chart = ChartBuilder::on(area)
+                .margin(12)
+                .x_label_area_size(40)
+                .y_label_area_size(70)
+                .build_cartesian_2d(0.0..t1, 0.0..ymax)
+                .map_err(|e| err(&e))?;
+            chart
+                .configure_mesh()
+                .x_desc("simulated time, s")
+                .y_desc(label)
+                .label_style(("sans-serif", 15))
+                .draw()
+                .map_err(|e| err(&e))?;
+            let pts: Vec<(f64, f64)> = if is_count {
+                // A step line: counts change between samples.
+                let mut v = vec![];
+                for (k, s) in samples.iter().enumerate() {
+                    if k > 0 {
+                        v.push((s.time, samples[k - 1].fragments as f64));
+                    }
+                    v.push((s.time, s.fragments as f64));
+                }
+                v
+            } else {
+                samples.iter().map(|s| (s.time, s.kinetic_energy)).collect()
+            };
+            chart.draw_series(LineSeries::new(pts, color.stroke_width(2))).map_err(|e| err(&e))?;
+            for (t, name) in events {
+                chart
+                    .draw_series(LineSeries::new(
+                        vec![(*t, 0.0), (*t, ymax)],
+                        event_color.mix(0.6).stroke_width(1),
+                    ))
+                    .map_err(|e| err(&e))?;
+                if is_count {
+                    chart
+                        .draw_series(std::iter::once(Text::new(
+                            format!("{name} breaks"),
+                            (*t + 0.005 * t1, ymax * 0.97),
+                            ("sans-serif", 14).into_font().color(&event_color),
+                        )))
+                        .map_err(|e| err(&e))?;
+                }
+            }
+        }
+        root.present().map_err(|e| err(&e))?;
+    }
+    crate::app::plot::write_png(path, &buf, w, h)
+}
