@@ -66,7 +66,7 @@ enum Command {
         #[arg(long, default_value_t = 720)]
         height: u32,
         /// Simulate the scene this many seconds first (no input: objects settle), s.
-        #[arg(long, value_name = "T")]
+        #[arg(long, value_name = "T", allow_hyphen_values = true)]
         at: Option<f64>,
         /// Camera eye X,Y,Z, m (default: framed from --azimuth and --elevation).
         #[arg(long, value_parser = parse_vec3, allow_hyphen_values = true, value_name = "X,Y,Z")]
@@ -81,7 +81,7 @@ enum Command {
         #[arg(long, allow_hyphen_values = true)]
         elevation: Option<f64>,
         /// Vertical field of view, degrees [default: 35].
-        #[arg(long)]
+        #[arg(long, allow_hyphen_values = true)]
         fov: Option<f64>,
         /// Title in the top left corner.
         #[arg(long)]

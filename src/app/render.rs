@@ -56,6 +56,14 @@ impl CameraArgs {
                 }
             }
         }
+        if let Some(f) = self.fov {
+            if !(0.1..=170.0).contains(&f) {
+                return Err(RenderError::Camera(format!(
+                    "--fov {f} deg: vertical field of view must be 0.1 to 170 deg"
+                ))
+                .into());
+            }
+        }
         if let Some(e) = self.elevation {
             if e.abs() > 89.9 {
                 return Err(
@@ -181,6 +189,20 @@ pub fn scene_drawables(scene: &Scene, breakables: bool) -> Vec<Drawable<'_>> {
     out
 }
 
+/// The default render options for `drawables`: the ground plane in the
+/// colour of the scene's floor (the first drawable with the grid), so that
+/// the floor continues to the horizon.
+pub fn options_for(drawables: &[Drawable], supersample: u32) -> RenderOptions {
+    let mut o = RenderOptions { supersample, ..Default::default() };
+    if let Some(d) = drawables.iter().find(|d| d.grid) {
+        let c = match d.paint {
+            Paint::Uniform(c) | Paint::PerTriangle(c) => c,
+        };
+        o.ground_color = [c[0], c[1], c[2]];
+    }
+    o
+}
+
 /// Draws a title (top left) and a legend (bottom left: swatches of one or
 /// more colours and a label per row) onto `img` with the embedded font.
 pub fn annotate(img: &mut Image, title: Option<&str>, legend: &[(Vec<Rgba>, String)]) -> Result<(), Error> {
@@ -254,8 +276,7 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
             return Err(RenderError::Options(format!("--at {t} s: must be within 0 to 3600 s")).into());
         }
     }
-    let options = RenderOptions { supersample: args.supersample, ..Default::default() };
-    options.validate()?;
+    RenderOptions { supersample: args.supersample, ..Default::default() }.validate()?;
     let scene = crate::scene::load(&args.scene, config)?;
     let world = match args.at {
         Some(t) => {
@@ -272,6 +293,7 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
         drawables.extend(w.drawables());
     }
     let cam = args.camera.camera(&drawables, args.width, args.height)?;
+    let options = options_for(&drawables, args.supersample);
     let t1 = Instant::now();
     let mut img = render::render(&drawables, &cam, &options)?;
     let render_s = t1.elapsed().as_secs_f64();
@@ -376,7 +398,7 @@ pub fn demo_pictures(
     after.extend(world.drawables());
     let bbox = render::framing_box(&before).union(&render::framing_box(&after));
     let cam = CameraArgs::default().camera_for(&bbox, w, h)?;
-    let options = RenderOptions::default();
+    let options = options_for(&before, RenderOptions::default().supersample);
     let mut files = vec![];
     let names: Vec<&str> = world.objects.iter().map(|o| o.name.as_str()).collect();
     let t0 = rec.timeline.first().map_or(0.0, |s| s.time);

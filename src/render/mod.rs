@@ -498,3 +498,64 @@ pub fn hsv(h: f64, s: f64, v: f64) -> [f32; 3] {
     };
     [r as f32, g as f32, b as f32]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn fragment_colors_are_stable_and_distinct() {
+        assert_eq!(fragment_color("vase", 3), fragment_color("vase", 3));
+        let c: Vec<Rgba> = (0..8).map(|i| fragment_color("vase", i)).collect();
+        for i in 0..c.len() {
+            for j in 0..i {
+                let d: f32 = (0..3).map(|k| (c[i][k] - c[j][k]).abs()).sum();
+                assert!(d > 0.08, "fragments {i} and {j}: {:?} vs {:?}", c[i], c[j]);
+            }
+        }
+        assert_ne!(fragment_color("vase", 0), fragment_color("glass", 0));
+    }
+
+    #[test]
+    fn framing_puts_every_corner_inside_the_image() {
+        let b = Aabb { min: [-0.6, -0.4, 0.0], max: [0.6, 0.4, 0.75] };
+        let cam = Camera::framing(&b, &View::default(), 640, 360);
+        let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+        for k in 0..8 {
+            let q = P3::new(
+                if k & 1 == 0 { b.min[0] } else { b.max[0] },
+                if k & 2 == 0 { b.min[1] } else { b.max[1] },
+                if k & 4 == 0 { b.min[2] } else { b.max[2] },
+            );
+            let p = cam.project(&q).unwrap();
+            for j in 0..2 {
+                lo[j] = lo[j].min(p[j]);
+                hi[j] = hi[j].max(p[j]);
+            }
+        }
+        assert!(lo[0] >= 0.0 && lo[1] >= 0.0 && hi[0] <= 640.0 && hi[1] <= 360.0, "{lo:?} {hi:?}");
+        // Tight in one direction at least (the margin is 6%), and centred.
+        let fill = ((hi[0] - lo[0]) / 640.0).max((hi[1] - lo[1]) / 360.0);
+        assert!(fill > 0.9, "fills {fill}");
+        assert!(((lo[0] + hi[0]) / 2.0 - 320.0).abs() < 1.0 && ((lo[1] + hi[1]) / 2.0 - 180.0).abs() < 1.0);
+    }
+
+    #[test]
+    fn bad_camera_and_options_are_refused() {
+        let c = Camera::look_at(P3::new(1.0, 0.0, 0.0), P3::origin(), 0.7, 10, 10);
+        assert!(c.validate().is_ok());
+        assert!(Camera { width: 0, ..c }.validate().is_err());
+        assert!(Camera { eye: P3::origin(), ..c }.validate().is_err());
+        assert!(Camera { vfov: 0.0, ..c }.validate().is_err());
+        assert!(Camera { up: V3::x(), ..c }.validate().is_err());
+        assert!(RenderOptions { supersample: 0, ..Default::default() }.validate().is_err());
+        let m = TriMesh {
+            positions: vec![P3::new(f64::NAN, 0.0, 0.0)],
+            triangles: vec![[0, 0, 0]],
+            colors: vec![],
+        };
+        let d = Drawable::new("nan", Cow::Owned(m), Isometry3::identity(), [1.0; 4]);
+        let e = render(&[d], &c, &RenderOptions::default()).unwrap_err();
+        assert!(e.to_string().contains("'nan'"), "{e}");
+    }
+}

@@ -40,6 +40,19 @@ fn demo_runs_on_the_bundled_scene() {
         }
     }
     assert!(broken >= 1, "nothing broke: {s}");
+    // The pictures: before, after (1280 x 720) and the timeline plot.
+    for name in ["before.png", "after.png", "timeline.png"] {
+        let p = dir.path().join("out").join(name);
+        let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(&p).unwrap()));
+        let info = dec.read_info().unwrap().info().clone();
+        assert!(info.width >= 640 && info.height >= 360, "{name}: {} x {}", info.width, info.height);
+        assert!(out.contains(name), "{out}");
+    }
+    let (before, after) = (
+        std::fs::read(dir.path().join("out/before.png")).unwrap(),
+        std::fs::read(dir.path().join("out/after.png")).unwrap(),
+    );
+    assert_ne!(before, after, "the after picture shows no change");
 }
 
 #[test]
