@@ -21,6 +21,9 @@ struct WorldTri {
     grid: bool,
 }
 
+/// A triangle with its sort key (a depth, m).
+type Keyed = (f64, Tri);
+
 /// A projected triangle, ready to rasterise.
 struct Tri {
     /// Sample-space x, y of the corners.
@@ -427,7 +430,7 @@ impl<'o> Renderer<'o> {
             fog: (0.75 * extent, 3.0 * extent + 2.0 * d_eye),
             background: [lin3(options.background[0]), lin3(options.background[1])],
         };
-        let (mut opaque, mut clear): (Vec<(f64, Tri)>, Vec<(f64, Tri)>) = (vec![], vec![]);
+        let (mut opaque, mut clear): (Vec<Keyed>, Vec<Keyed>) = (vec![], vec![]);
         for t in &world {
             r.project(t, &mut |zmin, zc, tri| {
                 if tri.alpha >= 0.999 {
@@ -522,7 +525,7 @@ impl<'o> Renderer<'o> {
                 continue;
             }
             let area = (s[1][0] - s[0][0]) * (s[2][1] - s[0][1]) - (s[1][1] - s[0][1]) * (s[2][0] - s[0][0]);
-            if !(area.abs() > 1e-12) {
+            if area.is_nan() || area.abs() <= 1e-12 {
                 continue;
             }
             let inv = 1.0 / area;
@@ -665,7 +668,7 @@ impl<'o> Renderer<'o> {
                     hi = f64::NEG_INFINITY;
                 }
             }
-            if !(hi >= lo) {
+            if hi.is_nan() || lo.is_nan() || hi < lo {
                 continue;
             }
             let xa = ceil(lo - 0.5).max(0.0) as usize;
@@ -807,7 +810,7 @@ impl<'o> Renderer<'o> {
 /// floor() without a libm call (x86-64 baseline has no rounding instruction).
 #[inline]
 fn floor(x: f64) -> f64 {
-    if !(x.abs() < 4.0e15) {
+    if x.is_nan() || x.abs() >= 4.0e15 {
         return x;
     }
     let i = x as i64 as f64;
