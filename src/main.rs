@@ -348,6 +348,22 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// The software renderer: the bundled scene and a 100k-triangle scene at
+    /// 1280 x 720, supersampling 1 to 3, all threads and one.
+    Render {
+        /// Renders per row (median).
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        /// Image width, px.
+        #[arg(long, default_value_t = 1280)]
+        width: u32,
+        /// Image height, px.
+        #[arg(long, default_value_t = 720)]
+        height: u32,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Loading and cleaning a mesh (default: the Stanford bunny from tests/data).
     Load {
         /// Mesh file.
@@ -686,6 +702,15 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("{}", json(&rows)?);
             } else {
                 emit!("{}", app::fracture_bench::convergence_table(&rows));
+            }
+        }
+        Command::Bench { which: Bench::Render { runs, width, height, json: as_json } } => {
+            let cfg = g.config()?;
+            let rows = app::render::bench(&cfg, width, height, runs)?;
+            if as_json {
+                emitln!("{}", json(&rows)?);
+            } else {
+                emit!("{}", app::render::bench_table(&rows));
             }
         }
         Command::Bench { which: Bench::Springs { steps } } => {

@@ -511,3 +511,121 @@ pub fn timeline_plot(samples: &[TimelineSample], events: &[(f64, String)], path:
     }
     crate::app::plot::write_png(path, &buf, w, h)
 }
+
+/// One row of `shatter bench render`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RenderBenchRow {
+    /// Scene name.
+    pub scene: String,
+    /// Triangles drawn (without the ground plane).
+    pub triangles: usize,
+    /// Image size, px.
+    pub width: u32,
+    /// Image size, px.
+    pub height: u32,
+    /// Samples per pixel along each axis.
+    pub supersample: u32,
+    /// Worker threads.
+    pub threads: usize,
+    /// Shadow map side, texels (0: none).
+    pub shadow_map: u32,
+    /// Median wall time of a render, s.
+    pub median_s: f64,
+    /// Fastest render, s.
+    pub min_s: f64,
+}
+
+/// `shatter bench render`: the bundled scene (about 22k triangles) and a
+/// 100k-triangle scene (the Stanford bunny, cow, spot and an icosphere) at
+/// `width` x `height`, supersampling 1 to 3, all threads and one thread;
+/// `runs` renders per row (median and fastest).
+pub fn bench(config: &Config, width: u32, height: u32, runs: usize) -> Result<Vec<RenderBenchRow>, Error> {
+    let runs = runs.max(1);
+    let scene = crate::scene::load(&crate::app::default_scene(), config)?;
+    let mut heavy_meshes = vec![];
+    for (name, file) in [("bunny", "stanford-bunny.obj"), ("cow", "cow.obj"), ("spot", "spot.obj")] {
+        let path = crate::app::source_dir().join("tests/data").join(file);
+        let s = crate::scene::load(&path, config)?;
+        let l = s.links.into_iter().next().ok_or_else(|| Error::Internal(format!("{file}: no link")))?;
+        heavy_meshes.push((name, l.mesh));
+    }
+    heavy_meshes.push(("sphere", crate::mesh::primitives::icosphere(5)));
+    // Side by side, each scaled to about 0.5 m and standing on z = 0.
+    let mut heavy = vec![];
+    for (k, (name, m)) in heavy_meshes.iter().enumerate() {
+        let b = m.aabb();
+        let s = 0.5 / (0..3).map(|j| b.max[j] - b.min[j]).fold(1e-9, f64::max);
+        let mut mesh = m.clone();
+        for p in &mut mesh.positions {
+            *p = P3::new((p.x - b.center()[0]) * s, (p.y - b.center()[1]) * s, (p.z - b.min[2]) * s);
+        }
+        let c = render::fragment_color(name, k as u32);
+        heavy.push(Drawable::new(
+            *name,
+            Cow::Owned(mesh),
+            nalgebra::Isometry3::translation(0.6 * k as f64, 0.0, 0.0),
+            c,
+        ));
+    }
+    let bundled = scene_drawables(&scene, true);
+    let mut rows = vec![];
+    let pools: Vec<(usize, rayon::ThreadPool)> = [0usize, 1]
+        .iter()
+        .map(|&n| {
+            let p = rayon::ThreadPoolBuilder::new()
+                .num_threads(n)
+                .build()
+                .map_err(|e| Error::Internal(e.to_string()))?;
+            Ok((p.current_num_threads(), p))
+        })
+        .collect::<Result<_, Error>>()?;
+    for (name, ds) in [("bundled scene", &bundled), ("bunny+cow+spot+sphere", &heavy)] {
+        let cam = CameraArgs::default().camera(ds, width, height)?;
+        for ss in [1u32, 2, 3] {
+            for (threads, pool) in &pools {
+                if *threads == 1 && ss != 3 {
+                    continue;
+                }
+                let options = options_for(ds, ss);
+                let mut times = vec![];
+                for _ in 0..runs {
+                    let t = Instant::now();
+                    pool.install(|| render::render(ds, &cam, &options))?;
+                    times.push(t.elapsed().as_secs_f64());
+                }
+                times.sort_by(f64::total_cmp);
+                rows.push(RenderBenchRow {
+                    scene: name.to_string(),
+                    triangles: ds.iter().map(|d| d.mesh.triangles.len()).sum(),
+                    width,
+                    height,
+                    supersample: ss,
+                    threads: *threads,
+                    shadow_map: options.shadow_map,
+                    median_s: times[times.len() / 2],
+                    min_s: times[0],
+                });
+            }
+        }
+    }
+    Ok(rows)
+}
+
+/// The Markdown table of [`bench`] rows.
+pub fn bench_table(rows: &[RenderBenchRow]) -> String {
+    let mut s = String::from("| scene | triangles | image | supersample | threads | median ms | min ms |\n|---|---|---|---|---|---|---|\n");
+    for r in rows {
+        s.push_str(&format!(
+            "| {} | {} | {} x {} | {} | {} | {:.0} | {:.0} |\n",
+            r.scene,
+            r.triangles,
+            r.width,
+            r.height,
+            r.supersample,
+            r.threads,
+            r.median_s * 1e3,
+            r.min_s * 1e3
+        ));
+    }
+    s
+}

@@ -105,7 +105,9 @@ fn lin3(c: [f32; 3]) -> [f32; 3] {
     [srgb_to_linear(c[0]), srgb_to_linear(c[1]), srgb_to_linear(c[2])]
 }
 
-/// An orthographic depth map seen from the key light.
+/// An orthographic depth map seen from the key light, stored in 4 x 4
+/// texel blocks (one 64-byte cache line each: a filtered lookup touches
+/// one or two lines instead of eight).
 struct ShadowMap {
     n: usize,
     depth: Vec<f32>,
@@ -117,6 +119,11 @@ struct ShadowMap {
 }
 
 impl ShadowMap {
+    #[inline]
+    fn index(&self, x: usize, y: usize) -> usize {
+        (((y >> 2) * (self.n >> 2) + (x >> 2)) << 4) | ((y & 3) << 2) | (x & 3)
+    }
+
     fn build(tris: &[WorldTri], region: &Aabb, light: V3, n: usize, softness: f64) -> ShadowMap {
         let lf = -light;
         let helper = if lf.cross(&V3::z()).norm() < 1e-6 { V3::x() } else { V3::z() };
@@ -134,6 +141,7 @@ impl ShadowMap {
                 hi[j] = hi[j].max(q.dot(axis));
             }
         }
+        let n = n.div_ceil(4).max(1) * 4;
         let side = (hi[0] - lo[0]).max(hi[1] - lo[1]).max(1e-9);
         let texel = side / n as f64;
         let mut sm = ShadowMap {
@@ -177,7 +185,7 @@ impl ShadowMap {
             // Smaller than a texel: mark the texel it falls in.
             let (cx, cy) = ((xmin + xmax) * 0.5, (ymin + ymax) * 0.5);
             if cx >= 0.0 && cy >= 0.0 && cx < n && cy < n {
-                let i = cy as usize * self.n + cx as usize;
+                let i = self.index(cx as usize, cy as usize);
                 let d = s.iter().map(|v| v[2]).fold(f64::INFINITY, f64::min) as f32;
                 self.depth[i] = self.depth[i].min(d);
             }
@@ -197,7 +205,7 @@ impl ShadowMap {
                     continue;
                 }
                 let d = (w0 * s[0][2] + w1 * s[1][2] + w2 * s[2][2]) as f32;
-                let i = y * self.n + x;
+                let i = self.index(x, y);
                 if d < self.depth[i] {
                     self.depth[i] = d;
                 }
@@ -231,7 +239,7 @@ impl ShadowMap {
             if xi < 0.0 || yi < 0.0 || xi >= self.n as f64 || yi >= self.n as f64 {
                 return 1.0;
             }
-            if d <= self.depth[yi as usize * self.n + xi as usize] {
+            if d <= self.depth[self.index(xi as usize, yi as usize)] {
                 1.0
             } else {
                 0.0
