@@ -257,9 +257,19 @@ pub fn annotate(img: &mut Image, title: Option<&str>, legend: &[(Vec<Rgba>, Stri
     Ok(())
 }
 
-/// Writes `img` as a PNG, atomically.
+/// Writes `img` as a PNG (best compression, adaptive filters), atomically.
 pub fn write_image(path: &Path, img: &Image) -> Result<(), Error> {
-    crate::app::plot::write_png(path, &img.rgb, img.width, img.height)
+    let mut bytes = Vec::new();
+    {
+        let mut e = png::Encoder::new(&mut bytes, img.width, img.height);
+        e.set_color(png::ColorType::Rgb);
+        e.set_depth(png::BitDepth::Eight);
+        e.set_compression(png::Compression::Best);
+        e.set_adaptive_filter(png::AdaptiveFilterType::Adaptive);
+        let mut enc = e.write_header().map_err(|e| Error::Internal(format!("png: {e}")))?;
+        enc.write_image_data(&img.rgb).map_err(|e| Error::Internal(format!("png: {e}")))?;
+    }
+    crate::app::output::write_atomic(path, &bytes)
 }
 
 /// `shatter render`: loads `args.scene` (URDF or mesh) through
@@ -470,6 +480,7 @@ pub fn timeline_plot(samples: &[TimelineSample], events: &[(f64, String)], path:
                 .map_err(|e| err(&e))?;
             chart
                 .configure_mesh()
+                .light_line_style(WHITE)
                 .x_desc("simulated time, s")
                 .y_desc(label)
                 .label_style(("sans-serif", 15))
@@ -509,7 +520,7 @@ pub fn timeline_plot(samples: &[TimelineSample], events: &[(f64, String)], path:
         }
         root.present().map_err(|e| err(&e))?;
     }
-    crate::app::plot::write_png(path, &buf, w, h)
+    write_image(path, &Image { width: w, height: h, rgb: buf })
 }
 
 /// One row of `shatter bench render`.

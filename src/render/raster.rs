@@ -396,7 +396,10 @@ impl<'o> Renderer<'o> {
         let framed = if framed.is_empty() { all } else { framed };
         let extent = if framed.is_empty() { 1.0 } else { framed.diagonal().max(1e-6) };
         let center = if framed.is_empty() { [0.0; 3] } else { framed.center() };
-        let grid = if options.grid > 0.0 { options.grid } else { 10f64.powf((extent / 3.0).log10().floor()) };
+        // Automatic grid: a power of ten from the viewing distance (the same
+        // camera gives the same grid whatever is in view).
+        let d_view = (camera.eye - camera.target).norm().max(1e-9);
+        let grid = if options.grid > 0.0 { options.grid } else { 10f64.powf(floor((d_view / 12.0).log10())) };
         // Shadow casters: the opaque triangles.
         let shadow = (options.shadow_map > 0 && !world.is_empty()).then(|| {
             let casters: Vec<WorldTri> = world.iter().filter(|t| t.alpha >= 0.999).cloned().collect();
@@ -625,8 +628,9 @@ impl<'o> Renderer<'o> {
     fn grid_darkening(&self, p: &P3, z: f64) -> f32 {
         let footprint = z * self.ss as f64 / self.focal_s;
         let mut k = 1.0f32;
-        for (spacing, strength, width) in [(self.grid, 0.14f32, 0.012), (10.0 * self.grid, 0.30, 0.004)] {
-            let fade = (1.5 - 8.0 * footprint / spacing).clamp(0.0, 1.0) as f32;
+        for (spacing, strength, width) in [(self.grid, 0.14f32, 0.012), (10.0 * self.grid, 0.20, 0.0025)] {
+            // Full strength down to 20 px between lines, gone at 10 px.
+            let fade = (2.0 - 20.0 * footprint / spacing).clamp(0.0, 1.0) as f32;
             if fade <= 0.0 {
                 continue;
             }
