@@ -203,9 +203,38 @@ pub fn options_for(drawables: &[Drawable], supersample: u32) -> RenderOptions {
     o
 }
 
-/// Draws a title (top left) and a legend (bottom left: swatches of one or
-/// more colours and a label per row) onto `img` with the embedded font.
-pub fn annotate(img: &mut Image, title: Option<&str>, legend: &[(Vec<Rgba>, String)]) -> Result<(), Error> {
+/// Rings around drawables that are too small to see in `cam`'s picture
+/// (under 8 px across): (x px, y px, colour).
+pub fn small_markers(drawables: &[Drawable], cam: &Camera) -> Vec<(f64, f64, Rgba)> {
+    let mut out = vec![];
+    for d in drawables {
+        let b = d.world_aabb();
+        if b.is_empty() {
+            continue;
+        }
+        let c = P3::from(b.center());
+        let Some(p) = cam.project(&c) else { continue };
+        let size = cam.focal() * b.diagonal() / p[2];
+        let inside = p[0] >= 0.0 && p[1] >= 0.0 && p[0] < cam.width as f64 && p[1] < cam.height as f64;
+        if size < 8.0 && inside {
+            let color = match d.paint {
+                Paint::Uniform(c) | Paint::PerTriangle(c) => c,
+            };
+            out.push((p[0], p[1], color));
+        }
+    }
+    out
+}
+
+/// Draws a title (top left), a legend (bottom left: swatches of one or
+/// more colours and a label per row) and rings at `markers` (x px, y px,
+/// colour) onto `img` with the embedded font.
+pub fn annotate(
+    img: &mut Image,
+    title: Option<&str>,
+    legend: &[(Vec<Rgba>, String)],
+    markers: &[(f64, f64, Rgba)],
+) -> Result<(), Error> {
     use plotters::prelude::*;
     crate::app::plot::fonts();
     let err = |e: &dyn std::fmt::Display| Error::Internal(format!("text: {e}"));
@@ -214,6 +243,13 @@ pub fn annotate(img: &mut Image, title: Option<&str>, legend: &[(Vec<Rgba>, Stri
     let sz = |v: f64| (v * px).round().max(1.0) as i32;
     let root = BitMapBackend::with_buffer(&mut img.rgb, (w, h)).into_drawing_area();
     let ink = RGBColor(30, 34, 40);
+    for &(x, y, c) in markers {
+        let rgb = RGBColor((c[0] * 255.0) as u8, (c[1] * 255.0) as u8, (c[2] * 255.0) as u8);
+        let at = (x.round() as i32, y.round() as i32);
+        root.draw(&Circle::new(at, sz(11.0), ink.mix(0.6).stroke_width(sz(3.0) as u32)))
+            .map_err(|e| err(&e))?;
+        root.draw(&Circle::new(at, sz(11.0), rgb.stroke_width(sz(2.0) as u32))).map_err(|e| err(&e))?;
+    }
     if let Some(t) = title {
         let style = ("sans-serif", sz(26.0) as f64).into_font().color(&ink);
         root.draw(&Text::new(t.to_string(), (sz(18.0), sz(14.0)), style)).map_err(|e| err(&e))?;
@@ -307,7 +343,7 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
     let t1 = Instant::now();
     let mut img = render::render(&drawables, &cam, &options)?;
     let render_s = t1.elapsed().as_secs_f64();
-    annotate(&mut img, args.title.as_deref(), &[])?;
+    annotate(&mut img, args.title.as_deref(), &[], &small_markers(&drawables, &cam))?;
     write_image(&args.out, &img)?;
     Ok(RenderReport {
         file: args.out.clone(),
@@ -413,7 +449,7 @@ pub fn demo_pictures(
     let names: Vec<&str> = world.objects.iter().map(|o| o.name.as_str()).collect();
     let t0 = rec.timeline.first().map_or(0.0, |s| s.time);
     let mut img = render::render(&before, &cam, &options)?;
-    annotate(&mut img, Some(&format!("t = {t0:.2} s: {} on the table", names.join(", "))), &[])?;
+    annotate(&mut img, Some(&format!("t = {t0:.2} s: {} on the table", names.join(", "))), &[], &[])?;
     let p = out.join("before.png");
     write_image(&p, &img)?;
     files.push(p);
@@ -430,7 +466,8 @@ pub fn demo_pictures(
             world.fragment_count()
         )
     };
-    annotate(&mut img, Some(&title), &legend(world))?;
+    let dynamic = world.drawables();
+    annotate(&mut img, Some(&title), &legend(world), &small_markers(&dynamic, &cam))?;
     let p = out.join("after.png");
     write_image(&p, &img)?;
     files.push(p);
