@@ -722,6 +722,28 @@ impl<'o> Renderer<'o> {
         for py in 0..rows_px {
             let bg = self.background_row(y0 + py * ss + ss / 2);
             for px in 0..w {
+                // Most pixels see one triangle (or none): shade once at the centre.
+                let first = ids[py * ss * sw + px * ss];
+                let uniform = (0..ss).all(|sy| {
+                    let row = (py * ss + sy) * sw + px * ss;
+                    ids[row..row + ss].iter().all(|&i| i == first)
+                });
+                if uniform {
+                    let c = if first == u32::MAX {
+                        bg
+                    } else {
+                        let t = &self.opaque[first as usize];
+                        let (cx, cy) =
+                            ((px * ss) as f64 + 0.5 * ss as f64, (y0 + py * ss) as f64 + 0.5 * ss as f64);
+                        let (p, nrm, z) = self.surface(t, cx, cy);
+                        self.shade(t, &p, nrm, z, (cy as usize).min(self.sh - 1))
+                    };
+                    for sy in 0..ss {
+                        let row = (py * ss + sy) * sw + px * ss;
+                        color[row..row + ss].fill(c);
+                    }
+                    continue;
+                }
                 groups.clear();
                 for sy in 0..ss {
                     for sx in 0..ss {
