@@ -192,8 +192,17 @@ pub fn scene_drawables(scene: &Scene, breakables: bool) -> Vec<Drawable<'_>> {
 /// The default render options for `drawables`: the ground plane in the
 /// colour of the scene's floor (the first drawable with the grid), so that
 /// the floor continues to the horizon.
+///
+/// The ground plane lies at the rigid world's ground height (where
+/// objects would come to rest; default z = 0) or just under the lowest
+/// drawable if that is lower.
 pub fn options_for(drawables: &[Drawable], supersample: u32) -> RenderOptions {
     let mut o = RenderOptions { supersample, ..Default::default() };
+    let all = drawables.iter().fold(Aabb::EMPTY, |b, d| b.union(&d.world_aabb()));
+    if !all.is_empty() {
+        let h = WorldParams::default().rigid.ground_height.unwrap_or(all.min[2]);
+        o.ground = render::Ground::At(h.min(all.min[2]) - 1e-4 * all.diagonal().max(1e-6));
+    }
     if let Some(d) = drawables.iter().find(|d| d.grid) {
         let c = match d.paint {
             Paint::Uniform(c) | Paint::PerTriangle(c) => c,
@@ -323,6 +332,13 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
         }
     }
     RenderOptions { supersample: args.supersample, ..Default::default() }.validate()?;
+    if args.scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap")) {
+        return Err(RenderError::Options(format!(
+            "{}: rendering a moment of a bag is not supported yet (give a URDF or a mesh)",
+            args.scene.display()
+        ))
+        .into());
+    }
     let scene = crate::scene::load(&args.scene, config)?;
     let world = match args.at {
         Some(t) => {

@@ -541,6 +541,25 @@ mod tests {
     }
 
     #[test]
+    fn triangle_lists_become_meshes() {
+        let pts = [
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [0.0, 0.0, 1.0],
+            [1.0, 0.0, 1.0],
+            [0.0, 1.0, 1.0],
+            [9.0; 3],
+        ];
+        let cols: Vec<Rgba> = (0..7).map(|k| [k as f32 / 7.0, 0.0, 0.0, 1.0]).collect();
+        let m = mesh_from_triangle_list(&pts, &cols);
+        assert_eq!(m.triangles, vec![[0, 1, 2], [3, 4, 5]]);
+        assert_eq!(m.positions.len(), 6);
+        assert_eq!(m.colors, vec![cols[0], cols[3]]);
+        assert!(mesh_from_triangle_list(&pts[..6], &[]).colors.is_empty());
+    }
+
+    #[test]
     fn bad_camera_and_options_are_refused() {
         let c = Camera::look_at(P3::new(1.0, 0.0, 0.0), P3::origin(), 0.7, 10, 10);
         assert!(c.validate().is_ok());

@@ -248,6 +248,13 @@ fn cli_bad_input_is_exit_2_with_one_line() {
         assert_eq!(err.trim().lines().count(), 1, "{args:?}: {err}");
         assert!(err.starts_with("error: ") && err.contains(what), "{args:?}: {err}");
     }
+    let bag = dir.path().join("run.mcap");
+    std::fs::write(&bag, b"\x89MCAP0\r\n").unwrap();
+    let mut c = shatter();
+    c.arg("render").arg(&bag).arg("--out").arg(&out);
+    let (code, _, err) = run(c);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("run.mcap") && err.contains("bag"), "{err}");
     let mut c = shatter();
     c.arg("render").arg(dir.path().join("missing.urdf")).arg("--out").arg(&out);
     let (code, _, err) = run(c);
