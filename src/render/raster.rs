@@ -218,12 +218,16 @@ impl ShadowMap {
     fn lit(&self, p: &P3, g: &V3) -> f32 {
         let (lr, lu, lf) = self.basis;
         let towards = if g.dot(&lf) > 0.0 { -g } else { *g };
-        let q = p.coords + towards * (1.5 * self.texel);
+        // Normal offset and depth bias grow as the surface turns edge-on to
+        // the light (slope-scaled), against acne at the shadow terminator.
+        let c = towards.dot(&lf).abs().max(0.05);
+        let tan = ((1.0 - c * c).sqrt() / c).min(6.0);
+        let q = p.coords + towards * (self.texel * (1.5 + 1.5 * (1.0 - c)));
         let (u, v) = (
             (q.dot(&lr) - self.origin[0]) / self.texel - 0.5,
             (q.dot(&lu) - self.origin[1]) / self.texel - 0.5,
         );
-        let d = (q.dot(&lf) - 1.5 * self.texel) as f32;
+        let d = (q.dot(&lf) - self.texel * (1.5 + tan)) as f32;
         let r = 0.5 * self.softness;
         let mut sum = 0.0f32;
         for (ox, oy) in [(-r, -r), (r, -r), (-r, r), (r, r)] {
@@ -591,6 +595,12 @@ impl<'o> Renderer<'o> {
         }
         let ndl = n.dot(&self.light) as f32;
         let lit = if ndl > 0.0 { self.shadow.as_ref().map_or(1.0, |s| s.lit(p, &t.geo)) } else { 0.0 };
+        // The shadow terminator: a smooth normal can face the light on a
+        // face that does not; fade the key light out with the face itself
+        // so that coarse meshes show no lit/shadowed facets there.
+        let gl = t.geo.dot(&self.light) as f32;
+        let ramp = (gl / 0.35).clamp(0.0, 1.0);
+        let lit = lit * ramp * ramp * (3.0 - 2.0 * ramp);
         let diffuse = l.intensity * ndl.max(0.0) * lit;
         let fill = l.fill * (n.dot(&self.fill) as f32).max(0.0);
         let ambient = l.ambient * (0.75 + 0.25 * n.z as f32);
