@@ -33,6 +33,9 @@ pub enum Error {
     /// non-finite body.
     #[error(transparent)]
     Rigid(#[from] RigidError),
+    /// The renderer refused its camera or options.
+    #[error(transparent)]
+    Render(#[from] crate::render::RenderError),
     /// The ROS 2 node could not start or run.
     #[error(transparent)]
     Ros(#[from] crate::ros::RosError),
@@ -74,6 +77,7 @@ impl Error {
                 | crate::ros::RosError::Args(_)
                 | crate::ros::RosError::Param(_),
             ) => 2,
+            Error::Render(_) => 2,
             Error::Ros(_) => 1,
             Error::Bag(e) => {
                 if e.is_bad_input() {

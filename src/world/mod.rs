@@ -513,4 +513,33 @@ impl World {
         self.objects[i].hits.push(hit.clone());
         Ok(hit)
     }
+
+    /// What to draw of the objects now: each intact (or surviving) object
+    /// in its URDF colour (its mesh's first triangle colour, else its
+    /// material's), each fragment body in [`crate::render::fragment_color`]
+    /// of the object's name and its fragment id; meshes in the world frame
+    /// of their insertion, poses from the rigid world (m). Static scenery is
+    /// not included (it is in the scene).
+    pub fn drawables(&self) -> Vec<crate::render::Drawable<'_>> {
+        use std::borrow::Cow;
+        let mut out = vec![];
+        for o in &self.objects {
+            if let Some(pose) = o.body.and_then(|b| self.rigid.pose(b)) {
+                let c = o.mesh.colors.first().copied().unwrap_or(o.material.color);
+                out.push(crate::render::Drawable::new(o.name.clone(), Cow::Borrowed(&o.mesh), pose, c));
+            }
+            for f in &o.fragments {
+                let Some(pose) = self.rigid.pose(f.body) else { continue };
+                let c = crate::render::fragment_color(&o.name, f.id);
+                out.push(crate::render::Drawable::new(
+                    format!("{}/{}", o.name, f.id),
+                    Cow::Borrowed(&f.surface),
+                    pose * f.frame,
+                    c,
+                ));
+            }
+        }
+        out
+    }
+
 }

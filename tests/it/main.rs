@@ -8,6 +8,7 @@ mod common;
 mod fracture;
 mod meshes;
 mod msgs;
+mod render;
 mod rigid;
 mod ros;
 mod scene_urdf;
