@@ -46,6 +46,28 @@ pub fn auto_resolution(diagonal: f64, thickness: f64) -> f64 {
     (diagonal / 40.0).max(2.0 * thickness)
 }
 
+/// Active region of the spring stage (see [`crate::springs::region`]): only
+/// the points near an impact are integrated, the rest is held rigid.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActiveRegion {
+    /// Margin in metres, added to `margin_edges` median edge lengths, m.
+    pub margin: f64,
+    /// Margin in median outer rest-edge lengths of the object, unitless.
+    pub margin_edges: f64,
+    /// Wave-speed estimate, m/s; None: sqrt(E / rho) of the material.
+    pub wave_speed: Option<f64>,
+    /// Strain of a border spring, as a fraction of the material's tensile
+    /// failure strain, beyond which its held end becomes active, unitless.
+    pub grow_fraction: f64,
+}
+
+impl Default for ActiveRegion {
+    fn default() -> Self {
+        ActiveRegion { margin: 0.0, margin_edges: 3.0, wave_speed: None, grow_fraction: 1e-3 }
+    }
+}
+
 /// Everything that sets up one object's simulation (config struct, not a
 /// list of flags).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -64,6 +86,9 @@ pub struct Setup {
     pub fracture: FractureParams,
     /// Safety factor on the symplectic stability limit, unitless (< 1).
     pub stability_fraction: f64,
+    /// Active region of the spring stage; None: the whole object is
+    /// simulated.
+    pub active_region: Option<ActiveRegion>,
 }
 
 impl Default for Setup {
@@ -75,6 +100,7 @@ impl Default for Setup {
             layers: None,
             fracture: FractureParams::default(),
             stability_fraction: 0.9,
+            active_region: None,
         }
     }
 }
@@ -128,6 +154,31 @@ pub struct Breakable {
     pub substeps: u64,
 }
 
+/// The spring stage's region parameters for `region` on `model` (m, m/s)
+/// in `material` with tensile failure strain `failure_strain`.
+pub fn region_params(
+    region: &ActiveRegion,
+    model: &springs::SpringModel,
+    material: &Material,
+    failure_strain: f64,
+) -> Result<springs::RegionParams, Error> {
+    let mut lengths: Vec<f64> = (0..model.outer_springs).map(|s| model.rest_length[s]).collect();
+    lengths.sort_unstable_by(f64::total_cmp);
+    let median = lengths.get(lengths.len() / 2).copied().unwrap_or(0.0);
+    let bad = |what: String| Error::Springs(springs::SpringError::Input(what));
+    if !(region.margin_edges.is_finite() && region.margin_edges >= 0.0) {
+        return Err(bad(format!("active region margin must be >= 0 edges, got {}", region.margin_edges)));
+    }
+    if !(region.grow_fraction.is_finite() && region.grow_fraction >= 0.0) {
+        return Err(bad(format!("active region growth fraction must be >= 0, got {}", region.grow_fraction)));
+    }
+    Ok(springs::RegionParams {
+        margin: region.margin + region.margin_edges * median,
+        wave_speed: region.wave_speed.unwrap_or((material.youngs_modulus / material.density).sqrt()),
+        grow_strain: region.grow_fraction * failure_strain,
+    })
+}
+
 impl Breakable {
     /// Prepares `mesh` (clean, oriented, m) in `material`.
     pub fn new(mesh: &TriMesh, material: &Material, setup: &Setup) -> Result<Breakable, Error> {
@@ -170,6 +221,9 @@ impl Breakable {
         // One substep per call: a checkpoint every 32 substeps (a state copy
         // per substep would cost about a tenth of the step).
         sim.checkpoint_every = 32;
+        if let Some(ar) = &setup.active_region {
+            sim.enable_region(region_params(ar, &sim.model, material, fracture.tensile_strain)?)?;
+        }
         times.springs_build_s = t2.elapsed().as_secs_f64();
         if !(setup.stability_fraction > 0.0 && setup.stability_fraction <= 1.0) {
             return Err(Error::Springs(springs::SpringError::Input(format!(

@@ -9,9 +9,11 @@
 //! damping is documented in [`model`]; the integrators in [`sim`].
 
 pub mod model;
+pub mod region;
 pub mod sim;
 
 pub use model::{build, Layers, SpringError, SpringKind, SpringModel, SpringParams};
+pub use region::{Region, RegionParams, Seed};
 pub use sim::{
     Ground, Impulse, Integrator, Loads, Obstacle, PhaseTimes, Simulator, State, StepReport, StrainWatch,
 };

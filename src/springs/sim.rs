@@ -20,6 +20,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::model::{SpringError, SpringKind, SpringModel};
+use super::region::{Region, RegionParams};
 use crate::geom::{P3, V3};
 
 /// Positions and velocities of every point (structure of arrays), SI units.
@@ -141,6 +142,74 @@ fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64
     let d = x[b] - x[a];
     let l = d.norm();
     (l > 0.0).then(|| (a, b, l, d / l))
+}
+
+/// Fraction of impulse `imp` that falls in the substep [t, t + h).
+#[inline]
+fn impulse_fraction(imp: &Impulse, t: f64, h: f64) -> f64 {
+    if imp.duration > 0.0 {
+        let (s, e) = (imp.start.max(t), (imp.start + imp.duration).min(t + h));
+        ((e - s) / imp.duration).max(0.0)
+    } else if imp.start >= t && imp.start < t + h {
+        1.0
+    } else {
+        0.0
+    }
+}
+
+/// The points impulse `imp` acts on at positions `x`, with their
+/// unnormalised weights (1 - r/R) m_i, and the weights' sum: surface
+/// points within its radius, or the nearest surface point alone.
+fn impulse_weights(m: &SpringModel, x: &[P3], imp: &Impulse) -> (Vec<(usize, f64)>, f64) {
+    let p = P3::from(imp.point);
+    let weights: Vec<(usize, f64)> = if imp.radius > 0.0 {
+        (0..m.points)
+            .filter(|&i| m.surface[i])
+            .filter_map(|i| {
+                let r = (x[i] - p).norm();
+                (r < imp.radius).then(|| (i, (1.0 - r / imp.radius) * m.mass[i]))
+            })
+            .collect()
+    } else {
+        vec![]
+    };
+    let weights = if weights.is_empty() {
+        let near = (0..m.points)
+            .filter(|&i| m.surface[i])
+            .min_by(|&i, &k| (x[i] - p).norm().total_cmp(&(x[k] - p).norm()))
+            .unwrap_or(0);
+        vec![(near, 1.0)]
+    } else {
+        weights
+    };
+    let total = weights.iter().map(|w| w.1).sum();
+    (weights, total)
+}
+
+/// Adds the impulses' forces over the substep [t, t + h) to `external`
+/// (an impulse J over h is a force J / h), with the weights fixed at their
+/// start.
+#[allow(clippy::type_complexity)]
+fn add_impulses(
+    cache: &[Option<(Impulse, Vec<(usize, f64)>, f64)>],
+    loads: &Loads,
+    t: f64,
+    h: f64,
+    external: &mut [V3],
+) {
+    for (k, imp) in loads.impulses.iter().enumerate() {
+        let frac = impulse_fraction(imp, t, h);
+        if frac == 0.0 {
+            continue;
+        }
+        let Some(Some((_, weights, total))) = cache.get(k) else { continue };
+        let j = V3::from(imp.impulse) * frac;
+        for &(i, w) in weights {
+            if i < external.len() {
+                external[i] += j * (w / total / h);
+            }
+        }
+    }
 }
 
 /// Projects a point out of a surface with normal `n` moving at `vo` and
@@ -285,6 +354,9 @@ pub struct Simulator {
     pub over: Vec<(u32, f64)>,
     /// Largest outer strain at the last watched force evaluation, unitless.
     pub watched_max_strain: f64,
+    /// Spring force evaluations so far (springs evaluated per substep,
+    /// summed): the work measure of the active region.
+    pub spring_evaluations: u64,
     /// Steps between checkpoints of the state (a non-finite state is reset
     /// to the last checkpoint, at most this many steps old); 1: every step.
     pub checkpoint_every: u32,
@@ -297,6 +369,11 @@ pub struct Simulator {
     force: Vec<V3>,
     /// The external part of `force` (gravity, point forces, impulses, penalty ground), N.
     external: Vec<V3>,
+    /// The active region, if the simulation is limited to one.
+    region: Option<Region>,
+    /// Per impulse of the last loads: the impulse and its per-point weights
+    /// (point, unnormalised weight) and their sum, fixed when it started.
+    impulse_weights: Vec<Option<(Impulse, Vec<(usize, f64)>, f64)>>,
 }
 
 impl Simulator {
@@ -313,6 +390,7 @@ impl Simulator {
             track_strain: true,
             strain_watch: None,
             checkpoint_every: 1,
+            spring_evaluations: 0,
             steps_since_checkpoint: 0,
             over: vec![],
             watched_max_strain: f64::NEG_INFINITY,
@@ -320,6 +398,48 @@ impl Simulator {
             warm: vec![V3::zeros(); n],
             force: vec![V3::zeros(); n],
             external: vec![V3::zeros(); n],
+            region: None,
+            impulse_weights: vec![],
+        }
+    }
+
+    /// Limits the simulation to an active region (see [`super::region`]):
+    /// from now on only points near an impact are integrated. Only
+    /// symplectic Euler uses it (the implicit integrator dissolves it).
+    pub fn enable_region(&mut self, params: RegionParams) -> Result<(), SpringError> {
+        if !(params.margin.is_finite() && params.margin >= 0.0) {
+            return Err(SpringError::Input(format!(
+                "active region margin must be >= 0 m, got {}",
+                params.margin
+            )));
+        }
+        if !(params.wave_speed.is_finite() && params.wave_speed > 0.0) {
+            return Err(SpringError::Input(format!(
+                "active region wave speed must be positive, got {} m/s",
+                params.wave_speed
+            )));
+        }
+        if !(params.grow_strain.is_finite() && params.grow_strain >= 0.0) {
+            return Err(SpringError::Input(format!(
+                "active region growth strain must be >= 0, got {}",
+                params.grow_strain
+            )));
+        }
+        let mut r = Region::new(&self.model, params);
+        r.held_moving = self.state.v.iter().any(|v| *v != V3::zeros());
+        self.region = Some(r);
+        Ok(())
+    }
+
+    /// The active region, if any.
+    pub fn region(&self) -> Option<&Region> {
+        self.region.as_ref()
+    }
+
+    /// Ends the active region: every point is integrated from now on.
+    pub fn dissolve_region(&mut self) {
+        if let Some(r) = &mut self.region {
+            r.dissolve();
         }
     }
 
@@ -336,6 +456,12 @@ impl Simulator {
         self.last_finite.clone_from(&self.state);
         self.steps_since_checkpoint = 0;
         self.critical = None;
+        if let Some(r) = &mut self.region {
+            r.sync(&self.model);
+            // The state may have been moved from outside (a new hit): held
+            // points keep the velocities they have now.
+            r.held_moving = r.held_moving || self.state.v.iter().any(|v| *v != V3::zeros());
+        }
     }
 
     /// The model's damped stability limit of symplectic Euler, s (cached).
@@ -354,6 +480,16 @@ impl Simulator {
             Integrator::ImplicitEuler { .. } => 1,
         };
         let h = dt / sub as f64;
+        if let Some(r) = &mut self.region {
+            // Loads the region does not model: everything is simulated.
+            let implicit = matches!(self.integrator, Integrator::ImplicitEuler { .. });
+            if implicit || loads.ground.is_some() || !loads.obstacles.is_empty() || !loads.forces.is_empty() {
+                r.dissolve();
+            }
+            if loads.gravity != V3::zeros() {
+                r.held_moving = true;
+            }
+        }
         for _ in 0..sub {
             match self.integrator {
                 Integrator::SymplecticEuler => {
@@ -361,15 +497,42 @@ impl Simulator {
                     self.forces(loads, h);
                     let t1 = Instant::now();
                     self.times.forces_s += (t1 - t0).as_secs_f64();
-                    for i in 0..self.model.points {
-                        self.state.v[i] += self.force[i] * (h * self.model.inv_mass[i]);
-                        self.state.x[i] += self.state.v[i] * h;
+                    match &mut self.region {
+                        Some(r) if !r.dissolved => {
+                            let m = &self.model;
+                            let st = &mut self.state;
+                            for &i in &r.points {
+                                let i = i as usize;
+                                st.v[i] += self.force[i] * (h * m.inv_mass[i]);
+                                st.x[i] += st.v[i] * h;
+                            }
+                            if r.held_moving {
+                                // Held points: free flight (no spring force),
+                                // the same arithmetic as the full step.
+                                for i in 0..m.points {
+                                    if !r.active[i] {
+                                        let f = V3::zeros() + loads.gravity * m.mass[i];
+                                        st.v[i] += f * (h * m.inv_mass[i]);
+                                        st.x[i] += st.v[i] * h;
+                                    }
+                                }
+                            }
+                        }
+                        _ => {
+                            for i in 0..self.model.points {
+                                self.state.v[i] += self.force[i] * (h * self.model.inv_mass[i]);
+                                self.state.x[i] += self.state.v[i] * h;
+                            }
+                        }
                     }
                     self.times.integrate_s += t1.elapsed().as_secs_f64();
                     let t3 = Instant::now();
                     self.contacts(loads);
                     self.times.contacts_s += t3.elapsed().as_secs_f64();
                     self.state.time += h;
+                    if let Some(r) = &mut self.region {
+                        r.grow(self.state.time);
+                    }
                     rep.substeps += 1;
                 }
                 Integrator::ImplicitEuler { tolerance, max_iterations } => {
@@ -378,7 +541,14 @@ impl Simulator {
             }
         }
         let t4 = Instant::now();
-        let bad = self.state.first_non_finite();
+        let bad = match &self.region {
+            // Held points are in free flight from a finite state.
+            Some(r) if !r.dissolved => r.points.iter().map(|&i| i as usize).find(|&i| {
+                !(self.state.x[i].coords.iter().all(|c| c.is_finite())
+                    && self.state.v[i].iter().all(|c| c.is_finite()))
+            }),
+            _ => self.state.first_non_finite(),
+        };
         if let Some(point) = bad {
             let time = self.state.time;
             self.state = self.last_finite.clone();
@@ -452,98 +622,140 @@ impl Simulator {
     }
 
     /// Spring, damping, gravity and load forces at the current state, N.
+    /// With an active region, only for the active points (and only the
+    /// springs touching them are evaluated).
     fn forces(&mut self, loads: &Loads, h: f64) {
-        let m = &self.model;
-        let (x, v) = (&self.state.x, &self.state.v);
-        for i in 0..m.points {
-            self.external[i] = loads.gravity * m.mass[i];
-            self.force[i] = V3::zeros();
+        let t = self.state.time;
+        // Impulses: the per-point weights are fixed when an impulse starts
+        // (the contact patch), once, and seed the region there.
+        self.impulse_weights.resize(loads.impulses.len(), None);
+        for (k, imp) in loads.impulses.iter().enumerate() {
+            if impulse_fraction(imp, t, h) == 0.0 {
+                continue;
+            }
+            if matches!(&self.impulse_weights[k], Some((i, _, _)) if i == imp) {
+                continue;
+            }
+            let (w, total) = impulse_weights(&self.model, &self.state.x, imp);
+            if let Some(r) = self.region.as_mut().filter(|r| !r.dissolved) {
+                r.seed(P3::from(imp.point), t, &self.state.x, w.iter().map(|p| p.0));
+            }
+            self.impulse_weights[k] = Some((*imp, w, total));
         }
-        if let Some(w) = self.strain_watch {
+        let Simulator {
+            model: m,
+            state,
+            force,
+            external,
+            over,
+            region,
+            strain_watch,
+            watched_max_strain,
+            spring_evaluations,
+            ..
+        } = self;
+        let (x, v) = (&state.x, &state.v);
+        let region = region.as_mut().filter(|r| !r.dissolved);
+        if let Some(r) = region {
+            for &i in &r.points {
+                external[i as usize] = loads.gravity * m.mass[i as usize];
+                force[i as usize] = V3::zeros();
+            }
+            over.clear();
+            let mut best = f64::NEG_INFINITY;
+            let grow = r.params.grow_strain;
+            *spring_evaluations += r.springs.len() as u64;
+            let mut absorbed = V3::zeros();
+            for &s in &r.springs {
+                let s = s as usize;
+                let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
+                let l0 = m.rest_length[s];
+                let f = m.k[s] * (l - l0) + m.c[s] * (v[b] - v[a]).dot(&u);
+                // A held end's force is never read.
+                force[a] += u * f;
+                force[b] -= u * f;
+                let both = r.active[a] && r.active[b];
+                let e = (l - l0) / l0;
+                if !both {
+                    // The reaction on the held end is absorbed.
+                    absorbed += if r.active[a] { -u * f } else { u * f };
+                    if e.abs() > grow {
+                        r.pending.push(if r.active[a] { b as u32 } else { a as u32 });
+                    }
+                }
+                if let Some(w) = strain_watch {
+                    if m.kind[s] == SpringKind::Outer {
+                        best = best.max(e);
+                        // Splits only inside the region.
+                        if both && (e > w.tension || e < -w.compression) {
+                            over.push((s as u32, e));
+                        }
+                    }
+                }
+            }
+            r.absorbed += absorbed * h;
+            if strain_watch.is_some() {
+                if r.springs.len() < m.a.len() {
+                    // The held springs are at their rest length.
+                    best = best.max(0.0);
+                }
+                *watched_max_strain = best;
+            }
+            add_impulses(&self.impulse_weights, loads, t, h, external);
+            for &i in &r.points {
+                force[i as usize] += external[i as usize];
+            }
+            return;
+        }
+        for i in 0..m.points {
+            external[i] = loads.gravity * m.mass[i];
+            force[i] = V3::zeros();
+        }
+        *spring_evaluations += m.a.len() as u64;
+        if let Some(w) = strain_watch {
             // The same loop, also collecting the outer springs beyond the
             // thresholds (the fracture criterion reads them: no second pass).
-            self.over.clear();
+            over.clear();
             let mut best = f64::NEG_INFINITY;
             for s in 0..m.a.len() {
                 let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
                 let l0 = m.rest_length[s];
                 let f = m.k[s] * (l - l0) + m.c[s] * (v[b] - v[a]).dot(&u);
-                self.force[a] += u * f;
-                self.force[b] -= u * f;
+                force[a] += u * f;
+                force[b] -= u * f;
                 if m.kind[s] == SpringKind::Outer {
                     let e = (l - l0) / l0;
                     best = best.max(e);
                     if e > w.tension || e < -w.compression {
-                        self.over.push((s as u32, e));
+                        over.push((s as u32, e));
                     }
                 }
             }
-            self.watched_max_strain = best;
+            *watched_max_strain = best;
         } else {
             for s in 0..m.a.len() {
                 let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
                 let f = m.k[s] * (l - m.rest_length[s]) + m.c[s] * (v[b] - v[a]).dot(&u);
-                self.force[a] += u * f;
-                self.force[b] -= u * f;
+                force[a] += u * f;
+                force[b] -= u * f;
             }
         }
         for &(i, f) in &loads.forces {
             if i < m.points {
-                self.external[i] += f;
+                external[i] += f;
             }
         }
-        let t = self.state.time;
-        for imp in &loads.impulses {
-            // Fraction of the impulse that falls in [t, t + h).
-            let frac = if imp.duration > 0.0 {
-                let (s, e) = (imp.start.max(t), (imp.start + imp.duration).min(t + h));
-                ((e - s) / imp.duration).max(0.0)
-            } else if imp.start >= t && imp.start < t + h {
-                1.0
-            } else {
-                0.0
-            };
-            if frac == 0.0 {
-                continue;
-            }
-            let p = P3::from(imp.point);
-            let j = V3::from(imp.impulse) * frac;
-            let weights: Vec<(usize, f64)> = if imp.radius > 0.0 {
-                (0..m.points)
-                    .filter(|&i| m.surface[i])
-                    .filter_map(|i| {
-                        let r = (x[i] - p).norm();
-                        (r < imp.radius).then(|| (i, (1.0 - r / imp.radius) * m.mass[i]))
-                    })
-                    .collect()
-            } else {
-                vec![]
-            };
-            let weights = if weights.is_empty() {
-                let near = (0..m.points)
-                    .filter(|&i| m.surface[i])
-                    .min_by(|&i, &k| (x[i] - p).norm().total_cmp(&(x[k] - p).norm()))
-                    .unwrap_or(0);
-                vec![(near, 1.0)]
-            } else {
-                weights
-            };
-            let total: f64 = weights.iter().map(|w| w.1).sum();
-            for (i, w) in weights {
-                // An impulse J over h is a force J / h.
-                self.external[i] += j * (w / total / h);
-            }
-        }
+        add_impulses(&self.impulse_weights, loads, t, h, external);
         if let Some(Ground::Penalty { height, stiffness, damping }) = loads.ground {
             for i in 0..m.points {
                 let pen = height - x[i].z;
                 if pen > 0.0 {
-                    self.external[i].z += stiffness * pen - damping * v[i].z.min(0.0);
+                    external[i].z += stiffness * pen - damping * v[i].z.min(0.0);
                 }
             }
         }
         for i in 0..m.points {
-            self.force[i] += self.external[i];
+            force[i] += external[i];
         }
     }
 

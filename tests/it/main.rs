@@ -6,6 +6,7 @@ mod cli;
 mod common;
 mod fracture;
 mod meshes;
+mod region;
 mod rigid;
 mod ros;
 mod scene_urdf;
