@@ -263,6 +263,10 @@ enum Bench {
         /// Frames per cell.
         #[arg(long, default_value_t = 2)]
         frames: usize,
+        /// Limit the spring stage to an active region with this margin
+        /// (median edge lengths); default: the whole object.
+        #[arg(long)]
+        active_region: Option<f64>,
         /// Print JSON instead of the Markdown table.
         #[arg(long)]
         json: bool,
@@ -279,6 +283,25 @@ enum Bench {
         /// Also run each count piled 10 layers high.
         #[arg(long)]
         pile: bool,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Active regions against the full simulation: crack impulse, displacement
+    /// error and work on the tile, the cow and the vase.
+    Region {
+        /// Margins to try, median edge lengths.
+        #[arg(long, value_delimiter = ',', default_values_t = [1.0f64, 3.0, 6.0])]
+        margins: Vec<f64>,
+        /// Growth threshold: border-spring strain as a fraction of the failure strain.
+        #[arg(long, default_value_t = 1e-3)]
+        grow: f64,
+        /// Contact time the impulse is spread over, s.
+        #[arg(long, default_value_t = 1e-4)]
+        contact: f64,
+        /// Simulated time per trial, s.
+        #[arg(long, default_value_t = 0.002)]
+        time: f64,
         /// Print JSON instead of the Markdown table.
         #[arg(long)]
         json: bool,
@@ -575,13 +598,24 @@ fn run(cli: Cli) -> Result<(), Error> {
                 }
             }
         }
-        Command::Bench { which: Bench::Fracture { frames, json: as_json } } => {
+        Command::Bench { which: Bench::Fracture { frames, active_region, json: as_json } } => {
             let cfg = g.config()?;
-            let rows = app::fracture_bench::table2(&cfg, frames, tty)?;
+            let region = active_region
+                .map(|m| shatter::pipeline::ActiveRegion { margin_edges: m, ..Default::default() });
+            let rows = app::fracture_bench::table2(&cfg, frames, region, tty)?;
             if as_json {
                 emitln!("{}", json(&rows)?);
             } else {
                 emit!("{}", app::fracture_bench::table2_table(&rows));
+            }
+        }
+        Command::Bench { which: Bench::Region { margins, grow, contact, time, json: as_json } } => {
+            let cfg = g.config()?;
+            let rows = app::fracture_bench::region_study(&cfg, &margins, grow, contact, time, tty)?;
+            if as_json {
+                emitln!("{}", json(&rows)?);
+            } else {
+                emit!("{}", app::fracture_bench::region_table(&rows));
             }
         }
         Command::Bench {

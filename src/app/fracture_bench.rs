@@ -9,7 +9,7 @@ use crate::{
     fracture::Mode,
     geom::{P3, V3},
     mesh::{self, TriMesh},
-    pipeline::{Breakable, Resolution, Setup},
+    pipeline::{ActiveRegion, Breakable, Resolution, Setup},
     scene,
     shell::ShellParams,
     springs::{Impulse, Layers, Loads},
@@ -256,6 +256,8 @@ pub struct FrameRow {
     pub fracture_s: f64,
     /// Wall seconds per frame in fragment extraction (once per frame).
     pub fragments_s: f64,
+    /// Spring evaluations per frame (springs evaluated per substep, summed).
+    pub spring_evaluations_per_frame: f64,
 }
 
 /// The Table 2 models: a 600-vertex wall (ceramic), the cow (porcelain), an
@@ -297,8 +299,14 @@ pub fn split_all_edges(m: &TriMesh) -> TriMesh {
 
 /// Runs Table 2: each model in each mode, one spring layer, an impulse at
 /// its highest point pointing down (strong enough to break it), `frames`
-/// frames of 1/60 s.
-pub fn table2(config: &Config, frames: usize, progress: bool) -> Result<Vec<FrameRow>, Error> {
+/// frames of 1/60 s; with `region`, the spring stage limited to an active
+/// region.
+pub fn table2(
+    config: &Config,
+    frames: usize,
+    region: Option<ActiveRegion>,
+    progress: bool,
+) -> Result<Vec<FrameRow>, Error> {
     let models = table2_models(config)?;
     let bar = if progress {
         indicatif::ProgressBar::new((models.len() * 3) as u64)
@@ -314,6 +322,7 @@ pub fn table2(config: &Config, frames: usize, progress: bool) -> Result<Vec<Fram
                 resolution: Resolution::Input,
                 shell: ShellParams { thickness: *thickness, ..Default::default() },
                 layers: Some(Layers::One),
+                active_region: region,
                 ..Default::default()
             };
             setup.fracture.mode = mode;
@@ -367,6 +376,7 @@ pub fn table2(config: &Config, frames: usize, progress: bool) -> Result<Vec<Fram
                 springs_s: obj.times.springs_s / fr,
                 fracture_s: obj.times.fracture_s / fr,
                 fragments_s: frag_s / fr,
+                spring_evaluations_per_frame: obj.sim.spring_evaluations as f64 / fr,
             });
             bar.inc(1);
         }
@@ -378,7 +388,7 @@ pub fn table2(config: &Config, frames: usize, progress: bool) -> Result<Vec<Fram
 /// Markdown table of Table 2.
 pub fn table2_table(rows: &[FrameRow]) -> String {
     let mut s = String::from(
-        "| model | vertices/triangles | mode | frames/s | paper frames/s | substeps/frame | splits/frame | fragments | springs s/frame | fracture s/frame | fragments s/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| model | vertices/triangles | mode | frames/s | paper frames/s | substeps/frame | splits/frame | fragments | springs s/frame | fracture s/frame | fragments s/frame | spring evaluations/frame |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         let paper = match (r.model.as_str(), r.mode) {
@@ -393,7 +403,7 @@ pub fn table2_table(rows: &[FrameRow]) -> String {
             (_, Mode::Large) => "9",
         };
         s += &format!(
-            "| {} | {}/{} | {:?} | {:.2} | {} | {:.0} | {:.1} | {} | {:.3} | {:.4} | {:.4} |\n",
+            "| {} | {}/{} | {:?} | {:.2} | {} | {:.0} | {:.1} | {} | {:.3} | {:.4} | {:.4} | {:.3e} |\n",
             r.model,
             r.vertices,
             r.triangles,
@@ -405,7 +415,275 @@ pub fn table2_table(rows: &[FrameRow]) -> String {
             r.fragments,
             r.springs_s,
             r.fracture_s,
-            r.fragments_s
+            r.fragments_s,
+            r.spring_evaluations_per_frame
+        );
+    }
+    s
+}
+
+/// One object of the active-region study: mesh, material, shell thickness
+/// (m), hit point (m), unit direction, spread radius (m).
+type RegionCase = (String, TriMesh, Material, f64, P3, V3, f64);
+
+/// The objects of the active-region study: the convergence tile (32 x 32
+/// cells, 8 mm, hit at its centre from above), the cow (porcelain, 1% of its
+/// diagonal thick, hit at its highest point, down and slightly sideways, as
+/// in Table 2) and the vase (porcelain at its default thickness, hit on the
+/// belly towards its axis).
+pub fn region_cases(config: &Config) -> Result<Vec<RegionCase>, Error> {
+    let ceramic = config.materials.get("ceramic_tile", "the region study")?.clone();
+    let porcelain = config.materials.get("porcelain", "the region study")?.clone();
+    let dir = crate::app::source_dir().join("tests/data");
+    let s = scene::load(&dir.join("cow.obj"), config)?;
+    let cow = mesh::prepare("cow", &s.links[0].mesh, &config.mesh)?.mesh;
+    let cd = cow.aabb().diagonal();
+    let top = cow.positions.iter().copied().max_by(|a, b| a.z.total_cmp(&b.z)).unwrap_or(P3::origin());
+    let vase = mesh::prepare("vase", &crate::app::assets::vase(), &config.mesh)?.mesh;
+    let vt = porcelain.default_thickness;
+    Ok(vec![
+        ("tile".into(), tile(32)?, ceramic, 0.008, P3::origin(), -V3::z(), 0.01),
+        (
+            "cow".into(),
+            cow,
+            porcelain.clone(),
+            0.01 * cd,
+            top,
+            V3::new(0.3, 0.0, -1.0).normalize(),
+            0.05 * cd,
+        ),
+        ("vase".into(), vase, porcelain, vt, P3::new(0.072, 0.0, 0.09), -V3::x(), 0.01),
+    ])
+}
+
+/// One row of the active-region study.
+#[derive(Debug, Clone, Serialize)]
+pub struct RegionRow {
+    /// Object.
+    pub model: String,
+    /// Shell vertices.
+    pub vertices: usize,
+    /// Margin, median edge lengths (None: the full simulation).
+    pub margin_edges: Option<f64>,
+    /// Growth threshold, fraction of the tensile failure strain.
+    pub grow_fraction: f64,
+    /// Smallest impulse that starts a crack within the window, N*s
+    /// (bisection to 0.5%).
+    pub breaking_impulse: f64,
+    /// Change against the full simulation, %.
+    pub change_pct: f64,
+    /// Largest displacement of the full run at half its breaking impulse, m.
+    pub max_displacement: f64,
+    /// Largest position difference to the full run at that impulse (over the
+    /// points and 20 sample times), m.
+    pub max_displacement_error: f64,
+    /// Impulse the held part absorbed at that impulse, as a fraction of it.
+    pub absorbed_fraction: f64,
+    /// Spring evaluations of the run at that impulse, as a fraction of the
+    /// full run's (deterministic work ratio).
+    pub work_ratio: f64,
+    /// Wall time of that run over the full run's, measured back to back.
+    pub wall_ratio: f64,
+    /// Active points at the end of the window, as a fraction of all.
+    pub active_fraction: f64,
+}
+
+fn region_setup(thickness: f64, region: Option<ActiveRegion>) -> Setup {
+    let mut setup = Setup {
+        resolution: Resolution::Input,
+        shell: ShellParams { thickness, ..Default::default() },
+        layers: Some(Layers::One),
+        active_region: region,
+        ..Default::default()
+    };
+    setup.fracture.mode = Mode::Coarse;
+    setup.fracture.check_invariants = false;
+    setup
+}
+
+fn region_loads(obj: &Breakable, c: &RegionCase, j: f64, contact: f64) -> Loads {
+    Loads {
+        impulses: vec![Impulse {
+            point: obj.nearest_surface_point(c.4).into(),
+            impulse: (c.5 * j).into(),
+            radius: c.6,
+            start: 0.0,
+            duration: contact,
+        }],
+        ..Default::default()
+    }
+}
+
+/// Whether an impulse of `j` N*s cracks `c` within `time` s.
+fn cracks(
+    c: &RegionCase,
+    region: Option<ActiveRegion>,
+    j: f64,
+    contact: f64,
+    time: f64,
+) -> Result<bool, Error> {
+    let mut obj = Breakable::new(&c.1, &c.2, &region_setup(c.3, region))?;
+    let loads = region_loads(&obj, c, j, contact);
+    for _ in 0..20 {
+        obj.advance(time / 20.0, &loads)?;
+        if obj.fracture.stats.splits > 0 {
+            return Ok(true);
+        }
+    }
+    Ok(false)
+}
+
+fn bisect_crack(c: &RegionCase, region: Option<ActiveRegion>, contact: f64, time: f64) -> Result<f64, Error> {
+    let (mut lo, mut hi) = (0.0, 0.01);
+    while !cracks(c, region, hi, contact, time)? {
+        lo = hi;
+        hi *= 2.0;
+        if hi > 1e4 {
+            return Ok(f64::INFINITY);
+        }
+    }
+    if lo == 0.0 {
+        lo = hi / 2.0;
+        while cracks(c, region, lo, contact, time)? {
+            hi = lo;
+            lo /= 2.0;
+        }
+    }
+    while hi / lo > 1.005 {
+        let mid = (lo * hi).sqrt();
+        if cracks(c, region, mid, contact, time)? {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(hi)
+}
+
+/// Runs `c` at impulse `j` for `time` s in 20 chunks; the position samples,
+/// spring evaluations, wall time, absorbed impulse and the active fraction.
+#[allow(clippy::type_complexity)]
+fn region_probe(
+    c: &RegionCase,
+    region: Option<ActiveRegion>,
+    j: f64,
+    contact: f64,
+    time: f64,
+) -> Result<(Vec<Vec<P3>>, Vec<P3>, u64, f64, f64, f64), Error> {
+    let mut obj = Breakable::new(&c.1, &c.2, &region_setup(c.3, region))?;
+    let loads = region_loads(&obj, c, j, contact);
+    let mut samples = vec![];
+    let t0 = std::time::Instant::now();
+    let mut wall = 0.0;
+    for _ in 0..20 {
+        obj.advance(time / 20.0, &loads)?;
+        wall = t0.elapsed().as_secs_f64();
+        samples.push(obj.sim.state.x.clone());
+    }
+    let (absorbed, active) = match obj.sim.region() {
+        Some(r) => (r.absorbed.norm() / j, r.active_points() as f64 / obj.sim.model.points as f64),
+        None => (0.0, 1.0),
+    };
+    Ok((samples, obj.sim.model.rest.clone(), obj.sim.spring_evaluations, wall, absorbed, active))
+}
+
+/// The active-region study: for each object, the full simulation and the
+/// region with each margin (median edge lengths) and growth threshold
+/// `grow` (fraction of the failure strain): the crack-starting impulse
+/// (impulse spread over `contact` s, a window of `time` s), and at half the
+/// full run's impulse the displacement error, the work and wall-time ratios.
+pub fn region_study(
+    config: &Config,
+    margins: &[f64],
+    grow: f64,
+    contact: f64,
+    time: f64,
+    progress: bool,
+) -> Result<Vec<RegionRow>, Error> {
+    let cases = region_cases(config)?;
+    let bar = if progress {
+        indicatif::ProgressBar::new((cases.len() * (margins.len() + 1)) as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut rows = vec![];
+    for c in &cases {
+        bar.set_message(format!("{}: full", c.0));
+        let j_full = bisect_crack(c, None, contact, time)?;
+        let probe = 0.5 * j_full;
+        let (xs, rest, evals, _, _, _) = region_probe(c, None, probe, contact, time)?;
+        let disp =
+            xs.iter().flat_map(|x| x.iter().zip(&rest).map(|(p, q)| (p - q).norm())).fold(0.0, f64::max);
+        let vertices = Breakable::new(&c.1, &c.2, &region_setup(c.3, None))?.sim.model.outer;
+        rows.push(RegionRow {
+            model: c.0.clone(),
+            vertices,
+            margin_edges: None,
+            grow_fraction: 0.0,
+            breaking_impulse: j_full,
+            change_pct: 0.0,
+            max_displacement: disp,
+            max_displacement_error: 0.0,
+            absorbed_fraction: 0.0,
+            work_ratio: 1.0,
+            wall_ratio: 1.0,
+            active_fraction: 1.0,
+        });
+        bar.inc(1);
+        for &m in margins {
+            bar.set_message(format!("{}: margin {m} edges", c.0));
+            let region = Some(ActiveRegion { margin_edges: m, grow_fraction: grow, ..Default::default() });
+            let j = bisect_crack(c, region, contact, time)?;
+            // Back to back with a fresh full run for the wall-time ratio.
+            let (_, _, _, wall_full, _, _) = region_probe(c, None, probe, contact, time)?;
+            let (ys, _, ev, w, absorbed, active) = region_probe(c, region, probe, contact, time)?;
+            let err = xs
+                .iter()
+                .zip(&ys)
+                .flat_map(|(x, y)| x.iter().zip(y).map(|(p, q)| (p - q).norm()))
+                .fold(0.0, f64::max);
+            rows.push(RegionRow {
+                model: c.0.clone(),
+                vertices,
+                margin_edges: Some(m),
+                grow_fraction: grow,
+                breaking_impulse: j,
+                change_pct: (j / j_full - 1.0) * 100.0,
+                max_displacement: disp,
+                max_displacement_error: err,
+                absorbed_fraction: absorbed,
+                work_ratio: ev as f64 / evals as f64,
+                wall_ratio: w / wall_full.max(1e-12),
+                active_fraction: active,
+            });
+            bar.inc(1);
+        }
+    }
+    bar.finish_and_clear();
+    Ok(rows)
+}
+
+/// Markdown table of the active-region study.
+pub fn region_table(rows: &[RegionRow]) -> String {
+    let mut s = String::from(
+        "| model | vertices | margin (edges) | grow (of failure strain) | crack impulse N*s | change | max displacement m | max position error m | absorbed / impulse | spring work | wall time | active at end |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        let m = r.margin_edges.map(|m| format!("{m}")).unwrap_or_else(|| "full".into());
+        s += &format!(
+            "| {} | {} | {} | {} | {:.4} | {:+.2}% | {:.3e} | {:.2e} | {:.1e} | {:.3} | {:.2} | {:.2} |\n",
+            r.model,
+            r.vertices,
+            m,
+            r.grow_fraction,
+            r.breaking_impulse,
+            r.change_pct,
+            r.max_displacement,
+            r.max_displacement_error,
+            r.absorbed_fraction,
+            r.work_ratio,
+            r.wall_ratio,
+            r.active_fraction
         );
     }
     s
