@@ -64,7 +64,7 @@ pub struct ActiveRegion {
 
 impl Default for ActiveRegion {
     fn default() -> Self {
-        ActiveRegion { margin: 0.0, margin_edges: 3.0, wave_speed: None, grow_fraction: 1e-3 }
+        ActiveRegion { margin: 0.0, margin_edges: 6.0, wave_speed: None, grow_fraction: 1e-3 }
     }
 }
 

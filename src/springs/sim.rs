@@ -157,56 +157,100 @@ fn impulse_fraction(imp: &Impulse, t: f64, h: f64) -> f64 {
     }
 }
 
-/// The points impulse `imp` acts on at positions `x`, with their
-/// unnormalised weights (1 - r/R) m_i, and the weights' sum: surface
-/// points within its radius, or the nearest surface point alone.
-fn impulse_weights(m: &SpringModel, x: &[P3], imp: &Impulse) -> (Vec<(usize, f64)>, f64) {
-    let p = P3::from(imp.point);
-    let weights: Vec<(usize, f64)> = if imp.radius > 0.0 {
-        (0..m.points)
-            .filter(|&i| m.surface[i])
-            .filter_map(|i| {
+/// One impulse's contact patch: the surface points that can take part in
+/// it (found once, when it starts, by one pass over the surface) and its
+/// per-point weights at the current substep.
+#[derive(Debug, Clone)]
+struct ImpulseCache {
+    /// The impulse.
+    imp: Impulse,
+    /// Surface points within `reach` of its point at its start (and points
+    /// added there since), ascending.
+    candidates: Vec<usize>,
+    /// Candidate distance, m: twice the radius, or three times the
+    /// second-nearest distance when the nearest point takes it all.
+    reach: f64,
+    /// Points of the model when the candidates were last extended.
+    seen: usize,
+    /// (point, unnormalised weight (1 - r/R) m_i) at the current substep.
+    weights: Vec<(usize, f64)>,
+    /// Sum of the weights.
+    total: f64,
+}
+
+impl ImpulseCache {
+    /// The candidates of `imp` at positions `x`.
+    fn new(m: &SpringModel, x: &[P3], imp: &Impulse) -> ImpulseCache {
+        let p = P3::from(imp.point);
+        let d: Vec<(usize, f64)> =
+            (0..m.points).filter(|&i| m.surface[i]).map(|i| (i, (x[i] - p).norm())).collect();
+        let reach = if imp.radius > 0.0 && d.iter().any(|&(_, r)| r < imp.radius) {
+            2.0 * imp.radius
+        } else {
+            let near = d.iter().map(|e| e.1).fold(f64::INFINITY, f64::min);
+            let second = d.iter().map(|e| e.1).filter(|&r| r > near).fold(f64::INFINITY, f64::min);
+            3.0 * second
+        };
+        ImpulseCache {
+            imp: *imp,
+            candidates: d.iter().filter(|e| !(e.1 > reach)).map(|e| e.0).collect(),
+            reach,
+            seen: m.points,
+            weights: vec![],
+            total: 0.0,
+        }
+    }
+
+    /// Adds the surface points created since (fracture) within reach, and
+    /// recomputes the weights at `x`: the same arithmetic, in the same
+    /// order, as a pass over every surface point, as long as no point from
+    /// outside the reach moves into the patch.
+    fn update(&mut self, m: &SpringModel, x: &[P3]) {
+        let p = P3::from(self.imp.point);
+        if m.points > self.seen {
+            for i in self.seen..m.points {
+                if m.surface[i] && !((x[i] - p).norm() > self.reach) {
+                    self.candidates.push(i);
+                }
+            }
+            self.seen = m.points;
+        }
+        self.weights.clear();
+        let radius = self.imp.radius;
+        if radius > 0.0 {
+            for &i in &self.candidates {
                 let r = (x[i] - p).norm();
-                (r < imp.radius).then(|| (i, (1.0 - r / imp.radius) * m.mass[i]))
-            })
-            .collect()
-    } else {
-        vec![]
-    };
-    let weights = if weights.is_empty() {
-        let near = (0..m.points)
-            .filter(|&i| m.surface[i])
-            .min_by(|&i, &k| (x[i] - p).norm().total_cmp(&(x[k] - p).norm()))
-            .unwrap_or(0);
-        vec![(near, 1.0)]
-    } else {
-        weights
-    };
-    let total = weights.iter().map(|w| w.1).sum();
-    (weights, total)
+                if r < radius {
+                    self.weights.push((i, (1.0 - r / radius) * m.mass[i]));
+                }
+            }
+        }
+        if self.weights.is_empty() {
+            let near = self
+                .candidates
+                .iter()
+                .copied()
+                .min_by(|&i, &k| (x[i] - p).norm().total_cmp(&(x[k] - p).norm()))
+                .unwrap_or(0);
+            self.weights.push((near, 1.0));
+        }
+        self.total = self.weights.iter().map(|w| w.1).sum();
+    }
 }
 
 /// Adds the impulses' forces over the substep [t, t + h) to `external`
-/// (an impulse J over h is a force J / h), with the weights fixed at their
-/// start.
-#[allow(clippy::type_complexity)]
-fn add_impulses(
-    cache: &[Option<(Impulse, Vec<(usize, f64)>, f64)>],
-    loads: &Loads,
-    t: f64,
-    h: f64,
-    external: &mut [V3],
-) {
+/// (an impulse J over h is a force J / h).
+fn add_impulses(cache: &[Option<ImpulseCache>], loads: &Loads, t: f64, h: f64, external: &mut [V3]) {
     for (k, imp) in loads.impulses.iter().enumerate() {
         let frac = impulse_fraction(imp, t, h);
         if frac == 0.0 {
             continue;
         }
-        let Some(Some((_, weights, total))) = cache.get(k) else { continue };
+        let Some(Some(c)) = cache.get(k) else { continue };
         let j = V3::from(imp.impulse) * frac;
-        for &(i, w) in weights {
+        for &(i, w) in &c.weights {
             if i < external.len() {
-                external[i] += j * (w / total / h);
+                external[i] += j * (w / c.total / h);
             }
         }
     }
@@ -371,9 +415,8 @@ pub struct Simulator {
     external: Vec<V3>,
     /// The active region, if the simulation is limited to one.
     region: Option<Region>,
-    /// Per impulse of the last loads: the impulse and its per-point weights
-    /// (point, unnormalised weight) and their sum, fixed when it started.
-    impulse_weights: Vec<Option<(Impulse, Vec<(usize, f64)>, f64)>>,
+    /// Per impulse of the last loads: its contact patch.
+    impulse_weights: Vec<Option<ImpulseCache>>,
 }
 
 impl Simulator {
@@ -626,21 +669,31 @@ impl Simulator {
     /// springs touching them are evaluated).
     fn forces(&mut self, loads: &Loads, h: f64) {
         let t = self.state.time;
-        // Impulses: the per-point weights are fixed when an impulse starts
-        // (the contact patch), once, and seed the region there.
+        // Impulses: the surface points near each are found once, when it
+        // starts (seeding the region there); the weights are recomputed
+        // over those only.
         self.impulse_weights.resize(loads.impulses.len(), None);
         for (k, imp) in loads.impulses.iter().enumerate() {
             if impulse_fraction(imp, t, h) == 0.0 {
                 continue;
             }
-            if matches!(&self.impulse_weights[k], Some((i, _, _)) if i == imp) {
-                continue;
+            let start = !matches!(&self.impulse_weights[k], Some(c) if c.imp == *imp);
+            if start {
+                self.impulse_weights[k] = Some(ImpulseCache::new(&self.model, &self.state.x, imp));
             }
-            let (w, total) = impulse_weights(&self.model, &self.state.x, imp);
+            let Some(c) = self.impulse_weights[k].as_mut() else { continue };
+            c.update(&self.model, &self.state.x);
             if let Some(r) = self.region.as_mut().filter(|r| !r.dissolved) {
-                r.seed(P3::from(imp.point), t, &self.state.x, w.iter().map(|p| p.0));
+                if start {
+                    r.seed(P3::from(imp.point), t, &self.state.x, c.weights.iter().map(|p| p.0));
+                } else {
+                    // Points the patch reaches now are active.
+                    for &(i, _) in &c.weights {
+                        r.activate(i);
+                    }
+                    r.commit();
+                }
             }
-            self.impulse_weights[k] = Some((*imp, w, total));
         }
         let Simulator {
             model: m,
