@@ -138,6 +138,10 @@ enum Command {
         /// At most this many cracks initiated per substep (0: no limit).
         #[arg(long)]
         max_splits: Option<usize>,
+        /// Limit the spring stage to an active region with this margin
+        /// (median edge lengths); default: the whole object.
+        #[arg(long)]
+        active_region: Option<f64>,
         /// Output directory.
         #[arg(long)]
         out: PathBuf,
@@ -458,6 +462,7 @@ fn run(cli: Cli) -> Result<(), Error> {
             layers,
             max_edge,
             max_splits,
+            active_region,
             out,
             json: as_json,
         } => {
@@ -477,6 +482,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 layers: layers.map(Into::into),
                 max_edge,
                 max_splits,
+                active_region,
                 out,
             };
             let r = app::fracture::run(&opts, &cfg, std::io::stderr().is_terminal())?;

@@ -49,6 +49,8 @@ pub struct FractureOptions {
     /// Crack frequency limit per substep (default: the fracture default).
     pub max_splits: Option<usize>,
     /// Output directory.
+    /// Active region margin, median edge lengths (None: the whole object).
+    pub active_region: Option<f64>,
     pub out: PathBuf,
 }
 
@@ -211,6 +213,8 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
     if let Some(n) = opts.max_splits {
         setup.fracture.max_splits_per_step = n;
     }
+    setup.active_region =
+        opts.active_region.map(|m| crate::pipeline::ActiveRegion { margin_edges: m, ..Default::default() });
     let bar = if progress { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
     bar.set_message(format!("thick shell and springs of '{object}'"));
     let mut obj = Breakable::new(&mesh, &material, &setup)?;

@@ -60,11 +60,14 @@ pub struct ActiveRegion {
     /// Strain of a border spring, as a fraction of the material's tensile
     /// failure strain, beyond which its held end becomes active, unitless.
     pub grow_fraction: f64,
+    /// The held part recoils rigidly (translation) from the border springs'
+    /// reactions, keeping linear momentum; false: held points are anchored.
+    pub recoil: bool,
 }
 
 impl Default for ActiveRegion {
     fn default() -> Self {
-        ActiveRegion { margin: 0.0, margin_edges: 6.0, wave_speed: None, grow_fraction: 1e-3 }
+        ActiveRegion { margin: 0.0, margin_edges: 6.0, wave_speed: None, grow_fraction: 1e-3, recoil: true }
     }
 }
 
@@ -176,6 +179,7 @@ pub fn region_params(
         margin: region.margin + region.margin_edges * median,
         wave_speed: region.wave_speed.unwrap_or((material.youngs_modulus / material.density).sqrt()),
         grow_strain: region.grow_fraction * failure_strain,
+        recoil: region.recoil,
     })
 }
 

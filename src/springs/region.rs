@@ -20,13 +20,16 @@
 //! * Forces at the border are exact for the active side: a spring between an
 //!   active and a held point acts on the active one (the held point's
 //!   position is what it is); held points get no spring forces. The
-//!   reactions are the impulse the held part absorbs ([`Region::absorbed`]):
-//!   momentum is kept in the sense that the simulated momentum plus that
-//!   impulse equals what the loads gave (the size of the absorbed impulse
-//!   is an error measure of the region; BENCHMARKS.md).
-//! * Held points move with the object's rigid motion as it was when they
-//!   were last seen: each keeps its velocity and feels gravity (free flight,
-//!   no spring force; a point at rest stays at rest). This is exact for an
+//!   reactions on the held points ([`Region::absorbed`], summed) either
+//!   push the held part as one rigid body in translation (`recoil`, the
+//!   default: linear momentum kept exactly, held points move together
+//!   without deforming) or are lost to an anchored held part (then the
+//!   simulated momentum plus `absorbed` is what the loads gave). The
+//!   torque of the reactions is not applied (angular momentum is not kept
+//!   while points are held).
+//! * Held points move with the object's rigid motion: each keeps its
+//!   velocity and feels gravity (free flight, no spring force; a point at
+//!   rest stays at rest), plus the common recoil above. This is exact for an
 //!   object at rest or translating, which is what the fracture window sees
 //!   (the `fracture` and bench commands start at rest; `world` hands over a
 //!   rigid velocity field `v + w x r` with no gravity). For a spinning
@@ -34,8 +37,8 @@
 //!   window `tau` that is a strain of about `(w tau)^2 / 2` in the held part
 //!   (5e-5 for w = 5 rad/s over 2 ms), against failure strains of about
 //!   7e-4 for ceramics: acceptable in the 2 ms fracture window, not for long
-//!   runs of fast spinners (the region is off by default in `world`'s
-//!   settings unless chosen).
+//!   runs of fast spinners. (Rotating the held part rigidly would remove
+//!   this; it is not done.)
 //! * Splits only happen in the region: the strain watch lists only springs
 //!   whose two ends are active, and a border spring strained beyond
 //!   `grow_strain` (far below the failure strain) activates its held end
@@ -65,6 +68,11 @@ pub struct RegionParams {
     /// Strain (unitless, absolute value) of a border spring beyond which its
     /// held end becomes active.
     pub grow_strain: f64,
+    /// Whether the held part recoils: the border springs' reactions on the
+    /// held points accelerate the held part as one rigid body in
+    /// translation (linear momentum kept exactly); otherwise held points are
+    /// anchored and the reactions are lost (reported as `absorbed`).
+    pub recoil: bool,
 }
 
 /// Where and when a region was seeded.
@@ -90,10 +98,15 @@ pub struct Region {
     pub seeds: Vec<Seed>,
     /// Whether the region was dissolved (every point active).
     pub dissolved: bool,
-    /// Impulse the held points absorbed, N*s: the reactions of the border
-    /// springs (which act on their active ends only), summed over time. The
-    /// simulated momentum plus this is the momentum the loads gave.
+    /// Impulse the border springs passed to the held points, N*s, summed
+    /// over time. With `recoil` it is in the held part's momentum; without,
+    /// it is lost: the simulated momentum plus this is the momentum the
+    /// loads gave.
     pub absorbed: V3,
+    /// The border springs' reaction on the held points at the last force
+    /// evaluation, N.
+    pub(crate) reaction: V3,
+    held_mass: Option<f64>,
     /// Active points, in activation order.
     pub(crate) points: Vec<u32>,
     /// Springs with at least one active end, ascending.
@@ -121,6 +134,8 @@ impl Region {
             seeds: vec![],
             dissolved: false,
             absorbed: V3::zeros(),
+            reaction: V3::zeros(),
+            held_mass: None,
             points: vec![],
             springs: vec![],
             in_list: vec![false; model.a.len()],
@@ -179,6 +194,7 @@ impl Region {
             return;
         }
         self.active[i] = true;
+        self.held_mass = None;
         self.points.push(i as u32);
         let (s0, s1) = (self.adj_start[i] as usize, self.adj_start[i + 1] as usize);
         for &s in &self.adj[s0..s1] {
@@ -187,6 +203,13 @@ impl Region {
                 self.fresh.push(s);
             }
         }
+    }
+
+    /// Mass of the held points, kg (cached until a point is activated or the
+    /// model changes).
+    pub(crate) fn held_mass(&mut self, m: &SpringModel) -> f64 {
+        let active = &self.active;
+        *self.held_mass.get_or_insert_with(|| (0..m.points).filter(|&i| !active[i]).map(|i| m.mass[i]).sum())
     }
 
     /// Merges the springs of newly active points into the ascending list.
@@ -271,6 +294,7 @@ impl Region {
             return;
         }
         let old = self.active.len();
+        self.held_mass = None;
         self.active.resize(m.points, false);
         self.reach.resize(m.points, f64::NEG_INFINITY);
         self.in_list.resize(m.a.len(), false);

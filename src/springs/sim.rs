@@ -549,6 +549,13 @@ impl Simulator {
                                 st.v[i] += self.force[i] * (h * m.inv_mass[i]);
                                 st.x[i] += st.v[i] * h;
                             }
+                            // The held part's common recoil from the border.
+                            let dv = if r.params.recoil && r.reaction != V3::zeros() {
+                                r.held_moving = true;
+                                r.reaction * (h / r.held_mass(m))
+                            } else {
+                                V3::zeros()
+                            };
                             if r.held_moving {
                                 // Held points: free flight (no spring force),
                                 // the same arithmetic as the full step.
@@ -556,6 +563,9 @@ impl Simulator {
                                     if !r.active[i] {
                                         let f = V3::zeros() + loads.gravity * m.mass[i];
                                         st.v[i] += f * (h * m.inv_mass[i]);
+                                        if dv != V3::zeros() {
+                                            st.v[i] += dv;
+                                        }
                                         st.x[i] += st.v[i] * h;
                                     }
                                 }
@@ -747,6 +757,7 @@ impl Simulator {
                 }
             }
             r.absorbed += absorbed * h;
+            r.reaction = absorbed;
             if strain_watch.is_some() {
                 if r.springs.len() < m.a.len() {
                     // The held springs are at their rest length.

@@ -52,7 +52,9 @@ fn substeps(b: &mut Breakable, loads: &Loads, n: usize) {
 
 #[test]
 fn held_points_do_not_move_and_get_no_force() {
-    let mut b = tile_object(24, Some(ActiveRegion::default()), Layers::One);
+    // Anchored (no recoil): held points stay exactly where they are.
+    let region = ActiveRegion { recoil: false, ..Default::default() };
+    let mut b = tile_object(24, Some(region), Layers::One);
     let loads = hit(0.05, 1e-4);
     substeps(&mut b, &loads, 60);
     let r = b.sim.region().expect("a region");
@@ -70,6 +72,29 @@ fn held_points_do_not_move_and_get_no_force() {
     // The active ones did move.
     let moved = (0..n).filter(|&i| r.active[i] && b.sim.state.x[i] != b.sim.model.rest[i]).count();
     assert!(moved > 0);
+}
+
+#[test]
+fn with_recoil_the_held_part_moves_as_one_rigid_body() {
+    let mut b = tile_object(24, Some(ActiveRegion::default()), Layers::One);
+    let loads = hit(0.05, 1e-4);
+    substeps(&mut b, &loads, 60);
+    let r = b.sim.region().unwrap();
+    let held: Vec<usize> = (0..b.sim.model.points).filter(|&i| !r.active[i]).collect();
+    assert!(!held.is_empty());
+    let v0 = b.sim.state.v[held[0]];
+    let d0 = b.sim.state.x[held[0]] - b.sim.model.rest[held[0]];
+    assert!(v0 != V3::zeros(), "the held part should recoil");
+    for &i in &held {
+        assert_eq!(b.sim.state.v[i], v0, "held point {i} has its own velocity");
+        let d = b.sim.state.x[i] - b.sim.model.rest[i];
+        assert!((d - d0).norm() <= 1e-9 * d0.norm(), "held point {i} moved differently: {d:?} vs {d0:?}");
+    }
+    // Linear momentum is the part of the impulse given so far (no gravity;
+    // it is spread evenly over 1e-4 s), exactly up to rounding.
+    let given = 0.05 * (b.sim.state.time / 1e-4).min(1.0);
+    let p = b.sim.momentum();
+    assert!((p - V3::new(0.0, 0.0, -given)).norm() <= 1e-12 * 0.05, "momentum {p:?}, given {given}");
 }
 
 #[test]
@@ -154,7 +179,10 @@ fn the_region_grows_no_faster_than_the_wave_speed_bound() {
 
 #[test]
 fn a_region_run_keeps_mass_momentum_and_the_fracture_invariants() {
-    let mut b = tile_object(24, Some(ActiveRegion::default()), Layers::One);
+    // Anchored, so that the momentum balance has to account for what the
+    // held part absorbed (with recoil it is plain momentum: the test above).
+    let region = ActiveRegion { recoil: false, ..Default::default() };
+    let mut b = tile_object(24, Some(region), Layers::One);
     let m0 = b.sim.model.total_mass();
     let j = 2.0;
     let loads = hit(j, 1e-4);
