@@ -48,9 +48,9 @@ pub struct FractureOptions {
     pub max_edge: Option<f64>,
     /// Crack frequency limit per substep (default: the fracture default).
     pub max_splits: Option<usize>,
-    /// Output directory.
     /// Active region margin, median edge lengths (None: the whole object).
     pub active_region: Option<f64>,
+    /// Output directory.
     pub out: PathBuf,
 }
 

@@ -96,7 +96,8 @@ pub struct Region {
     pub reach: Vec<f64>,
     /// Seeds so far.
     pub seeds: Vec<Seed>,
-    /// Whether the region was dissolved (every point active).
+    /// Whether the region was dissolved (every point active, by loads it
+    /// does not model or because it grew over the whole object).
     pub dissolved: bool,
     /// Impulse the border springs passed to the held points, N*s, summed
     /// over time. With `recoil` it is in the held part's momentum; without,
@@ -234,6 +235,11 @@ impl Region {
         self.merged.extend_from_slice(&self.fresh[j..]);
         std::mem::swap(&mut self.springs, &mut self.merged);
         self.fresh.clear();
+        if self.points.len() == self.active.len() {
+            // Everything is active: the full step from now on (the same
+            // arithmetic without the region's bookkeeping).
+            self.dissolved = true;
+        }
     }
 
     /// Seeds the region at `p` (m) at time `t` (s), with the positions `x`;
@@ -279,11 +285,11 @@ impl Region {
         if self.dissolved {
             return;
         }
-        self.dissolved = true;
         for i in 0..self.active.len() {
             self.activate(i);
         }
         self.commit();
+        self.dissolved = true;
     }
 
     /// After the model grew (fracture): new points are active, springs with
@@ -295,6 +301,16 @@ impl Region {
         }
         let old = self.active.len();
         self.held_mass = None;
+        if self.dissolved {
+            // Every point is active; only the per-point flags are kept up.
+            self.active.resize(m.points, true);
+            self.reach.resize(m.points, f64::NEG_INFINITY);
+            let old_springs = self.in_list.len();
+            self.in_list.resize(m.a.len(), true);
+            self.points.extend(old as u32..m.points as u32);
+            self.springs.extend(old_springs as u32..m.a.len() as u32);
+            return;
+        }
         self.active.resize(m.points, false);
         self.reach.resize(m.points, f64::NEG_INFINITY);
         self.in_list.resize(m.a.len(), false);

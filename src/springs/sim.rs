@@ -193,7 +193,7 @@ impl ImpulseCache {
         };
         ImpulseCache {
             imp: *imp,
-            candidates: d.iter().filter(|e| !(e.1 > reach)).map(|e| e.0).collect(),
+            candidates: d.iter().filter(|e| e.1 <= reach).map(|e| e.0).collect(),
             reach,
             seen: m.points,
             weights: vec![],
@@ -209,7 +209,7 @@ impl ImpulseCache {
         let p = P3::from(self.imp.point);
         if m.points > self.seen {
             for i in self.seen..m.points {
-                if m.surface[i] && !((x[i] - p).norm() > self.reach) {
+                if m.surface[i] && (x[i] - p).norm() <= self.reach {
                     self.candidates.push(i);
                 }
             }
