@@ -9,6 +9,7 @@ mod fracture;
 mod meshes;
 mod msgs;
 mod render;
+mod region;
 mod rigid;
 mod ros;
 mod scene_urdf;
