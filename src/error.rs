@@ -58,6 +58,9 @@ pub enum Error {
         /// The underlying I/O error.
         source: std::io::Error,
     },
+    /// A command-line value that makes no sense.
+    #[error("{0}")]
+    Usage(String),
     /// A bug or an environment failure, not the user's input.
     #[error("internal error: {0}")]
     Internal(String),
@@ -86,7 +89,7 @@ impl Error {
                     1
                 }
             }
-            Error::Script { .. } => 2,
+            Error::Script { .. } | Error::Usage(_) => 2,
             Error::Springs(SpringError::NonFinite { .. })
             | Error::Fracture(FractureError::Invariant { .. })
             | Error::Output { .. }

@@ -51,6 +51,9 @@ enum Command {
         /// Output directory.
         #[arg(long, default_value = "demo_out")]
         out: PathBuf,
+        /// Another experiment script on the bundled scene (default: scene/experiment.yaml).
+        #[arg(long)]
+        script: Option<PathBuf>,
     },
     /// Render a scene (URDF or mesh file) to a PNG: software rasteriser, shaded, shadows.
     Render {
@@ -201,6 +204,34 @@ enum Command {
         /// Write a rosbag2 directory: OUT/OUT_0.mcap and OUT/metadata.yaml.
         #[arg(long)]
         rosbag2_dir: bool,
+    },
+    /// Re-run a bag's inputs (impacts, projectiles, /robot_description) in
+    /// simulated time, as fast as possible, and write what the node would
+    /// have published (and the inputs) to a new bag. Deterministic.
+    Replay {
+        /// The bag: an .mcap file or a rosbag2 directory (metadata.yaml + .mcap).
+        input: PathBuf,
+        /// Scene (URDF or mesh). Default: the bag's /robot_description, else the bundled scene.
+        #[arg(long)]
+        scene: Option<PathBuf>,
+        /// The bag to write (.mcap; a directory with --rosbag2-dir).
+        #[arg(long)]
+        out: PathBuf,
+        /// Write a rosbag2 directory: OUT/OUT_0.mcap and OUT/metadata.yaml.
+        #[arg(long)]
+        rosbag2_dir: bool,
+        /// Use everything readable of a damaged bag and count the damage.
+        #[arg(long)]
+        lenient: bool,
+        /// Rename a topic as it is read, FROM:=TO (repeatable).
+        #[arg(long, value_name = "FROM:=TO")]
+        remap: Vec<String>,
+        /// Simulated time after the last input or message, s.
+        #[arg(long, default_value_t = 1.0)]
+        settle: f64,
+        /// Print the report as JSON.
+        #[arg(long)]
+        json: bool,
     },
     /// Run the ROS 2 node: subscribes /impacts and /projectiles, publishes
     /// /fragments, /fracture_events, /tf, /tf_static and /markers; stops on
@@ -495,9 +526,9 @@ fn run(cli: Cli) -> Result<(), Error> {
     };
     let tty = std::io::stderr().is_terminal();
     match cli.command {
-        Command::Demo { out } => {
+        Command::Demo { out, script } => {
             let cfg = g.config()?;
-            let r = app::demo(&out, &cfg, tty)?;
+            let r = app::demo(&out, script.as_deref(), &cfg, tty)?;
             emit!("{r}");
         }
         Command::Render {
@@ -826,6 +857,17 @@ fn run(cli: Cli) -> Result<(), Error> {
                 r.projectiles,
                 r.duration
             );
+        }
+        Command::Replay { input, scene, out, rosbag2_dir, lenient, remap, settle, json: as_json } => {
+            let cfg = g.config()?;
+            let remap = remap.iter().map(|r| app::replay::parse_remap(r)).collect::<Result<Vec<_>, _>>()?;
+            let opts = app::replay::ReplayOptions { input, scene, out, rosbag2_dir, lenient, remap, settle };
+            let r = app::replay::replay(&opts, &cfg, tty)?;
+            if as_json {
+                emitln!("{}", json(&r)?);
+            } else {
+                emit!("{}", app::replay::text(&r));
+            }
         }
         Command::Node { scene, localhost, name, window, step, max_impulse, fast, run_for, ros_args } => {
             let cfg = g.config()?;

@@ -12,6 +12,8 @@ pub mod inspect;
 pub mod output;
 pub mod plot;
 pub mod render;
+pub mod replay;
+pub mod run;
 pub mod shell;
 
 use std::path::PathBuf;
@@ -61,6 +63,11 @@ pub fn default_scene() -> PathBuf {
     source_dir().join("scene/urdf/shatter_demo.urdf")
 }
 
+/// The bundled experiment script (the demo's).
+pub fn default_experiment() -> PathBuf {
+    source_dir().join("scene/experiment.yaml")
+}
+
 /// One breakable object's thick shell in the demo.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct DemoShell {
@@ -79,23 +86,29 @@ pub struct DemoReport {
     pub shells: Vec<DemoShell>,
     /// The scripted experiment: what became of each object.
     pub experiment: Vec<DemoObject>,
+    /// The run: steps, simulated and wall time, counters, messages per topic.
+    pub run: run::RunReport,
     /// Files written.
     pub files: Vec<PathBuf>,
     /// Wall time, s.
     pub seconds: f64,
 }
 
-/// One object after the demo's experiment (also in `summary.json`).
+/// One object after the demo's experiment (in `summary.json`).
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct DemoObject {
     /// Link name.
     pub object: String,
     /// Material.
     pub material: String,
-    /// What was done to it.
-    pub action: String,
+    /// Whether it broke.
+    pub broke: bool,
     /// What became of it.
     pub state: crate::world::State,
+    /// What broke it (or the largest hit it survived), in words.
+    pub cause: String,
+    /// The hit that broke it (or the largest it survived).
+    pub decisive_hit: Option<crate::world::Hit>,
     /// Its mass, kg.
     pub mass: f64,
     /// Fragments that are rigid bodies now.
@@ -106,73 +119,59 @@ pub struct DemoObject {
     pub largest: f64,
     /// Mass removed by the debris budget, kg.
     pub removed_mass: f64,
+    /// Wall time per stage over all its hits, s.
+    pub stage_times: crate::pipeline::StageTimes,
     /// The hits that were simulated.
     pub hits: Vec<crate::world::Hit>,
 }
 
-/// A scripted hit: time s, object, impulse N*s, offset of the point from
-/// the object's centre of mass m, what it stands for.
-type ScriptedHit = (f64, &'static str, [f64; 3], [f64; 3], &'static str);
-
-/// The demo's scripted experiment on the bundled scene, in simulated time:
-/// the vase pushed off the table (it breaks, or not, when it lands), a
-/// projectile's impulse through the glass, a hammer's on the tile, and a
-/// push of the box that must not break it. Returns the world after
-/// `duration` s.
-pub fn demo_experiment(
-    config: &Config,
-    duration: f64,
-    bar: &indicatif::ProgressBar,
-) -> Result<(crate::world::World, Vec<(String, String)>), Error> {
-    demo_experiment_observed(config, duration, bar, &mut |_| {})
-}
-
-/// [`demo_experiment`], calling `observe` with the world before every
-/// step and once at the end (the demo's pictures and timeline).
-pub fn demo_experiment_observed(
-    config: &Config,
-    duration: f64,
-    bar: &indicatif::ProgressBar,
-    observe: &mut dyn FnMut(&crate::world::World),
-) -> Result<(crate::world::World, Vec<(String, String)>), Error> {
-    use crate::geom::V3;
-    let scene = crate::scene::load(&default_scene(), config)?;
-    let mut w = crate::world::World::from_scene(&scene, config, &crate::world::WorldParams::default())?;
-    let mut actions = vec![];
-    let find = |w: &crate::world::World, n: &str| {
-        w.find(n).ok_or_else(|| Error::Internal(format!("the bundled scene has no '{n}'")))
-    };
-    let vase = find(&w, "vase")?;
-    if let Some(b) = w.objects[vase].body {
-        w.rigid.set_velocity(b, V3::new(1.5, 0.0, 0.0), V3::zeros());
-        actions.push(("vase".into(), "pushed off the table at 1.5 m/s".into()));
-    }
-    let script: [ScriptedHit; 3] = [
-        (0.1, "glass", [0.25, 0.0, 0.0], [-0.035, 0.0, 0.02], "a 25 g projectile at 10 m/s"),
-        (0.2, "tile", [0.0, 0.0, -1.5], [0.0, 0.0, 0.004], "a hammer blow at its centre"),
-        (0.3, "box", [-0.02, 0.0, 0.0], [0.075, 0.0, 0.0], "a gentle push"),
-    ];
-    let mut next = 0;
-    let steps = (duration / w.params.rigid.dt).ceil() as u64;
-    bar.set_length(steps);
-    for _ in 0..steps {
-        while next < script.len() && w.time() >= script[next].0 {
-            let (_, name, j, off, what) = script[next];
-            let i = find(&w, name)?;
-            if let Some(b) = w.objects[i].body {
-                let c = w.rigid.center_of_mass(b).unwrap_or(crate::geom::P3::origin());
-                bar.set_message(format!("{name}: {what}"));
-                w.impact(i, c + V3::from(off), V3::from(j))?;
-                actions.push((name.to_string(), what.to_string()));
-            }
-            next += 1;
+/// What became of `o` in `world`.
+fn demo_object(world: &crate::world::World, o: &crate::world::Object) -> DemoObject {
+    let masses: Vec<f64> = o.fragments.iter().map(|p| p.mass).collect();
+    let decisive = o
+        .hits
+        .iter()
+        .find(|h| h.broke)
+        .or_else(|| {
+            o.hits.iter().max_by(|a, b| {
+                let n = |h: &crate::world::Hit| crate::geom::V3::from(h.impulse).norm();
+                n(a).total_cmp(&n(b))
+            })
+        })
+        .cloned();
+    let cause = match &decisive {
+        None => "not hit".to_string(),
+        Some(h) => {
+            let j = crate::geom::V3::from(h.impulse).norm();
+            let what = if h.contact {
+                format!("contact with {}", h.against.as_deref().unwrap_or("something"))
+            } else {
+                "impact".to_string()
+            };
+            let verb = if h.broke { "broken by" } else { "survived" };
+            format!("{verb} {what}, {j:.3} N*s at t = {:.3} s", h.time)
         }
-        observe(&w);
-        w.step()?;
-        bar.inc(1);
+    };
+    let mut times = crate::pipeline::StageTimes::default();
+    for h in &o.hits {
+        times.add(&h.times);
     }
-    observe(&w);
-    Ok((w, actions))
+    let _ = world;
+    DemoObject {
+        object: o.name.clone(),
+        material: o.material.name.clone(),
+        broke: o.state == crate::world::State::Broken,
+        state: o.state,
+        cause,
+        decisive_hit: decisive,
+        mass: o.mass,
+        fragments: o.fragments.len(),
+        fragment_mass: masses.iter().sum(),
+        largest: masses.iter().cloned().fold(0.0, f64::max),
+        removed_mass: o.hits.iter().map(|h| h.removed_mass.max(0.0)).sum(),
+        stage_times: times,
+        hits: o.hits.clone(),
+    }
 }
 
 impl std::fmt::Display for DemoReport {
@@ -205,8 +204,8 @@ impl std::fmt::Display for DemoReport {
         writeln!(f)?;
         writeln!(
             f,
-            "{:<8} {:<44} {:>9} {:>9} {:>9} {:>11}",
-            "object", "what happened", "result", "fragments", "mass kg", "largest kg"
+            "{:<8} {:<9} {:<52} {:>9} {:>9} {:>10}",
+            "object", "result", "what decided it", "fragments", "mass kg", "largest kg"
         )?;
         for o in &self.experiment {
             let result = match o.state {
@@ -216,15 +215,18 @@ impl std::fmt::Display for DemoReport {
             };
             writeln!(
                 f,
-                "{:<8} {:<44} {:>9} {:>9} {:>9.4} {:>11.4}",
-                o.object,
-                if o.action.is_empty() { "-" } else { &o.action },
-                result,
-                o.fragments,
-                o.mass,
-                o.largest
+                "{:<8} {:<9} {:<52} {:>9} {:>9.4} {:>10.4}",
+                o.object, result, o.cause, o.fragments, o.mass, o.largest
             )?;
         }
+        writeln!(
+            f,
+            "{:.2} s simulated in {:.2} s ({:.3}x real time), {} messages recorded",
+            self.run.sim_time,
+            self.run.wall_s,
+            self.run.speed,
+            self.run.written.values().sum::<u64>()
+        )?;
         writeln!(f, "done in {:.2} s; wrote:", self.seconds)?;
         for p in &self.files {
             writeln!(f, "  {}", p.display())?;
@@ -233,76 +235,78 @@ impl std::fmt::Display for DemoReport {
     }
 }
 
-/// `shatter demo`: runs the pipeline, as far as it is built, on the bundled
-/// scene: loads it, cleans and analyses each breakable object, builds its
-/// thick shell, runs the scripted experiment ([`demo_experiment`], one
-/// second simulated), and writes `scene.json`, `summary.json`,
-/// `OBJECT_outer.obj` / `OBJECT_inner.obj` and the pictures `before.png`,
-/// `after.png` and `timeline.png` ([`render::demo_pictures`]) into `out`.
-pub fn demo(out: &std::path::Path, config: &Config, progress: bool) -> Result<DemoReport, Error> {
+/// `shatter demo`: the bundled experiment ([`default_experiment`], or
+/// `script`) on the
+/// bundled scene, headless, in simulated time, through the node's own
+/// simulation ([`crate::session::Session`], [`run::run`]). Writes into
+/// `out`: `demo.mcap` (everything the node would publish and every input,
+/// rosbag2 MCAP), `before.png`, `after.png`, `timeline.png`
+/// ([`render::demo_pictures`]), `summary.json` (per object: broke or not,
+/// what broke it, fragments and their masses, time per stage; and the run)
+/// and `scene.json` (the scene report).
+pub fn demo(
+    out: &std::path::Path,
+    script: Option<&std::path::Path>,
+    config: &Config,
+    progress: bool,
+) -> Result<DemoReport, Error> {
     let t0 = std::time::Instant::now();
-    let bar = if progress { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
-    bar.set_message("loading the bundled scene");
+    let bar = if progress {
+        indicatif::ProgressBar::new_spinner()
+            .with_style(
+                indicatif::ProgressStyle::with_template("{spinner} {msg} [{bar:30}] {pos}/{len} steps")
+                    .unwrap_or_else(|_| indicatif::ProgressStyle::default_spinner())
+                    .progress_chars("=> "),
+            )
+            .with_message("loading the bundled scene")
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    bar.enable_steady_tick(std::time::Duration::from_millis(120));
+    output::ensure_dir(out)?;
     let scene = crate::scene::load(&default_scene(), config)?;
+    let script_path = script.map_or_else(default_experiment, |p| p.to_path_buf());
+    let script = impacts::load_script(&script_path)?;
     bar.set_message("cleaning and analysing breakable objects");
     let rep = inspect::report(&scene, config)?;
-    let mut shells = vec![];
-    let mut files = vec![];
-    for l in scene.breakables() {
-        let Some(b) = &l.breakable else { continue };
-        if l.mesh.triangles.is_empty() {
-            continue;
-        }
-        bar.set_message(format!("thick shell of '{}'", l.name));
-        let mesh = crate::mesh::prepare(&format!("link '{}'", l.name), &l.mesh, &config.mesh)?.mesh;
-        let params = crate::shell::ShellParams { thickness: b.thickness, ..Default::default() };
-        let sh = crate::shell::build(&mesh, &params)?;
-        for (which, m) in [("outer", sh.outer.clone()), ("inner", sh.inner_mesh())] {
-            let p = out.join(format!("{}_{which}.obj", l.name));
-            let header = format!(
-                "{which} surface of the thick shell of link '{}' ({} m, link frame)",
-                l.name, b.thickness
-            );
-            output::write_atomic(&p, output::obj_text(&m, &header).as_bytes())?;
-            files.push(p);
-        }
-        shells.push(DemoShell { object: l.name.clone(), stats: sh.stats });
-    }
-    bar.set_message("the experiment: push, projectile, hammer, push");
+    bar.set_message("thick shells of the breakable objects");
+    let params = crate::session::SessionParams { clock: true, epoch: 0.0, ..config.session.clone() };
+    let mut session = crate::session::Session::new(&scene, config, &params)?;
+    let shells = session
+        .world
+        .objects
+        .iter()
+        .map(|o| DemoShell { object: o.name.clone(), stats: o.shell.clone() })
+        .collect();
+    let exp = run::Experiment::from_script(&script);
+    let bag_path = out.join("demo.mcap");
+    let mut bag = crate::bag::BagWriter::create(
+        &bag_path,
+        &crate::bag::WriterOptions { atomic: true, ..Default::default() },
+    )?;
+    bar.set_message("the experiment");
     let mut rec = render::Recorder::default();
-    let (world, actions) = demo_experiment_observed(config, 1.0, &bar, &mut |w| rec.observe(w))?;
+    let run = run::run(&mut session, &exp, &mut bag, &bar, &mut |s| rec.observe(&s.world))?;
+    bag.finish()?;
+    let mut files = vec![bag_path];
     bar.set_message("pictures: before.png, after.png, timeline.png");
-    files.extend(render::demo_pictures(out, &scene, &rec, &world)?);
-    let mut experiment = vec![];
-    for o in &world.objects {
-        let masses: Vec<f64> =
-            o.fragments.iter().filter_map(|p| world.rigid.mass_properties(p.body).map(|m| m.0)).collect();
-        experiment.push(DemoObject {
-            object: o.name.clone(),
-            material: o.material.name.clone(),
-            action: actions
-                .iter()
-                .filter(|a| a.0 == o.name)
-                .map(|a| a.1.clone())
-                .collect::<Vec<_>>()
-                .join("; "),
-            state: o.state,
-            mass: o.mass,
-            fragments: o.fragments.len(),
-            fragment_mass: masses.iter().sum(),
-            largest: masses.iter().cloned().fold(0.0, f64::max),
-            removed_mass: o.hits.iter().map(|h| h.removed_mass.max(0.0)).sum(),
-            hits: o.hits.clone(),
-        });
-    }
+    files.extend(render::demo_pictures(out, &scene, &rec, &session.world)?);
+    let world = &session.world;
+    let experiment: Vec<DemoObject> = world.objects.iter().map(|o| demo_object(world, o)).collect();
     bar.finish_and_clear();
     let summary = out.join("summary.json");
-    let text = serde_json::to_string_pretty(&experiment).map_err(|e| Error::Internal(e.to_string()))?;
+    let text = serde_json::to_string_pretty(&serde_json::json!({
+        "scene": rep.scene,
+        "experiment": script_path,
+        "objects": experiment,
+        "run": run,
+    }))
+    .map_err(|e| Error::Internal(e.to_string()))?;
     output::write_atomic(&summary, text.as_bytes())?;
     files.push(summary);
     let path = out.join("scene.json");
     let text = serde_json::to_string_pretty(&rep).map_err(|e| Error::Internal(e.to_string()))?;
     output::write_atomic(&path, text.as_bytes())?;
     files.insert(0, path);
-    Ok(DemoReport { scene: rep, shells, experiment, files, seconds: t0.elapsed().as_secs_f64() })
+    Ok(DemoReport { scene: rep, shells, experiment, run, files, seconds: t0.elapsed().as_secs_f64() })
 }

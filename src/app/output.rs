@@ -12,6 +12,11 @@ fn out_err(path: &Path, source: std::io::Error) -> Error {
     Error::Output { path: path.to_path_buf(), source }
 }
 
+/// Creates directory `dir` and its parents (an error names it).
+pub fn ensure_dir(dir: &Path) -> Result<(), Error> {
+    std::fs::create_dir_all(dir).map_err(|e| out_err(dir, e))
+}
+
 /// Writes `bytes` to `path` atomically, creating parent directories.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), Error> {
     let dir = match path.parent() {

@@ -427,8 +427,7 @@ fn legend(world: &World) -> Vec<(Vec<Rgba>, String)> {
             let mat = o.material.name.replace('_', " ");
             match o.state {
                 State::Broken => {
-                    let ids: Vec<u32> =
-                        o.fragments.iter().map(|f| f.id).collect();
+                    let ids: Vec<u32> = o.fragments.iter().map(|f| f.id).collect();
                     let colors = ids.iter().take(5).map(|&i| render::fragment_color(&o.name, i)).collect();
                     (colors, format!("{} ({mat}): broken into {} fragments", o.name, o.fragments.len()))
                 }
@@ -458,7 +457,17 @@ pub fn demo_pictures(
     before.extend(rec.before.iter().cloned());
     let mut after = fixed;
     after.extend(world.drawables());
-    let bbox = render::framing_box(&before).union(&render::framing_box(&after));
+    // Frame the scene as it started and whatever lies near it at the end:
+    // a chip thrown metres away would shrink the table to a few pixels.
+    let start = render::framing_box(&before);
+    let near = start.inflated(0.5);
+    let inside = |c: [f64; 3]| (0..3).all(|k| c[k] >= near.min[k] && c[k] <= near.max[k]);
+    let bbox = after
+        .iter()
+        .filter(|d| d.frame)
+        .map(|d| d.world_aabb())
+        .filter(|b| inside(b.center()))
+        .fold(start, |acc, b| acc.union(&b));
     let cam = CameraArgs::default().camera_for(&bbox, w, h)?;
     let options = options_for(&before, RenderOptions::default().supersample);
     let mut files = vec![];

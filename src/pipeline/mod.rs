@@ -120,6 +120,30 @@ pub struct StageTimes {
     pub fragments_s: f64,
 }
 
+impl StageTimes {
+    /// These times minus `earlier` (the same clock read before), s.
+    pub fn since(&self, earlier: &StageTimes) -> StageTimes {
+        StageTimes {
+            preprocess_s: self.preprocess_s - earlier.preprocess_s,
+            shell_s: self.shell_s - earlier.shell_s,
+            springs_build_s: self.springs_build_s - earlier.springs_build_s,
+            springs_s: self.springs_s - earlier.springs_s,
+            fracture_s: self.fracture_s - earlier.fracture_s,
+            fragments_s: self.fragments_s - earlier.fragments_s,
+        }
+    }
+
+    /// Adds `o`'s times to these, stage by stage (s).
+    pub fn add(&mut self, o: &StageTimes) {
+        self.preprocess_s += o.preprocess_s;
+        self.shell_s += o.shell_s;
+        self.springs_build_s += o.springs_build_s;
+        self.springs_s += o.springs_s;
+        self.fracture_s += o.fracture_s;
+        self.fragments_s += o.fragments_s;
+    }
+}
+
 /// What one [`Breakable::advance`] did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct AdvanceReport {

@@ -313,8 +313,7 @@ pub(super) fn load_urdf(
                 !visuals.is_empty() && visuals.iter().all(|v| !matches!(v.geometry, Geometry::Mesh { .. }));
             if prims && config.tessellation.max_edge.is_none() && !mesh.triangles.is_empty() {
                 let target = crate::mesh::auto_resolution(mesh.aabb().diagonal(), b.thickness);
-                let tess =
-                    primitives::Tessellation { max_edge: Some(target / 1.5), ..config.tessellation.clone() };
+                let tess = primitives::Tessellation { max_edge: Some(target / 1.5), ..config.tessellation };
                 let mut fine = TriMesh::default();
                 for v in &visuals {
                     let at = format!("{}:{}: ", path.display(), v.line.unwrap_or(lx.line));

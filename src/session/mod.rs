@@ -386,7 +386,11 @@ impl Session {
 
     /// The stamp of simulated time `t` (s).
     pub fn stamp_at(&self, t: f64) -> Time {
-        Time::from_secs(self.params.epoch + t)
+        // Whole seconds of the epoch apart, so that a wall-clock epoch
+        // (~1.7e9 s) does not cost the stamp its sub-microsecond digits.
+        let whole = self.params.epoch.floor();
+        let rel = Time::from_secs(self.params.epoch - whole + t);
+        Time { sec: rel.sec.saturating_add(whole.clamp(i32::MIN as f64, i32::MAX as f64) as i32), ..rel }
     }
 
     /// The stamp of now.

@@ -2,11 +2,13 @@
 //!
 //! # From material to springs (SI units)
 //!
-//! * Masses are lumped: one layer, each vertex of S gets rho * d_v * A_v,
-//!   with A_v a third of the area of its triangles (m^2) and d_v its depth
-//!   (m); two layers, every shell element's prism volume (m^3, the mean of
-//!   its two triangles' areas times the mean depth) times rho goes in equal
-//!   sixths to its six vertices. The total is exact for the model's volume.
+//! * Masses are lumped from the shell elements: every element's prism
+//!   volume (m^3, the mean of its outer and inner triangles' areas times
+//!   the mean depth) times rho goes in equal thirds to its three vertices of
+//!   S (one layer) or in equal sixths to its six vertices (two layers). The
+//!   total is the shell's volume times rho, the mass of the rigid body the
+//!   intact object is (rho * d_v * A_v would overestimate it by ~d/r on a
+//!   shell of curvature radius r).
 //! * A spring along edge e of length L stands for the material strip the
 //!   edge's triangles span. Its stiffness is k = E * h * sum_t(A_t) / L^2
 //!   (N/m), the membrane stiffness of a triangle of area A_t and thickness h
@@ -164,8 +166,13 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
     };
     let points = if two { 2 * n } else { n };
     let mut rest: Vec<P3> = m.positions.clone();
+    // The inner surface S' at the depths used (the dynamics' for two
+    // layers, the rendered ones for one): each shell element's volume,
+    // 0.5 (A + A') h, so that the total is the shell's own volume (the outer
+    // area times the depth overestimates it by ~d/r on curved shells).
+    let inner_at: Vec<P3> = (0..n).map(|i| m.positions[i] - shell.normals[i] * depth[i]).collect();
     if two {
-        rest.extend((0..n).map(|i| m.positions[i] - shell.normals[i] * depth[i]));
+        rest.extend(inner_at.iter().copied());
     }
     let mut mass = vec![0.0; points];
     let mut vertex_area = vec![0.0; n];
@@ -174,19 +181,18 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         for &v in t {
             vertex_area[v as usize] += a / 3.0;
         }
+        let a2 = area(t, &inner_at);
+        let h = (depth[t[0] as usize] + depth[t[1] as usize] + depth[t[2] as usize]) / 3.0;
+        let volume = 0.5 * (a + a2) * h;
         if two {
             let inner = t.map(|v| v + n as u32);
-            let a2 = area(&inner, &rest);
-            let h = (depth[t[0] as usize] + depth[t[1] as usize] + depth[t[2] as usize]) / 3.0;
-            let share = rho * 0.5 * (a + a2) * h / 6.0;
             for &v in t.iter().chain(inner.iter()) {
-                mass[v as usize] += share;
+                mass[v as usize] += rho * volume / 6.0;
             }
-        }
-    }
-    if !two {
-        for i in 0..n {
-            mass[i] = rho * depth[i] * vertex_area[i];
+        } else {
+            for &v in t {
+                mass[v as usize] += rho * volume / 3.0;
+            }
         }
     }
     if let Some(i) = mass.iter().position(|&x| !(x > 0.0 && x.is_finite())) {
@@ -296,6 +302,19 @@ impl SpringModel {
     pub fn damping_for(&self, k: f64, a: usize, b: usize) -> f64 {
         let (ma, mb) = (self.mass[a], self.mass[b]);
         2.0 * self.damping_ratio * (k * ma * mb / (ma + mb)).sqrt()
+    }
+
+    /// Multiplies every mass by `f` (> 0, unitless) and the damping
+    /// coefficients by sqrt(f) (the damping ratio stays). For a model that
+    /// must weigh what another model of the same object does (the rigid
+    /// body's exact solid). Call before simulating (or tell the simulator,
+    /// `Simulator::topology_changed`, so its stability limit is recomputed).
+    pub fn scale_mass(&mut self, f: f64) {
+        debug_assert!(f > 0.0 && f.is_finite());
+        self.mass.iter_mut().for_each(|m| *m *= f);
+        self.inv_mass.iter_mut().for_each(|m| *m /= f);
+        let r = f.sqrt();
+        self.c.iter_mut().for_each(|c| *c *= r);
     }
 
     /// Total mass, kg.

@@ -47,6 +47,10 @@ pub struct WorldParams {
     /// impulse at least this fraction of the largest it survived (a
     /// resting or sliding object's small contacts cost nothing), unitless.
     pub rehit_fraction: f64,
+    /// An impact from outside whose estimated peak stress is below this
+    /// fraction of the material's tensile strength moves the body rigidly
+    /// and builds no springs (see [`World::impact_spread`]), unitless.
+    pub rigid_stress_fraction: f64,
     /// Simulated time of spring dynamics after a hit, s.
     pub window: f64,
     /// Contact patch an impulse is spread over, m (external impacts with
@@ -65,6 +69,7 @@ impl Default for WorldParams {
             setup: Setup::default(),
             min_impulse: 1e-2,
             rehit_fraction: 0.8,
+            rigid_stress_fraction: 0.1,
             window: 2e-3,
             contact_radius: 0.01,
             contact_time: 1e-4,
@@ -100,6 +105,12 @@ pub struct Hit {
     pub against: Option<String>,
     /// Whether it broke the object.
     pub broke: bool,
+    /// Taken by the rigid body alone (an impact far too weak to crack:
+    /// no springs were built).
+    pub rigid: bool,
+    /// Estimated peak stress of an impact from outside, Pa (0 for contacts;
+    /// see [`impact_stress`]).
+    pub stress: f64,
     /// Fragments that became bodies.
     pub fragments: usize,
     /// Vertex splits.
@@ -117,6 +128,22 @@ pub struct Hit {
     pub times: StageTimes,
     /// Wall time of the whole hand-over, s.
     pub wall_s: f64,
+}
+
+/// A conservative estimate of the peak stress an impulse `j` (N*s) spread
+/// over `duration` (s) and a patch of radius `radius` (m) makes in a shell
+/// `thickness` (m) thick of `material`, Pa: the peak force F = j / tau,
+/// tau = max(duration, radius / c) (c = sqrt(E / rho), the time a wave needs
+/// to cross the patch), as contact pressure F / (pi r^2) or as the bending
+/// stress of a plate under a point load, ~F / t^2, whichever is larger.
+/// It overestimates (a plate's bending stress is 3 (1 + nu) F / (2 pi t^2)
+/// times a logarithm of order one): what it calls harmless is.
+pub fn impact_stress(j: f64, duration: f64, radius: f64, thickness: f64, material: &Material) -> f64 {
+    let c = (material.youngs_modulus / material.density).sqrt();
+    let r = radius.max(1e-4);
+    let tau = duration.max(r / c);
+    let f = j / tau;
+    (f / (std::f64::consts::PI * r * r)).max(f / (thickness * thickness).max(1e-12))
 }
 
 /// A breakable object of the scene.
@@ -143,6 +170,8 @@ pub struct Object {
     pub hits: Vec<Hit>,
     /// Mass of the intact object, kg.
     pub mass: f64,
+    /// Statistics of its thick shell (built for the intact body).
+    pub shell: crate::shell::ShellStats,
     /// After a hit it survived: its cracked shell and the body pose then
     /// (the cracks stay for the next hit).
     pub cracked: Option<(Box<Breakable>, nalgebra::Isometry3<f64>)>,
@@ -258,6 +287,7 @@ impl World {
                         state: State::Intact,
                         hits: vec![],
                         mass,
+                        shell: sh.stats.clone(),
                         cracked: None,
                     });
                 }
@@ -379,7 +409,48 @@ impl World {
             return Ok(None);
         }
         let spread = Spread { duration, radius };
+        let o = &self.objects[object];
+        let stress = impact_stress(impulse.norm(), duration, radius, o.thickness, &o.material);
+        if stress < self.params.rigid_stress_fraction * o.material.tensile_strength {
+            return Ok(Some(self.rigid_impact(object, point, impulse, stress)));
+        }
         self.hand_over(object, point, impulse, spread, false, None).map(Some)
+    }
+
+    /// An impact too weak to crack anything: the body takes it rigidly.
+    fn rigid_impact(&mut self, i: usize, point: P3, j: V3, stress: f64) -> Hit {
+        let t0 = Instant::now();
+        let body = self.objects[i].body.expect("intact object has a body");
+        if let (Some((mass, com, inertia)), Some((v0, w0))) =
+            (self.rigid.mass_properties(body), self.rigid.velocity(body))
+        {
+            let dw = inertia.try_inverse().map(|inv| inv * (point - com).cross(&j)).unwrap_or_default();
+            self.rigid.set_velocity(body, v0 + j / mass, w0 + dw);
+        }
+        let o = &mut self.objects[i];
+        if o.state == State::Intact {
+            o.state = State::Survived;
+        }
+        let hit = Hit {
+            time: self.rigid.time(),
+            impulse: j.into(),
+            point: point.into(),
+            contact: false,
+            against: None,
+            broke: false,
+            rigid: true,
+            stress,
+            fragments: 0,
+            splits: 0,
+            energy: 0.0,
+            fragment_mass: 0.0,
+            removed_mass: 0.0,
+            largest: 0.0,
+            times: StageTimes::default(),
+            wall_s: t0.elapsed().as_secs_f64(),
+        };
+        o.hits.push(hit.clone());
+        hit
     }
 
     /// Object `i`'s shell, springs and fracture state as a hit builds them,
@@ -392,7 +463,17 @@ impl World {
         mesh.transform(pose);
         let mut setup = self.params.setup.clone();
         setup.shell = ShellParams { thickness: o.thickness, relative: false, ..setup.shell };
-        Breakable::new(&mesh, &o.material, &setup)
+        let mut b = Breakable::new(&mesh, &o.material, &setup)?;
+        // The springs' lumped masses (of the preprocessed mesh's shell) are
+        // scaled to the intact body's exact mass, so fragments share exactly
+        // what the object weighed (they differed by up to a few per cent on
+        // thin closed boxes whose inner surfaces meet).
+        let total = b.sim.model.total_mass();
+        if o.mass > 0.0 && total > 0.0 {
+            b.sim.model.scale_mass(o.mass / total);
+            b.sim.topology_changed();
+        }
+        Ok(b)
     }
 
     /// Builds the object's shell and springs at its pose and velocity,
@@ -428,9 +509,9 @@ impl World {
         // The shell is always built where the object started (so its mass and
         // tessellation do not depend on where it was hit), or kept cracked
         // from a hit it survived; then moved, relaxed, to the body's pose.
-        let (mut b, then) = match self.objects[i].cracked.take() {
-            Some((b, then)) => (*b, then),
-            None => (self.breakable(i, &Isometry3::identity())?, Isometry3::identity()),
+        let (mut b, then, fresh) = match self.objects[i].cracked.take() {
+            Some((b, then)) => (*b, then, false),
+            None => (self.breakable(i, &Isometry3::identity())?, Isometry3::identity(), true),
         };
         let delta = pose * then.inverse();
         for k in 0..b.sim.model.points {
@@ -453,6 +534,8 @@ impl World {
             }],
             ..Default::default()
         };
+        // A fresh shell's preparation belongs to this hit.
+        let times0 = if fresh { StageTimes::default() } else { b.times };
         let (splits0, energy0) = (b.fracture.stats.splits, b.fracture.stats.released_energy);
         b.advance(self.params.window.max(spread.duration), &loads)?;
         let frags = b.fragments();
@@ -463,13 +546,15 @@ impl World {
             contact,
             against,
             broke: frags.len() > 1,
+            rigid: false,
+            stress: 0.0,
             fragments: 0,
             splits: b.fracture.stats.splits - splits0,
             energy: b.fracture.stats.released_energy - energy0,
             fragment_mass: frags.iter().map(|f| f.mass).sum(),
             removed_mass: 0.0,
             largest: frags.first().map(|f| f.mass).unwrap_or(0.0),
-            times: b.times,
+            times: b.times.since(&times0),
             wall_s: 0.0,
         };
         let density = material.density;
@@ -541,5 +626,4 @@ impl World {
         }
         out
     }
-
 }

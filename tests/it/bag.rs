@@ -838,3 +838,133 @@ fn unchunked_and_lz4_bags_read_too() {
     assert_eq!(out["compression"], serde_json::json!(["lz4"]));
     assert_eq!(out["messages"].as_array().unwrap().len(), expect.len());
 }
+
+/// The replay tests' scene: the tile on a floor (tests/data).
+fn tile_scene() -> PathBuf {
+    repo().join("tests/data/tile_on_floor.urdf")
+}
+
+/// Every message of a bag as (topic, log time, decoded value as JSON).
+fn messages(path: &Path) -> Vec<(String, u64, serde_json::Value)> {
+    let b = bag::read_bag(path, &ReadOptions::default()).expect("read the replay's bag");
+    b.messages.iter().map(|m| (m.topic.clone(), m.log_time_ns, to_json(&m.value))).collect()
+}
+
+#[test]
+fn replay_of_a_script_bag_is_deterministic_and_holds_what_the_node_publishes() {
+    let dir = tempfile::tempdir().unwrap();
+    let script = dir.path().join("tile.yaml");
+    std::fs::write(
+        &script,
+        "duration: 0.1\nevents:\n  - at: 0.02\n    impact: {object: tile, point: [0.0, 0.0, 0.008], \
+         impulse: [0.0, 0.0, -5.0], duration: 0.001, radius: 0.008}\n",
+    )
+    .unwrap();
+    let input = dir.path().join("in.mcap");
+    let mut c = shatter();
+    c.args(["impacts", script.to_str().unwrap(), "--out", input.to_str().unwrap()]);
+    let (code, _, err) = run(c);
+    assert_eq!(code, 0, "{err}");
+    let replay = |out: &Path| {
+        let mut c = shatter();
+        c.args(["replay", input.to_str().unwrap(), "--scene", tile_scene().to_str().unwrap()]);
+        c.args(["--out", out.to_str().unwrap(), "--settle", "0.2", "--json"]);
+        let (code, stdout, err) = run(c);
+        assert_eq!(code, 0, "{err}");
+        serde_json::from_str::<serde_json::Value>(&stdout).expect("replay --json")
+    };
+    let (a, b) = (dir.path().join("a.mcap"), dir.path().join("b.mcap"));
+    let ra = replay(&a);
+    replay(&b);
+    assert_eq!(std::fs::read(&a).unwrap(), std::fs::read(&b).unwrap(), "two replays differ");
+    assert_eq!(ra["impacts"], 1);
+
+    let msgs = messages(&a);
+    let topics: std::collections::BTreeSet<&str> = msgs.iter().map(|m| m.0.as_str()).collect();
+    for t in ["/impacts", "/fragments", "/fracture_events", "/tf", "/tf_static", "/markers", "/clock"] {
+        assert!(topics.contains(t), "no {t} in the replay: {topics:?}");
+    }
+    // The impact at its own time; it acts at the next step boundary.
+    let imp = msgs.iter().find(|m| m.0 == "/impacts").unwrap();
+    assert_eq!(imp.1, 20_000_000);
+    let ev = msgs.iter().find(|m| m.0 == "/fracture_events").expect("a fracture event");
+    assert_eq!(ev.2["object"], "tile");
+    assert!(ev.1 >= 20_000_000, "the tile cracked before it was hit: {} ns", ev.1);
+    // The last fragment array: the tile's fragments carry its mass.
+    let last = msgs.iter().rev().find(|m| m.0 == "/fragments").unwrap();
+    let frags = last.2["fragments"].as_array().unwrap();
+    assert!(frags.len() >= 2, "the tile did not break: {last:?}");
+    let mass: f64 = frags.iter().map(|f| f["mass"].as_f64().unwrap()).sum();
+    assert!(frags.iter().all(|f| f["mass"].as_f64().unwrap() > 0.0));
+    let world = shatter::world::World::from_scene(
+        &shatter::scene::load(&tile_scene(), &shatter::config::Config::builtin()).unwrap(),
+        &shatter::config::Config::builtin(),
+        &Default::default(),
+    )
+    .unwrap();
+    let m0 = world.objects[0].mass;
+    assert!((mass - m0).abs() < 1e-9 * m0, "fragments {mass} kg, tile {m0} kg");
+    // Log times never go backwards per topic, and /clock ticks every step.
+    for t in &topics {
+        let times: Vec<u64> = msgs.iter().filter(|m| m.0 == *t).map(|m| m.1).collect();
+        assert!(times.windows(2).all(|w| w[0] <= w[1]), "{t} goes back in time");
+    }
+    // Python's mcap + mcap-ros2-support decode every message with our schemas.
+    provisioned();
+    let j = py(&["decode", a.to_str().unwrap()], None);
+    assert_eq!(
+        j["messages"].as_array().map(|a| a.len()),
+        Some(msgs.len()),
+        "python decoded a different count"
+    );
+}
+
+#[test]
+fn a_recording_by_rosbags_with_wall_clock_times_and_a_robot_description_is_replayed() {
+    provisioned();
+    let dir = tempfile::tempdir().unwrap();
+    let bagdir = dir.path().join("rec");
+    let j = py(
+        &[
+            "rosbags-write",
+            bagdir.to_str().unwrap(),
+            &format!("tile:{}", tile_scene().display()),
+            repo().join("msg/Impact.msg").to_str().unwrap(),
+            "-",
+        ],
+        None,
+    );
+    let t0 = j["t0"].as_u64().unwrap();
+    let out = dir.path().join("out.mcap");
+    let mut c = shatter();
+    // No --scene: the scene comes from the bag's /robot_description; the
+    // impacts were recorded in a namespace and are remapped.
+    c.args(["replay", bagdir.to_str().unwrap(), "--out", out.to_str().unwrap()]);
+    c.args(["--remap", "/lab/impacts:=/impacts", "--settle", "0.1", "--json"]);
+    let (code, stdout, err) = run(c);
+    assert_eq!(code, 0, "{err}");
+    let r: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    assert_eq!(r["scene"], "/robot_description");
+    assert_eq!(r["impacts"], 2);
+    assert_eq!(r["skipped"]["/chatter"], 3, "{r}");
+    assert_eq!(r["run"]["rejected"].as_array().unwrap().len(), 1, "the second blow hits a broken tile: {r}");
+    let msgs = messages(&out);
+    // The replay lies on the recording's time axis.
+    assert!(msgs.iter().all(|m| m.1 >= t0), "a message before the recording started");
+    let imp: Vec<u64> = msgs.iter().filter(|m| m.0 == "/impacts").map(|m| m.1).collect();
+    assert_eq!(imp, [t0 + 50_000_000]);
+    let ev = msgs.iter().find(|m| m.0 == "/fracture_events").expect("the tile broke");
+    let stamp = &ev.2["header"]["stamp"];
+    let ns = stamp["sec"].as_u64().unwrap() * 1_000_000_000 + stamp["nanosec"].as_u64().unwrap();
+    assert!(ns >= t0 + 50_000_000 && ns < t0 + 150_000_000, "event stamp {ns}");
+
+    // A bag that is not a bag: a clear exit-2 error naming it.
+    let bad = dir.path().join("bad.mcap");
+    std::fs::write(&bad, b"not an mcap file at all").unwrap();
+    let mut c = shatter();
+    c.args(["replay", bad.to_str().unwrap(), "--out", dir.path().join("x.mcap").to_str().unwrap()]);
+    let (code, _, err) = run(c);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("bad.mcap"), "{err}");
+    assert!(!dir.path().join("x.mcap").exists(), "a failed replay left a file");
+}

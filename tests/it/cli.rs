@@ -18,28 +18,49 @@ fn demo_runs_on_the_bundled_scene() {
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/scene.json")).unwrap()).unwrap();
     assert_eq!(j["scene"], "shatter_demo");
     // The scripted experiment: the push must not break the box; every
-    // broken object's fragment bodies carry its mass (to the debris
-    // budget's reported removals and the regularised tessellation's 1%).
+    // broken object's fragment bodies carry its mass exactly (the springs'
+    // masses are the intact body's, less the debris budget's reported removals).
     let s: Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("out/summary.json")).unwrap()).unwrap();
-    let objs = s.as_array().unwrap();
+    let objs = s["objects"].as_array().unwrap();
     assert_eq!(objs.len(), 4);
     let by = |n: &str| objs.iter().find(|o| o["object"] == n).unwrap().clone();
     assert_ne!(by("box")["state"], "broken", "a gentle push broke the box");
+    assert_eq!(by("box")["hits"][0]["rigid"], true, "the push built springs: {}", by("box"));
     let mut broken = 0;
     for o in objs {
+        assert!(o["cause"].is_string() && o["stage_times"].is_object(), "{o}");
         if o["state"] == "broken" {
             broken += 1;
+            assert_eq!(o["broke"], true);
             let (m, fm, rm) = (
                 o["mass"].as_f64().unwrap(),
                 o["fragment_mass"].as_f64().unwrap(),
                 o["removed_mass"].as_f64().unwrap(),
             );
             assert!(o["fragments"].as_u64().unwrap() > 1);
-            assert!((fm + rm - m).abs() < 0.01 * m, "{}: {fm} + {rm} kg vs {m} kg", o["object"]);
+            assert!((fm + rm - m).abs() < 1e-9 * m, "{}: {fm} + {rm} kg vs {m} kg", o["object"]);
+            assert!(o["decisive_hit"]["broke"] == true, "{o}");
         }
     }
     assert!(broken >= 1, "nothing broke: {s}");
+    assert!(s["run"]["sim_time"].as_f64().unwrap() >= 1.0, "{}", s["run"]);
+    // The bag: what the node would have published, and the inputs.
+    let b = shatter::bag::read_bag(&dir.path().join("out/demo.mcap"), &Default::default()).unwrap();
+    let topics: Vec<&str> = b.topics.iter().map(|t| t.topic.as_str()).collect();
+    for t in [
+        "/fragments",
+        "/fracture_events",
+        "/tf",
+        "/tf_static",
+        "/markers",
+        "/clock",
+        "/projectiles",
+        "/impacts",
+    ] {
+        assert!(topics.contains(&t), "no {t} in demo.mcap: {topics:?}");
+    }
+    assert!(out.contains("demo.mcap"), "{out}");
     // The pictures: before, after (1280 x 720) and the timeline plot.
     for name in ["before.png", "after.png", "timeline.png"] {
         let p = dir.path().join("out").join(name);

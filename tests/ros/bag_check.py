@@ -150,6 +150,8 @@ def rosbags_write(outdir, mode, impact_msg_path, projectile_msg_path):
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     ts = get_typestore(Stores.ROS2_KILTED)
+    if mode.startswith("tile:"):
+        return rosbags_write_tile(outdir, mode[5:], impact_msg_path, ts)
     if mode == "impacts":
         ts.register(get_types_from_msg(open(impact_msg_path).read(), "shatter/msg/Impact"))
         ts.register(get_types_from_msg(open(projectile_msg_path).read(), "shatter/msg/Projectile"))
@@ -202,6 +204,35 @@ def rosbags_write(outdir, mode, impact_msg_path, projectile_msg_path):
             p = Projectile(header=hdr, position=Point(x=1.0, y=2.0, z=3.0), velocity=Vector3(x=-10.0, y=0.0, z=0.0), mass=0.025, radius=0.01)
             w.write(cp, 50_000_000, ts.serialize_cdr(p, "shatter/msg/Projectile"))
     json.dump(written, sys.stdout)
+
+
+def rosbags_write_tile(outdir, urdf_path, impact_msg_path, ts):
+    """A recording as `ros2 bag record` makes it: wall-clock log times, the
+    scene on /robot_description, a topic of another type, two impacts on the tile."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.typesys import get_types_from_msg
+
+    ts.register(get_types_from_msg(open(impact_msg_path).read(), "shatter/msg/Impact"))
+    T = ts.types
+    Header, Time = T["std_msgs/msg/Header"], T["builtin_interfaces/msg/Time"]
+    Point, Vector3 = T["geometry_msgs/msg/Point"], T["geometry_msgs/msg/Vector3"]
+    Impact, String = T["shatter/msg/Impact"], T["std_msgs/msg/String"]
+    t0 = 1_700_000_000 * 10**9
+    with Writer(outdir, version=9, storage_plugin=StoragePlugin.MCAP) as w:
+        cr = w.add_connection("/robot_description", "std_msgs/msg/String", typestore=ts)
+        cs = w.add_connection("/chatter", "std_msgs/msg/String", typestore=ts)
+        ci = w.add_connection("/lab/impacts", "shatter/msg/Impact", typestore=ts)
+        w.write(cr, t0, ts.serialize_cdr(String(data=open(urdf_path).read()), "std_msgs/msg/String"))
+        for k in range(3):
+            w.write(cs, t0 + 10_000_000 * k, ts.serialize_cdr(String(data=f"hello {k}"), "std_msgs/msg/String"))
+        # A hammer blow, then one on the broken tile (rejected: already broken).
+        for k, t in enumerate([50_000_000, 150_000_000]):
+            stamp = t0 + t
+            hdr = Header(stamp=Time(sec=stamp // 10**9, nanosec=stamp % 10**9), frame_id="")
+            m = Impact(header=hdr, object="tile", point=Point(x=0.0, y=0.0, z=0.008),
+                       impulse=Vector3(x=0.0, y=0.0, z=-5.0), duration=0.001, radius=0.008)
+            w.write(ci, stamp, ts.serialize_cdr(m, "shatter/msg/Impact"))
+    json.dump({"t0": t0}, sys.stdout)
 
 
 def rosbags_read(path):

@@ -1,0 +1,140 @@
+//! `shatter replay IN [--scene SCENE] --out OUT.mcap`: the inputs of a bag
+//! (impacts, projectiles, `/robot_description`), written by shatter, by
+//! `ros2 bag record` or by any rosbag2 MCAP writer, re-run through the
+//! node's simulation in simulated time as fast as possible; what the node
+//! would have published goes to OUT (with the inputs it acted on).
+//! Deterministic: the same bag gives the same bytes.
+
+use std::path::PathBuf;
+
+use super::run::{self, Experiment};
+use crate::bag::{self, BagWriter, Layout, ReadOptions, WriterOptions};
+use crate::config::Config;
+use crate::Error;
+
+/// Options of `shatter replay`.
+#[derive(Debug, Clone, Default)]
+pub struct ReplayOptions {
+    /// The bag to read: an `.mcap` file or a rosbag2 directory.
+    pub input: PathBuf,
+    /// The scene (URDF or mesh); None: the bag's `/robot_description`, else the bundled scene.
+    pub scene: Option<PathBuf>,
+    /// The bag to write (`.mcap`, or a rosbag2 directory with `rosbag2_dir`).
+    pub out: PathBuf,
+    /// Write a rosbag2 directory (`OUT/OUT_0.mcap` + `metadata.yaml`).
+    pub rosbag2_dir: bool,
+    /// Use everything readable of a damaged bag (damage counted), instead of failing.
+    pub lenient: bool,
+    /// Topic remappings `(from, to)` applied as the bag is read.
+    pub remap: Vec<(String, String)>,
+    /// Simulated time after the last input (or the bag's last message), s.
+    pub settle: f64,
+}
+
+/// What `shatter replay` did.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ReplayReport {
+    /// The bag written.
+    pub file: PathBuf,
+    /// Where the scene came from (a path, `/robot_description`, or the bundled scene).
+    pub scene: String,
+    /// Impacts found in the input.
+    pub impacts: usize,
+    /// Projectiles found in the input.
+    pub projectiles: usize,
+    /// Other topics of the input, messages each (skipped).
+    pub skipped: std::collections::BTreeMap<String, u64>,
+    /// Input messages that could not be used: topic, log time ns, why.
+    pub unusable: Vec<(String, u64, String)>,
+    /// Damage found (lenient mode): file, offset, what.
+    pub damage: Vec<String>,
+    /// Whether the input had its summary section (false: read by recovery).
+    pub summary_present: bool,
+    /// The run.
+    pub run: run::RunReport,
+}
+
+/// The `replay` command.
+pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<ReplayReport, Error> {
+    if !(opts.settle.is_finite() && opts.settle >= 0.0) {
+        return Err(Error::Usage(format!("--settle {} s: must be a non-negative number", opts.settle)));
+    }
+    let read = ReadOptions { lenient: opts.lenient, remap: opts.remap.clone(), only_types: None };
+    let b = bag::read_bag(&opts.input, &read)?;
+    let exp = Experiment::from_bag(&b, opts.settle);
+    let (scene, from) = match (&opts.scene, &exp.robot_description) {
+        (Some(p), _) => (crate::scene::load(p, config)?, p.display().to_string()),
+        (None, Some(urdf)) => {
+            let dir = std::env::current_dir().unwrap_or_else(|_| PathBuf::from("."));
+            (
+                crate::scene::load_urdf_str("robot_description", urdf, &dir, config)?,
+                "/robot_description".into(),
+            )
+        }
+        (None, None) => (crate::scene::load(&super::default_scene(), config)?, "the bundled scene".into()),
+    };
+    let epoch = exp.epoch_ns as f64 * 1e-9;
+    let params = crate::session::SessionParams { clock: true, epoch, ..config.session.clone() };
+    let bar = super::output::spinner(progress, "building the scene");
+    let mut session = crate::session::Session::new(&scene, config, &params)?;
+    let wopts = WriterOptions {
+        layout: if opts.rosbag2_dir { Layout::Rosbag2Dir } else { Layout::File },
+        atomic: true,
+        ..WriterOptions::default()
+    };
+    let mut w = BagWriter::create(&opts.out, &wopts)?;
+    bar.set_message("replaying");
+    let run = run::run(&mut session, &exp, &mut w, &bar, &mut |_| {})?;
+    let summary = w.finish()?;
+    bar.finish_and_clear();
+    let count = |f: fn(&crate::session::Input) -> bool| exp.events.iter().filter(|e| f(&e.input)).count();
+    Ok(ReplayReport {
+        file: summary.file,
+        scene: from,
+        impacts: count(|i| matches!(i, crate::session::Input::Impact(_))),
+        projectiles: count(|i| matches!(i, crate::session::Input::Projectile(_))),
+        skipped: exp.other.clone(),
+        unusable: exp.unusable.clone(),
+        damage: b
+            .report
+            .damage
+            .iter()
+            .map(|d| format!("{} @{}: {}", d.file.display(), d.offset, d.message))
+            .collect(),
+        summary_present: b.report.summary_present,
+        run,
+    })
+}
+
+/// One line per fact of a replay, for the terminal.
+pub fn text(r: &ReplayReport) -> String {
+    let mut s = format!(
+        "replayed {} impacts and {} projectiles on {}: {:.2} s simulated in {:.2} s ({:.2}x real time)\n",
+        r.impacts, r.projectiles, r.scene, r.run.sim_time, r.run.wall_s, r.run.speed
+    );
+    for (o, h) in &r.run.hits {
+        if h.broke {
+            s += &format!("  t = {:.3} s: {o} broke into {} fragments\n", h.time, h.fragments);
+        }
+    }
+    if !r.run.rejected.is_empty() {
+        s += &format!("  {} inputs rejected (first: {})\n", r.run.rejected.len(), r.run.rejected[0].2);
+    }
+    if !r.skipped.is_empty() {
+        let n: u64 = r.skipped.values().sum();
+        s += &format!("  {n} messages of {} other topics skipped\n", r.skipped.len());
+    }
+    if !r.damage.is_empty() {
+        s += &format!("  {} damaged records skipped (lenient)\n", r.damage.len());
+    }
+    s += &format!("wrote {} ({} messages)\n", r.file.display(), r.run.written.values().sum::<u64>());
+    s
+}
+
+/// `from:=to` as a pair (the ROS remap syntax).
+pub fn parse_remap(s: &str) -> Result<(String, String), Error> {
+    match s.split_once(":=") {
+        Some((a, b)) if !a.is_empty() && !b.is_empty() => Ok((a.to_string(), b.to_string())),
+        _ => Err(Error::Usage(format!("--remap '{s}': expected FROM:=TO"))),
+    }
+}
