@@ -264,6 +264,10 @@ enum Command {
         /// Stop after this many seconds (default: run until a signal).
         #[arg(long)]
         run_for: Option<f64>,
+        /// Record what the node publishes and the inputs it acts on to this
+        /// MCAP file (flushed every second; readable after a kill).
+        #[arg(long)]
+        record: Option<PathBuf>,
         /// ROS arguments, as rclcpp takes them: --ros-args -r __node:=NAME
         /// -r __ns:=/NS -r FROM:=TO -p NAME:=VALUE --params-file FILE.
         #[arg(trailing_var_arg = true, allow_hyphen_values = true, value_name = "--ros-args ...")]
@@ -869,7 +873,18 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emit!("{}", app::replay::text(&r));
             }
         }
-        Command::Node { scene, localhost, name, window, step, max_impulse, fast, run_for, ros_args } => {
+        Command::Node {
+            scene,
+            localhost,
+            name,
+            window,
+            step,
+            max_impulse,
+            fast,
+            run_for,
+            record,
+            ros_args,
+        } => {
             let cfg = g.config()?;
             let mut session = cfg.session.clone();
             for (what, v, slot) in [
@@ -893,6 +908,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 session,
                 fast,
                 run_for,
+                record,
                 ros_args,
                 ..Default::default()
             };

@@ -1,7 +1,7 @@
 //! ROS 2 message types, mirrored by hand as serde structs (no ros2-client: the
 //! node publishes them, the bag module writes them as CDR).
 //!
-//! Each struct serializes (CDR, through ros2-client) exactly like the ROS
+//! Each struct serializes (CDR: ros2-client on the wire, `cdr-encoding` in bags) exactly like the ROS
 //! message of the same name: fields in `.msg` file order, with the same
 //! types (`float64` = `f64`, `float32` = `f32`, `T[]` = `Vec<T>`). Units
 //! follow the ROS convention: positions m, velocities m/s and rad/s, masses

@@ -12,8 +12,8 @@
 //! ```
 //!
 //! Units are SI: s, m, N*s, m/s, kg. `frame` (per event or for the whole
-//! script) names the frame points and vectors are given in: `world` by
-//! default, or a link of the scene (its frame at the event's time).
+//! script) names the frame points and vectors are given in; the node takes
+//! only its fixed frame (`world`, or empty) for now: others are rejected.
 //! Unknown keys are errors; every error names the line.
 
 use serde::Deserialize;

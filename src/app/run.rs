@@ -12,7 +12,7 @@ use std::collections::BTreeMap;
 use std::time::Instant;
 
 use crate::bag::{self, BagSummary, BagWriter, Encoded};
-use crate::msgs::{self, RosMsg};
+use crate::msgs;
 use crate::script::{EventKind, Script};
 use crate::session::{Input, Outgoing, Session};
 use crate::world::Hit;
@@ -175,28 +175,6 @@ pub fn resolve(ns: &str, topic: &str) -> String {
     }
 }
 
-/// Serializes an outgoing message for `topic` at `t_ns` (CDR).
-pub fn encode_outgoing(o: &Outgoing, topic: &str, t_ns: u64) -> Result<Encoded, bag::BagError> {
-    fn e<M: RosMsg>(topic: &str, t: u64, m: &M) -> Result<Encoded, bag::BagError> {
-        Encoded::new(topic, t, t, m)
-    }
-    match o {
-        Outgoing::Fragments(m) => e(topic, t_ns, m),
-        Outgoing::Tf(m) | Outgoing::TfStatic(m) => e(topic, t_ns, m),
-        Outgoing::Markers(m) => e(topic, t_ns, m),
-        Outgoing::Event(m) => e(topic, t_ns, m),
-        Outgoing::Clock(m) => e(topic, t_ns, m),
-    }
-}
-
-/// Serializes an input message for `topic` at `t_ns` (CDR).
-pub fn encode_input(i: &Input, topic: &str, t_ns: u64) -> Result<Encoded, bag::BagError> {
-    match i {
-        Input::Impact(m) => Encoded::new(topic, t_ns, t_ns, m),
-        Input::Projectile(m) => Encoded::new(topic, t_ns, t_ns, m),
-    }
-}
-
 fn ns_of(t: f64) -> u64 {
     (t.max(0.0) * 1e9).round() as u64
 }
@@ -225,7 +203,7 @@ pub fn run(
     };
     for o in session.start() {
         let topic = resolve("/", o.topic());
-        put(&mut rep, encode_outgoing(&o, &topic, epoch + ns_of(session.time()))?)?;
+        put(&mut rep, o.encode(&topic, epoch + ns_of(session.time()))?)?;
     }
     let dt = session.step_length();
     let steps = ((exp.duration - session.time()) / dt - 1e-9).ceil().max(0.0) as u64;
@@ -245,7 +223,7 @@ pub fn run(
             }
             let topic = resolve("/", input.topic());
             match session.submit(input.clone()) {
-                Ok(()) => put(&mut rep, encode_input(&input, &topic, epoch + ev.at_ns)?)?,
+                Ok(()) => put(&mut rep, input.encode(&topic, epoch + ev.at_ns)?)?,
                 Err(why) => rep.rejected.push((ev.at, topic, why.to_string())),
             }
         }
@@ -258,7 +236,7 @@ pub fn run(
                 Outgoing::Event(m) => msgs_time_ns(&m.header.stamp),
                 _ => t_ns,
             };
-            put(&mut rep, encode_outgoing(o, &topic, t)?)?;
+            put(&mut rep, o.encode(&topic, t)?)?;
         }
         for (i, h) in s.hits {
             rep.hits.push((session.world.objects[i].name.clone(), h));

@@ -121,6 +121,22 @@ impl Recorder {
         }
     }
 
+    /// Queues a message serialized by the caller. Returns false if it was
+    /// dropped: queue full, or recording stopped by an error.
+    pub fn record_encoded(&self, e: Encoded) -> bool {
+        if self.shared.failed.load(Ordering::SeqCst) {
+            self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+            return false;
+        }
+        match self.tx.as_ref().map(|tx| tx.try_send(e)) {
+            Some(Ok(())) => true,
+            Some(Err(TrySendError::Full(_) | TrySendError::Disconnected(_))) | None => {
+                self.shared.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+        }
+    }
+
     /// True once a write error stopped the recording (see [`Recorder::stop`]).
     pub fn failed(&self) -> bool {
         self.shared.failed.load(Ordering::SeqCst)

@@ -118,6 +118,10 @@ pub struct NodeOptionsArgs {
     pub queue: usize,
     /// Stop after this many seconds of wall time (None: until a signal).
     pub run_for: Option<f64>,
+    /// Record what the node publishes and the inputs it acts on into this
+    /// MCAP file (flushed at least once a second; a kill leaves a readable
+    /// file up to the last flush).
+    pub record: Option<PathBuf>,
 }
 
 impl Default for NodeOptionsArgs {
@@ -131,6 +135,7 @@ impl Default for NodeOptionsArgs {
             ros_args: vec![],
             queue: 64,
             run_for: None,
+            record: None,
         }
     }
 }
@@ -156,8 +161,75 @@ pub struct NodeReport {
     pub publish_errors: u64,
     /// What stopped the node ("signal", "timeout", "error: ...").
     pub stopped_by: String,
+    /// The recording (`--record`), if any.
+    pub recording: Option<RecordingReport>,
     /// Wall time, s.
     pub wall_s: f64,
+}
+
+/// What `--record` wrote.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct RecordingReport {
+    /// The bag.
+    pub file: PathBuf,
+    /// Messages written.
+    pub written: u64,
+    /// Messages dropped (recording queue full, or after an error).
+    pub dropped: u64,
+    /// The error that stopped the recording (the node kept running).
+    pub error: Option<String>,
+}
+
+/// The recording of a running node: its bag writer thread and the
+/// resolved name of every topic it records.
+struct Rec {
+    recorder: crate::bag::Recorder,
+    file: PathBuf,
+    topics: std::collections::BTreeMap<&'static str, String>,
+    warned: bool,
+}
+
+impl Rec {
+    fn put(&mut self, e: Result<crate::bag::Encoded, crate::bag::BagError>) {
+        let ok = match e {
+            Ok(e) => self.recorder.record_encoded(e),
+            Err(e) => {
+                tracing::warn!("not recorded: {e}");
+                false
+            }
+        };
+        if !ok && self.recorder.failed() && !self.warned {
+            tracing::error!(
+                "recording to {} stopped by an error; the node keeps running",
+                self.file.display()
+            );
+            self.warned = true;
+        }
+    }
+
+    fn outgoing(&mut self, m: &Outgoing, t_ns: u64) {
+        let topic = self.topics.get(m.topic()).cloned().unwrap_or_else(|| m.topic().to_string());
+        self.put(m.encode(&topic, t_ns));
+    }
+
+    fn input(&mut self, m: &Input, t_ns: u64) {
+        let topic = self.topics.get(m.topic()).cloned().unwrap_or_else(|| m.topic().to_string());
+        self.put(m.encode(&topic, t_ns));
+    }
+
+    fn finish(self) -> RecordingReport {
+        let r = self.recorder.stop();
+        RecordingReport {
+            file: r.summary.as_ref().map_or(self.file, |s| s.file.clone()),
+            written: r.written,
+            dropped: r.dropped,
+            error: r.error.map(|e| e.to_string()),
+        }
+    }
+}
+
+fn stamp_ns(t: &msgs::Time) -> u64 {
+    t.sec.max(0) as u64 * 1_000_000_000 + t.nanosec as u64
 }
 
 /// The domain id from `ROS_DOMAIN_ID` (unset or empty: 0). ros2-client's
@@ -286,7 +358,13 @@ fn build_session(setup: &SimSetup) -> Result<Session, Error> {
 }
 
 /// Publishes a new session's latched state, replacing the old markers.
-fn announce(session: &mut Session, out: &SyncSender<Outgoing>, counters: &Counters, replace: bool) {
+fn announce(
+    session: &mut Session,
+    out: &SyncSender<Outgoing>,
+    counters: &Counters,
+    rec: &mut Option<Rec>,
+    replace: bool,
+) {
     let mut msgs = vec![];
     if replace {
         msgs.push(Outgoing::Markers(msgs::MarkerArray {
@@ -300,7 +378,11 @@ fn announce(session: &mut Session, out: &SyncSender<Outgoing>, counters: &Counte
     msgs.extend(session.start());
     // Startup state is what late subscribers need (transient local): wait
     // for queue space rather than drop it.
+    let t_ns = stamp_ns(&session.stamp());
     for m in msgs {
+        if let Some(r) = rec.as_mut() {
+            r.outgoing(&m, t_ns);
+        }
         if out.send(m).is_err() {
             Counters::inc(&counters.dropped);
         }
@@ -319,14 +401,28 @@ fn sim_loop(
     out: SyncSender<Outgoing>,
     counters: Arc<Counters>,
     stop: Arc<AtomicBool>,
+    mut rec: Option<Rec>,
+) -> (Result<(Vec<String>, Stats), Error>, Option<RecordingReport>) {
+    let r = sim_loop_inner(&mut setup, inputs, control, out, counters, stop, &mut rec);
+    (r, rec.map(Rec::finish))
+}
+
+fn sim_loop_inner(
+    setup: &mut SimSetup,
+    inputs: Receiver<Input>,
+    control: Receiver<Control>,
+    out: SyncSender<Outgoing>,
+    counters: Arc<Counters>,
+    stop: Arc<AtomicBool>,
+    rec: &mut Option<Rec>,
 ) -> Result<(Vec<String>, Stats), Error> {
-    let mut session = build_session(&setup)?;
+    let mut session = build_session(setup)?;
     let names = session.object_names();
     // Sim time: the latched state goes out once the clock has started (its
     // stamps are clock times).
     let mut announced = false;
     if !matches!(setup.pace, Pace::SimTime(_)) {
-        announce(&mut session, &out, &counters, false);
+        announce(&mut session, &out, &counters, rec, false);
         announced = true;
     }
     let mut totals = Stats::default();
@@ -346,9 +442,9 @@ fn sim_loop(
                     };
                 }
                 Control::Reset(reply) => {
-                    let r = build_session(&setup).map(|mut s| {
+                    let r = build_session(setup).map(|mut s| {
                         add_stats(&mut totals, session.stats());
-                        announce(&mut s, &out, &counters, true);
+                        announce(&mut s, &out, &counters, rec, true);
                         session = s;
                         clock0 = None;
                         format!("scene '{}' restored", setup.scene.name)
@@ -357,10 +453,10 @@ fn sim_loop(
                 }
                 Control::Scene(scene) => {
                     let old = std::mem::replace(&mut setup.scene, *scene);
-                    match build_session(&setup) {
+                    match build_session(setup) {
                         Ok(mut s) => {
                             add_stats(&mut totals, session.stats());
-                            announce(&mut s, &out, &counters, true);
+                            announce(&mut s, &out, &counters, rec, true);
                             session = s;
                             clock0 = None;
                         }
@@ -384,7 +480,7 @@ fn sim_loop(
                 now
             });
             if !announced {
-                announce(&mut session, &out, &counters, false);
+                announce(&mut session, &out, &counters, rec, false);
                 announced = true;
             }
             if ((now - c0.min(now)) as f64) * 1e-9 < session.time() + session.step_length() - 1e-9 {
@@ -398,6 +494,13 @@ fn sim_loop(
             }
         }
         let res = session.step()?;
+        if let Some(r) = rec.as_mut() {
+            let t_in = stamp_ns(&session.stamp_at(res.start));
+            for m in &res.inputs {
+                r.input(m, t_in);
+            }
+        }
+        let t_out = stamp_ns(&session.stamp());
         for (i, h) in &res.hits {
             tracing::info!(
                 "'{}' hit ({}): {} splits, broke: {}, {} fragments, {:.2} s",
@@ -422,6 +525,10 @@ fn sim_loop(
         for m in res.out {
             if behind && matches!(m, Outgoing::Tf(_) | Outgoing::Fragments(_) | Outgoing::Clock(_)) {
                 continue;
+            }
+            if let Some(r) = rec.as_mut() {
+                let t = if let Outgoing::Event(e) = &m { stamp_ns(&e.header.stamp) } else { t_out };
+                r.outgoing(&m, t);
             }
             if let Pace::Fast = setup.pace {
                 // Free-running: the publisher paces the simulation (lossless).
@@ -680,11 +787,35 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     } else {
         Pace::RealTime
     };
+    // The recording starts before the simulation (a bad path is an error
+    // now, not a lost experiment later).
+    let rec = match &opts.record {
+        None => None,
+        Some(path) => {
+            let wopts = crate::bag::WriterOptions { atomic: false, ..Default::default() };
+            let recorder = crate::bag::Recorder::start(path, &wopts, 4096)?;
+            let mut topics = std::collections::BTreeMap::new();
+            for t in [
+                "fragments",
+                "fracture_events",
+                "/tf",
+                "/tf_static",
+                "markers",
+                "/clock",
+                "impacts",
+                "projectiles",
+            ] {
+                topics.insert(t, resolve(t)?);
+            }
+            tracing::info!("recording to {}", path.display());
+            Some(Rec { recorder, file: path.clone(), topics, warned: false })
+        }
+    };
     let sim_setup = SimSetup { scene, config: config.clone(), params: session_params, pace };
     let (sc, ss) = (counters.clone(), stop.clone());
     let sim_thread = thread::Builder::new()
         .name("shatter-sim".into())
-        .spawn(move || sim_loop(sim_setup, in_rx, ctl_rx, out_tx, sc, ss))
+        .spawn(move || sim_loop(sim_setup, in_rx, ctl_rx, out_tx, sc, ss, rec))
         .map_err(|e| RosError::Thread(e.to_string()))?;
 
     tracing::info!(
@@ -787,7 +918,14 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         smol::block_on(executor.run(or(or(signal, timeout), or(or(inputs, serve_reset), sim_watch))));
     tracing::info!("shutting down ({stopped_by})");
     stop.store(true, Ordering::Relaxed);
-    let sim_result = sim_thread.join().map_err(|_| RosError::Thread("simulation thread panicked".into()))?;
+    let (sim_result, recording) =
+        sim_thread.join().map_err(|_| RosError::Thread("simulation thread panicked".into()))?;
+    if let Some(r) = &recording {
+        match &r.error {
+            None => tracing::info!("recorded {} messages to {}", r.written, r.file.display()),
+            Some(e) => tracing::error!("the recording stopped: {e}"),
+        }
+    }
     publisher_thread.join().map_err(|_| RosError::Thread("publishing thread panicked".into()))?;
     // The node first (its drop stops the spinner, still owned by the
     // executor), then the executor, then the DDS participant.
@@ -811,6 +949,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
             Ok(_) => stopped_by,
             Err(e) => format!("error: {e}"),
         },
+        recording,
         wall_s: t0.elapsed().as_secs_f64(),
     };
     sim_result.map(|_| report)

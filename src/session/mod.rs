@@ -185,6 +185,17 @@ impl Input {
     }
 }
 
+impl Input {
+    /// Serialized (CDR) for a bag on `topic` at `t_ns` (log and publish time).
+    pub fn encode(&self, topic: &str, t_ns: u64) -> Result<crate::bag::Encoded, crate::bag::BagError> {
+        use crate::bag::Encoded;
+        match self {
+            Input::Impact(m) => Encoded::new(topic, t_ns, t_ns, m),
+            Input::Projectile(m) => Encoded::new(topic, t_ns, t_ns, m),
+        }
+    }
+}
+
 /// A message to publish.
 #[derive(Debug, Clone, PartialEq)]
 pub enum Outgoing {
@@ -212,6 +223,20 @@ impl Outgoing {
             Outgoing::Markers(_) => "markers",
             Outgoing::Event(_) => "fracture_events",
             Outgoing::Clock(_) => "/clock",
+        }
+    }
+}
+
+impl Outgoing {
+    /// Serialized (CDR) for a bag on `topic` at `t_ns` (log and publish time).
+    pub fn encode(&self, topic: &str, t_ns: u64) -> Result<crate::bag::Encoded, crate::bag::BagError> {
+        use crate::bag::Encoded;
+        match self {
+            Outgoing::Fragments(m) => Encoded::new(topic, t_ns, t_ns, m),
+            Outgoing::Tf(m) | Outgoing::TfStatic(m) => Encoded::new(topic, t_ns, t_ns, m),
+            Outgoing::Markers(m) => Encoded::new(topic, t_ns, t_ns, m),
+            Outgoing::Event(m) => Encoded::new(topic, t_ns, t_ns, m),
+            Outgoing::Clock(m) => Encoded::new(topic, t_ns, t_ns, m),
         }
     }
 }

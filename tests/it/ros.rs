@@ -3,8 +3,9 @@
 //!
 //! The peer hits the bundled scene's ceramic tile (20 x 20 x 0.8 cm at
 //! (-0.3, -0.15, 0.75) m, top face at z = 0.758 m) at its centre with
-//! 4 N*s downwards (2 N*s breaks it or only cracks it, depending on the
-//! tessellation's rounding); with a 1 ms window the tile cracks in about 0.5 s of wall
+//! 6 N*s downwards through the node's default 5 mm patch (4 N*s only cracks
+//! it since the springs weigh what the rigid body does: measured with `shatter
+//! replay`, 6 N*s gives 4 fragments); with a 1 ms window the tile breaks in about 3 s of wall
 //! time (the glass needs seconds per simulated ms, so it is not used here).
 
 use std::{
@@ -17,7 +18,7 @@ use serde_json::Value;
 
 const OBJECT: &str = "tile";
 const POINT: &str = "-0.3,-0.15,0.758";
-const IMPULSE: &str = "0,0,-4";
+const IMPULSE: &str = "0,0,-6";
 const WINDOW: &str = "0.001";
 const DOMAIN: u16 = 7;
 /// The whole test (provisioning excluded when cached) must end well within 2 min.
@@ -367,9 +368,13 @@ fn node_fractures_the_tile_for_a_cyclone_dds_peer() {
         eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
         return;
     }
+    // The node also records (`--record`): the bag must hold what it
+    // published and the impact it acted on, and be readable once it stopped.
+    let rec_dir = tempfile::tempdir().unwrap();
+    let bag_path = rec_dir.path().join("rec.mcap");
     let (r, report, logs) = node_with_peer(
         "cyclone",
-        &format!("--localhost --window {WINDOW}"),
+        &format!("--localhost --window {WINDOW} --record {}", bag_path.display()),
         &format!("python3 tests/ros/cyclone_peer.py {OBJECT} {POINT} {IMPULSE} 60"),
     );
     assert_eq!(r["matched"], true, "{logs}");
@@ -378,4 +383,18 @@ fn node_fractures_the_tile_for_a_cyclone_dds_peer() {
     assert!(e["splits"].as_u64() > Some(0) && e["ids"].as_array().map_or(0, |a| a.len()) >= 2, "{e}\n{logs}");
     assert_eq!(e["frame"], "world");
     assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
+
+    let rec = &report["recording"];
+    assert!(rec["error"].is_null() && rec["written"].as_u64() > Some(10), "{report}");
+    let b = shatter::bag::read_bag(&bag_path, &Default::default()).expect("the recording reads back");
+    assert!(b.report.summary_present, "a cleanly stopped recording has its summary");
+    let count = |t: &str| b.messages.iter().filter(|m| m.topic == t).count();
+    for t in ["/impacts", "/fracture_events", "/fragments", "/tf", "/tf_static", "/markers"] {
+        assert!(count(t) >= 1, "nothing on {t} in the recording: {:?}", b.topics);
+    }
+    let ins = shatter::bag::inputs(&b);
+    assert_eq!(ins.impacts.len(), 1, "{:?}", ins.impacts);
+    assert_eq!(ins.impacts[0].msg.object, OBJECT);
+    let ev = b.messages.iter().find(|m| m.topic == "/fracture_events").unwrap();
+    assert!(ev.log_time_ns >= ins.impacts[0].log_time_ns, "the event was recorded before its impact");
 }
