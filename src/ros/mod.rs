@@ -389,6 +389,9 @@ fn announce(
     }
 }
 
+/// What the simulation thread ends with: the object names and the counters.
+type SimResult = Result<(Vec<String>, Stats), Error>;
+
 /// The simulation thread's loop: a [`Session`] stepped at `setup.pace`.
 /// Inputs are taken at step boundaries. In real time, a step that takes
 /// longer than its period (a fracture window: seconds for the glass) delays
@@ -402,7 +405,7 @@ fn sim_loop(
     counters: Arc<Counters>,
     stop: Arc<AtomicBool>,
     mut rec: Option<Rec>,
-) -> (Result<(Vec<String>, Stats), Error>, Option<RecordingReport>) {
+) -> (SimResult, Option<RecordingReport>) {
     let r = sim_loop_inner(&mut setup, inputs, control, out, counters, stop, &mut rec);
     (r, rec.map(Rec::finish))
 }
