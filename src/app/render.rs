@@ -9,6 +9,7 @@ use std::{
     time::Instant,
 };
 
+use nalgebra::Isometry3;
 use serde::Serialize;
 
 use crate::{
@@ -332,12 +333,8 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
         }
     }
     RenderOptions { supersample: args.supersample, ..Default::default() }.validate()?;
-    if args.scene.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap")) {
-        return Err(RenderError::Options(format!(
-            "{}: rendering a moment of a bag is not supported yet (give a URDF or a mesh)",
-            args.scene.display()
-        ))
-        .into());
+    if is_bag(&args.scene) {
+        return render_bag(args, t0);
     }
     let scene = crate::scene::load(&args.scene, config)?;
     let world = match args.at {
@@ -368,6 +365,176 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
         drawables: drawables.len(),
         triangles: drawables.iter().map(|d| d.mesh.triangles.len()).sum(),
         time: world.as_ref().map_or(0.0, |w| w.time()),
+        eye: cam.eye.into(),
+        target: cam.target.into(),
+        render_s,
+        seconds: t0.elapsed().as_secs_f64(),
+    })
+}
+
+/// True for an `.mcap` file or a rosbag2 directory.
+fn is_bag(p: &Path) -> bool {
+    p.extension().is_some_and(|e| e.eq_ignore_ascii_case("mcap")) || p.join("metadata.yaml").is_file()
+}
+
+/// The world as a bag shows it at `at` (s after its first message; None:
+/// its end): every `visualization_msgs/MarkerArray` applied in log-time
+/// order up to then (ADD, DELETE, DELETEALL; TRIANGLE_LIST meshes and
+/// SPHEREs), each placed by the latest `/tf` and `/tf_static` transforms of
+/// its frame (chained up to the root). Returns the drawables and the time
+/// shown (s after the bag's start).
+pub fn bag_drawables(path: &Path, at: Option<f64>) -> Result<(Vec<Drawable<'static>>, f64), Error> {
+    use crate::bag::cdr::Value;
+    use std::collections::BTreeMap;
+    let opts = crate::bag::ReadOptions {
+        only_types: Some(vec!["visualization_msgs/msg/MarkerArray".into(), "tf2_msgs/msg/TFMessage".into()]),
+        ..Default::default()
+    };
+    let b = crate::bag::read_bag(path, &opts)?;
+    let start = b.messages.first().map_or(0, |m| m.log_time_ns);
+    let end = b.messages.last().map_or(0, |m| m.log_time_ns);
+    let until = at.map_or(end, |t| start.saturating_add((t * 1e9).round() as u64));
+    let f = |v: &Value, path: &[&str]| -> f64 {
+        let mut c = v;
+        for k in path {
+            match c.get(k) {
+                Some(x) => c = x,
+                None => return 0.0,
+            }
+        }
+        c.as_f64().unwrap_or(0.0)
+    };
+    let pose_of = |v: &Value, t: &str, r: &str| -> Isometry3<f64> {
+        let q = nalgebra::Quaternion::new(f(v, &[r, "w"]), f(v, &[r, "x"]), f(v, &[r, "y"]), f(v, &[r, "z"]));
+        let q =
+            if q.norm() > 1e-12 { nalgebra::UnitQuaternion::from_quaternion(q) } else { Default::default() };
+        Isometry3::from_parts(
+            nalgebra::Translation3::new(f(v, &[t, "x"]), f(v, &[t, "y"]), f(v, &[t, "z"])),
+            q,
+        )
+    };
+    let items = |v: &Value, k: &str| -> Vec<Value> {
+        match v.get(k) {
+            Some(Value::Array(a)) => a.clone(),
+            _ => vec![],
+        }
+    };
+    let text = |v: &Value, k: &str| v.get(k).and_then(|x| x.as_str()).unwrap_or("").to_string();
+    // (ns, id) -> marker value; child frame -> (parent, transform).
+    let mut markers: BTreeMap<(String, i64), Value> = BTreeMap::new();
+    let mut tf: BTreeMap<String, (String, Isometry3<f64>)> = BTreeMap::new();
+    for m in b.messages.iter().filter(|m| m.log_time_ns <= until) {
+        if m.type_name.ends_with("TFMessage") {
+            for t in items(&m.value, "transforms") {
+                let parent = text(t.get("header").unwrap_or(&t), "frame_id");
+                let child = text(&t, "child_frame_id");
+                let tr = t.get("transform").cloned().unwrap_or(Value::Struct(vec![]));
+                tf.insert(child, (parent, pose_of(&tr, "translation", "rotation")));
+            }
+            continue;
+        }
+        for mk in items(&m.value, "markers") {
+            let ns = text(&mk, "ns");
+            let id = mk.get("id").and_then(|x| x.as_i64()).unwrap_or(0);
+            match mk.get("action").and_then(|x| x.as_i64()).unwrap_or(0) {
+                // DELETEALL: every marker (of its namespace, if it names one).
+                3 => markers.retain(|k, _| !ns.is_empty() && k.0 != ns),
+                2 => {
+                    markers.remove(&(ns, id));
+                }
+                _ => {
+                    markers.insert((ns, id), mk);
+                }
+            }
+        }
+    }
+    let world_of = |frame: &str| -> Isometry3<f64> {
+        let mut pose = Isometry3::identity();
+        let mut f = frame.to_string();
+        for _ in 0..64 {
+            match tf.get(&f) {
+                Some((parent, t)) => {
+                    pose = t * pose;
+                    f = parent.clone();
+                }
+                None => break,
+            }
+        }
+        pose
+    };
+    let mut out = vec![];
+    for ((ns, id), mk) in &markers {
+        let frame = text(mk.get("header").unwrap_or(mk), "frame_id");
+        let pose = world_of(&frame) * pose_of(mk.get("pose").unwrap_or(mk), "position", "orientation");
+        let color =
+            |c: &Value| [f(c, &["r"]) as f32, f(c, &["g"]) as f32, f(c, &["b"]) as f32, f(c, &["a"]) as f32];
+        let base = mk.get("color").map(color).unwrap_or([0.7, 0.7, 0.7, 1.0]);
+        let mesh = match mk.get("type").and_then(|x| x.as_i64()).unwrap_or(-1) {
+            11 => {
+                let pts: Vec<[f64; 3]> =
+                    items(mk, "points").iter().map(|p| [f(p, &["x"]), f(p, &["y"]), f(p, &["z"])]).collect();
+                let cols: Vec<crate::mesh::Rgba> = items(mk, "colors").iter().map(color).collect();
+                crate::render::mesh_from_triangle_list(&pts, &cols)
+            }
+            2 => {
+                let r = 0.5 * f(mk, &["scale", "x"]);
+                let mut m = crate::mesh::primitives::icosphere(2);
+                m.positions.iter_mut().for_each(|p| *p = P3::from(p.coords * r.max(1e-4)));
+                m
+            }
+            _ => continue,
+        };
+        if mesh.triangles.is_empty() {
+            continue;
+        }
+        out.push(Drawable::new(format!("{ns}/{id}"), Cow::Owned(mesh), pose, base));
+    }
+    Ok((out, until.saturating_sub(start) as f64 * 1e-9))
+}
+
+/// `shatter render BAG`: the moment `args.at` of a bag (default: its end).
+fn render_bag(args: &RenderArgs, t0: Instant) -> Result<RenderReport, Error> {
+    let (mut drawables, time) = bag_drawables(&args.scene, args.at)?;
+    if drawables.is_empty() {
+        return Err(RenderError::Options(format!(
+            "{}: no markers to draw up to t = {time:.3} s (the bag has no visualization_msgs/MarkerArray)",
+            args.scene.display()
+        ))
+        .into());
+    }
+    // A floor (flat, lowest) gets the grid and stays out of the framing.
+    let boxes: Vec<Aabb> = drawables.iter().map(|d| d.world_aabb()).collect();
+    for (i, d) in drawables.iter_mut().enumerate() {
+        let others: Vec<Aabb> = boxes.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, b)| *b).collect();
+        if is_floor(&boxes[i], &others) {
+            d.grid = true;
+            d.frame = false;
+        }
+    }
+    // Chips thrown far away stay out of the framing (they get rings).
+    let diag = |b: &Aabb| (0..3).map(|k| (b.max[k] - b.min[k]).powi(2)).sum::<f64>().sqrt();
+    let largest =
+        drawables.iter().zip(&boxes).filter(|(d, _)| d.frame).map(|(_, b)| diag(b)).fold(0.0, f64::max);
+    for (d, b) in drawables.iter_mut().zip(&boxes) {
+        if diag(b) < 0.05 * largest {
+            d.frame = false;
+        }
+    }
+    let cam = args.camera.camera(&drawables, args.width, args.height)?;
+    let options = options_for(&drawables, args.supersample);
+    let t1 = Instant::now();
+    let mut img = render::render(&drawables, &cam, &options)?;
+    let render_s = t1.elapsed().as_secs_f64();
+    let title = args.title.clone().unwrap_or_else(|| format!("t = {time:.2} s"));
+    annotate(&mut img, Some(&title), &[], &small_markers(&drawables, &cam))?;
+    write_image(&args.out, &img)?;
+    Ok(RenderReport {
+        file: args.out.clone(),
+        width: img.width,
+        height: img.height,
+        drawables: drawables.len(),
+        triangles: drawables.iter().map(|d| d.mesh.triangles.len()).sum(),
+        time,
         eye: cam.eye.into(),
         target: cam.target.into(),
         render_s,

@@ -707,16 +707,17 @@ fn impacts_command_writes_the_demo_experiment() {
     ]);
     let (code, stdout, stderr) = run(c);
     assert_eq!(code, 0, "{stderr}");
-    assert!(stdout.contains("3 impacts, 1 projectiles"), "{stdout}");
+    assert!(stdout.contains("2 impacts, 2 projectiles"), "{stdout}");
     let b = bag::read_bag(&out, &ReadOptions::default()).unwrap();
     let ins = bag::inputs(&b);
     let objects: Vec<&str> = ins.impacts.iter().map(|i| i.msg.object.as_str()).collect();
-    assert_eq!(objects, ["vase", "tile", "box"]);
-    assert_eq!(ins.impacts[1].log_time_ns, 200_000_000);
-    assert_eq!(ins.impacts[1].msg.header.stamp, Time { sec: 0, nanosec: 200_000_000 });
-    assert_eq!(ins.impacts[1].msg.impulse, v(0.0, 0.0, -1.5));
-    assert_eq!(ins.projectiles.len(), 1);
-    assert_eq!(ins.projectiles[0].msg.mass, 0.025);
+    assert_eq!(objects, ["tile", "box"]);
+    assert_eq!(ins.impacts[0].log_time_ns, 200_000_000);
+    assert_eq!(ins.impacts[0].msg.header.stamp, Time { sec: 0, nanosec: 200_000_000 });
+    assert_eq!(ins.impacts[0].msg.impulse, v(0.0, 0.0, -3.0));
+    assert_eq!(ins.projectiles.len(), 2);
+    assert_eq!(ins.projectiles[0].msg.mass, 0.514, "the steel ball");
+    assert_eq!(ins.projectiles[1].msg.mass, 0.02);
     assert!(b.topics.iter().any(|t| t.topic == "/projectiles"));
 
     // A bad script: exit 2, the file and line named, no bag left behind.

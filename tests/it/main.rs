@@ -8,6 +8,7 @@ mod common;
 mod fracture;
 mod meshes;
 mod msgs;
+mod readme;
 mod region;
 mod render;
 mod rigid;

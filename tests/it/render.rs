@@ -282,3 +282,114 @@ fn world_drawables_follow_the_bodies() {
     let moved = d.pose * d.mesh.positions[0] - d.mesh.positions[0];
     assert!(moved.x > 0.05, "the drawable did not move with its body: {moved:?}");
 }
+
+/// A bag with one triangle-list marker in frame `piece`, moved by /tf from
+/// x = 0 (t = 0) to x = 1 m (t = 1 s), deleted at t = 2 s, plus a static
+/// floor marker in `world`.
+fn marker_bag(path: &std::path::Path) {
+    use shatter::bag::{BagWriter, WriterOptions};
+    use shatter::msgs::{self, Header, Marker, MarkerArray, TFMessage, Time, TransformStamped};
+    let mut w = BagWriter::create(path, &WriterOptions::default()).unwrap();
+    let tri_box = |ns: &str, frame: &str, half: [f64; 3], color: [f32; 3]| {
+        let m = unit_box();
+        let mut points = vec![];
+        for t in &m.triangles {
+            for &v in t {
+                let p = m.positions[v as usize];
+                points.push(msgs::Point {
+                    x: p.x * 2.0 * half[0],
+                    y: p.y * 2.0 * half[1],
+                    z: p.z * 2.0 * half[2],
+                });
+            }
+        }
+        Marker {
+            header: Header { stamp: Time::default(), frame_id: frame.into() },
+            ns: ns.into(),
+            id: 0,
+            type_: Marker::TRIANGLE_LIST,
+            action: 0,
+            pose: msgs::Pose {
+                orientation: msgs::Quaternion { w: 1.0, ..Default::default() },
+                ..Default::default()
+            },
+            scale: msgs::Vector3 { x: 1.0, y: 1.0, z: 1.0 },
+            color: msgs::ColorRGBA { r: color[0], g: color[1], b: color[2], a: 1.0 },
+            frame_locked: true,
+            points,
+            ..Default::default()
+        }
+    };
+    let floor = tri_box("floor", "world", [2.0, 2.0, 0.01], [0.5, 0.5, 0.5]);
+    let piece = tri_box("piece", "piece", [0.1, 0.1, 0.1], [0.9, 0.1, 0.1]);
+    w.write("/markers", 0, 0, &MarkerArray { markers: vec![floor, piece.clone()] }).unwrap();
+    for k in 0..=20u64 {
+        let t = k * 100_000_000;
+        let tf = TFMessage {
+            transforms: vec![TransformStamped {
+                header: Header { stamp: Time::from_secs(t as f64 * 1e-9), frame_id: "world".into() },
+                child_frame_id: "piece".into(),
+                transform: msgs::Transform {
+                    translation: msgs::Vector3 { x: (k as f64 * 0.1).min(1.0), y: 0.0, z: 0.11 },
+                    rotation: msgs::Quaternion { w: 1.0, ..Default::default() },
+                },
+            }],
+        };
+        w.write("/tf", t, t, &tf).unwrap();
+    }
+    let delete = Marker { action: 2, points: vec![], ..piece };
+    w.write("/markers", 2_000_000_001, 2_000_000_001, &MarkerArray { markers: vec![delete] }).unwrap();
+    w.finish().unwrap();
+}
+
+#[test]
+fn render_draws_a_moment_of_a_bag_from_its_markers_and_tf() {
+    let dir = tempfile::tempdir().unwrap();
+    let bag = dir.path().join("m.mcap");
+    marker_bag(&bag);
+    let shot = |at: &str, name: &str| {
+        let out = dir.path().join(name);
+        let mut c = shatter();
+        c.args(["render", bag.to_str().unwrap(), "--at", at, "--out", out.to_str().unwrap()]);
+        c.args(["--width", "320", "--height", "240", "--eye", "0,-4,2", "--target", "0.5,0,0"]);
+        let (code, stdout, err) = run(c);
+        (code, stdout, err, out)
+    };
+    let (code, stdout, err, a) = shot("0.0", "a.png");
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("2 drawables"), "{stdout}");
+    let (code, _, err, b) = shot("1.5", "b.png");
+    assert_eq!(code, 0, "{err}");
+    // The red piece moved 1 m along +x: its pixels' mean column moved right.
+    let red_x = |p: &std::path::Path| {
+        let img = image_rgb(p);
+        let (mut sum, mut n) = (0.0, 0.0);
+        for (i, px) in img.2.chunks(3).enumerate() {
+            if px[0] > 120 && px[1] < 60 && px[2] < 60 {
+                sum += (i % img.0) as f64;
+                n += 1.0;
+            }
+        }
+        assert!(n > 20.0, "no red piece in {}", p.display());
+        sum / n
+    };
+    assert!(red_x(&b) > red_x(&a) + 20.0, "the piece did not move: {} -> {}", red_x(&a), red_x(&b));
+    // After the DELETE only the floor is left.
+    let (code, stdout, err, _) = shot("3.0", "c.png");
+    assert_eq!(code, 0, "{err}");
+    assert!(stdout.contains("1 drawables"), "{stdout}");
+}
+
+/// Width, height and RGB8 pixels of a PNG.
+fn image_rgb(p: &std::path::Path) -> (usize, usize, Vec<u8>) {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size()];
+    let info = r.next_frame(&mut buf).unwrap();
+    buf.truncate(info.buffer_size());
+    let rgb = match info.color_type {
+        png::ColorType::Rgba => buf.chunks(4).flat_map(|c| [c[0], c[1], c[2]]).collect(),
+        _ => buf,
+    };
+    (info.width as usize, info.height as usize, rgb)
+}

@@ -104,7 +104,7 @@ cd '{repo}'
 env -u RUST_LOG ROS_DOMAIN_ID={DOMAIN} '{bin}' node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
 ( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN}
-  exec timeout 80 python3 tests/ros/impact_peer.py --object {OBJECT} --point={POINT} --impulse={IMPULSE} --timeout 50 --markers-wait 20
+  exec timeout 80 python3 tests/ros/impact_peer.py --object {OBJECT} --point={POINT} --impulse={IMPULSE} --timeout 50 --markers-wait 20 --also-frames vase,glass,box
 ) >'{d}/peer.out' 2>'{d}/peer.err'
 echo "peer_rc=$?" >'{d}/rc'
 kill -TERM $NP

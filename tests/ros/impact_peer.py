@@ -36,6 +36,7 @@ def main():
     ap.add_argument("--impulse", type=vec, default=[0.0, 0.0, -2.0])
     ap.add_argument("--timeout", type=float, default=60.0)
     ap.add_argument("--markers-wait", type=float, default=30.0)
+    ap.add_argument("--also-frames", default="", help="comma-separated frames whose markers to wait for too")
     args = ap.parse_args()
     others = [d for d in os.listdir("/sys/class/net") if d != "lo"]
     if others:
@@ -123,7 +124,7 @@ def main():
     out["fragments"] = frags
     late = node.create_subscription(MarkerArray, "/markers", on_markers, qos(DurabilityPolicy.TRANSIENT_LOCAL))
     t["late"] = time.monotonic()
-    want = {f["frame"] for f in frags}
+    want = {f["frame"] for f in frags} | {f for f in args.also_frames.split(",") if f}
     spin_until(lambda: want and want <= {k["frame"] for k in got["markers"] if k["action"] == 0},
                time.monotonic() + args.markers_wait)
     out["markers_s"] = t["markers"] - t["late"] if "markers" in t else None
