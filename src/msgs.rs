@@ -168,6 +168,48 @@ pub struct Clock {
     pub clock: Time,
 }
 
+/// diagnostic_msgs/KeyValue: one named value of a diagnostic status.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct KeyValue {
+    /// What the value is (with its unit in the name, e.g. `fracture_s`).
+    pub key: String,
+    /// The value, as text.
+    pub value: String,
+}
+
+/// diagnostic_msgs/DiagnosticStatus: the state of one part of the node.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticStatus {
+    /// [`DiagnosticStatus::OK`], `WARN`, `ERROR` or `STALE`.
+    pub level: u8,
+    /// Which part, e.g. `shatter: inputs`.
+    pub name: String,
+    /// A one-line summary.
+    pub message: String,
+    /// The node's fully qualified name.
+    pub hardware_id: String,
+    /// The counters and timers.
+    pub values: Vec<KeyValue>,
+}
+
+impl DiagnosticStatus {
+    /// Level: all well.
+    pub const OK: u8 = 0;
+    /// Level: something to look at (e.g. inputs rejected).
+    pub const WARN: u8 = 1;
+    /// Level: a failure.
+    pub const ERROR: u8 = 2;
+}
+
+/// diagnostic_msgs/DiagnosticArray: the node's statuses (on /diagnostics).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosticArray {
+    /// Stamp of the report.
+    pub header: Header,
+    /// One status per part of the node.
+    pub status: Vec<DiagnosticStatus>,
+}
+
 /// sensor_msgs/CompressedImage (the texture field of a Marker).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct CompressedImage {
@@ -388,6 +430,9 @@ pub trait RosMsg: Serialize {
 pub const MSG_TEXTS: &[(&str, &str)] = &[
     ("builtin_interfaces/Duration", include_str!("../msg/ros/builtin_interfaces/Duration.msg")),
     ("builtin_interfaces/Time", include_str!("../msg/ros/builtin_interfaces/Time.msg")),
+    ("diagnostic_msgs/DiagnosticArray", include_str!("../msg/ros/diagnostic_msgs/DiagnosticArray.msg")),
+    ("diagnostic_msgs/DiagnosticStatus", include_str!("../msg/ros/diagnostic_msgs/DiagnosticStatus.msg")),
+    ("diagnostic_msgs/KeyValue", include_str!("../msg/ros/diagnostic_msgs/KeyValue.msg")),
     ("geometry_msgs/Point", include_str!("../msg/ros/geometry_msgs/Point.msg")),
     ("geometry_msgs/Pose", include_str!("../msg/ros/geometry_msgs/Pose.msg")),
     ("geometry_msgs/Quaternion", include_str!("../msg/ros/geometry_msgs/Quaternion.msg")),
@@ -462,6 +507,9 @@ ros_msg! {
     Fragment => "shatter/msg/Fragment",
     FragmentArray => "shatter/msg/FragmentArray",
     FractureEvent => "shatter/msg/FractureEvent",
+    KeyValue => "diagnostic_msgs/msg/KeyValue",
+    DiagnosticStatus => "diagnostic_msgs/msg/DiagnosticStatus",
+    DiagnosticArray => "diagnostic_msgs/msg/DiagnosticArray",
 }
 
 #[cfg(test)]

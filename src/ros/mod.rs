@@ -261,6 +261,7 @@ struct Publishers {
     tf_static: ros2_client::Publisher<msgs::TFMessage>,
     markers: ros2_client::Publisher<msgs::MarkerArray>,
     clock: ros2_client::Publisher<msgs::Clock>,
+    diagnostics: ros2_client::Publisher<msgs::DiagnosticArray>,
 }
 
 fn publisher<M: Serialize>(
@@ -286,6 +287,7 @@ fn publish_loop(p: Publishers, rx: Receiver<Outgoing>, counters: Arc<Counters>) 
             Outgoing::TfStatic(m) => p.tf_static.publish(m).map_err(|e| e.to_string()),
             Outgoing::Markers(m) => p.markers.publish(m).map_err(|e| e.to_string()),
             Outgoing::Clock(m) => p.clock.publish(m).map_err(|e| e.to_string()),
+            Outgoing::Diagnostics(m) => p.diagnostics.publish(m).map_err(|e| e.to_string()),
         };
         match r {
             Ok(()) => Counters::inc(&counters.published),
@@ -386,6 +388,44 @@ fn announce(
         if out.send(m).is_err() {
             Counters::inc(&counters.dropped);
         }
+    }
+}
+
+/// The `shatter: transport` diagnostic status: what the node's DDS side
+/// and its recording dropped or failed (WARN once anything was lost).
+fn transport_status(c: &Counters, rec: Option<&Rec>) -> msgs::DiagnosticStatus {
+    let ld = |a: &AtomicU64| a.load(Ordering::Relaxed);
+    let kv = |k: &str, v: String| msgs::KeyValue { key: k.into(), value: v };
+    let lost = ld(&c.undecodable) + ld(&c.dropped) + ld(&c.publish_errors);
+    let mut values = vec![
+        kv("undecodable_or_queue_full_inputs", ld(&c.undecodable).to_string()),
+        kv("dropped_outgoing", ld(&c.dropped).to_string()),
+        kv("published", ld(&c.published).to_string()),
+        kv("publish_errors", ld(&c.publish_errors).to_string()),
+    ];
+    let failed = rec.is_some_and(|r| r.recorder.failed());
+    if let Some(r) = rec {
+        values.push(kv("recording", r.file.display().to_string()));
+        values.push(kv("recording_failed", failed.to_string()));
+    }
+    msgs::DiagnosticStatus {
+        level: if failed {
+            msgs::DiagnosticStatus::ERROR
+        } else if lost > 0 {
+            msgs::DiagnosticStatus::WARN
+        } else {
+            msgs::DiagnosticStatus::OK
+        },
+        name: "shatter: transport".into(),
+        message: if failed {
+            "recording stopped by an error".into()
+        } else if lost > 0 {
+            format!("{lost} messages lost (see values)")
+        } else {
+            "nothing lost".into()
+        },
+        hardware_id: String::new(),
+        values,
     }
 }
 
@@ -525,7 +565,10 @@ fn sim_loop_inner(
             }
             _ => false,
         };
-        for m in res.out {
+        for mut m in res.out {
+            if let Outgoing::Diagnostics(d) = &mut m {
+                d.status.push(transport_status(&counters, rec.as_ref()));
+            }
             if behind && matches!(m, Outgoing::Tf(_) | Outgoing::Fragments(_) | Outgoing::Clock(_)) {
                 continue;
             }
@@ -718,6 +761,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
             qos(Durability::TransientLocal, MARKER_HISTORY),
         )?,
         clock: publisher(&mut node, &resolve("/clock")?, "rosgraph_msgs", "Clock", volatile.clone())?,
+        diagnostics: publisher(
+            &mut node,
+            &resolve("/diagnostics")?,
+            "diagnostic_msgs",
+            "DiagnosticArray",
+            volatile.clone(),
+        )?,
     };
     let impacts =
         subscription::<msgs::Impact>(&mut node, &resolve("impacts")?, "shatter", "Impact", &volatile)?;

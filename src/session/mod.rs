@@ -92,6 +92,9 @@ pub struct SessionParams {
     /// Every /tf frame goes out at least this often, s (moving frames:
     /// every step).
     pub tf_refresh: f64,
+    /// `/diagnostics` (counters, rejected inputs, per-stage timers) goes out
+    /// this often, s (simulated time).
+    pub diagnostics_period: f64,
     /// Stamps are this time plus the simulated time, s (the node: the wall
     /// time at start; replays and the demo: 0).
     pub epoch: f64,
@@ -110,6 +113,7 @@ impl Default for SessionParams {
             limits: Limits::default(),
             fragments_period: 0.1,
             tf_refresh: 1.0,
+            diagnostics_period: 1.0,
             epoch: 0.0,
             clock: false,
             frame: WORLD.into(),
@@ -134,6 +138,7 @@ impl SessionParams {
             ("step", self.step),
             ("fragments_period", self.fragments_period),
             ("tf_refresh", self.tf_refresh),
+            ("diagnostics_period", self.diagnostics_period),
             ("limits.max_impulse", l.max_impulse),
             ("limits.max_duration", l.max_duration),
             ("limits.default_radius", l.default_radius),
@@ -211,6 +216,8 @@ pub enum Outgoing {
     Event(msgs::FractureEvent),
     /// On `/clock`.
     Clock(msgs::Clock),
+    /// On `/diagnostics`.
+    Diagnostics(msgs::DiagnosticArray),
 }
 
 impl Outgoing {
@@ -223,6 +230,7 @@ impl Outgoing {
             Outgoing::Markers(_) => "markers",
             Outgoing::Event(_) => "fracture_events",
             Outgoing::Clock(_) => "/clock",
+            Outgoing::Diagnostics(_) => "/diagnostics",
         }
     }
 }
@@ -237,6 +245,7 @@ impl Outgoing {
             Outgoing::Markers(m) => Encoded::new(topic, t_ns, t_ns, m),
             Outgoing::Event(m) => Encoded::new(topic, t_ns, t_ns, m),
             Outgoing::Clock(m) => Encoded::new(topic, t_ns, t_ns, m),
+            Outgoing::Diagnostics(m) => Encoded::new(topic, t_ns, t_ns, m),
         }
     }
 }
@@ -361,6 +370,20 @@ pub struct Session {
     last_tf: f64,
     last_warn: Option<Instant>,
     suppressed: u64,
+    diag: Diag,
+}
+
+/// What `/diagnostics` reports beyond [`Stats`]: since the last report and
+/// in all (wall times, s).
+#[derive(Debug, Clone, Default)]
+struct Diag {
+    last: f64,
+    rejected_since: u64,
+    last_rejection: String,
+    step_wall_s: f64,
+    step_wall_max_s: f64,
+    stages: crate::pipeline::StageTimes,
+    hit_wall_s: f64,
 }
 
 impl Session {
@@ -401,6 +424,7 @@ impl Session {
             last_tf: f64::NEG_INFINITY,
             last_warn: None,
             suppressed: 0,
+            diag: Diag { last: f64::NEG_INFINITY, ..Default::default() },
         })
     }
 
@@ -477,13 +501,25 @@ impl Session {
         let v = match &input {
             Input::Impact(m) => {
                 self.stats.impacts_received += 1;
-                self.validate_impact(m).inspect_err(|_| self.stats.impacts_rejected += 1)?
+                let r = self.validate_impact(m);
+                if r.is_err() {
+                    self.stats.impacts_rejected += 1;
+                }
+                r
             }
             Input::Projectile(m) => {
                 self.stats.projectiles_received += 1;
-                self.validate_projectile(m).inspect_err(|_| self.stats.projectiles_rejected += 1)?
+                let r = self.validate_projectile(m);
+                if r.is_err() {
+                    self.stats.projectiles_rejected += 1;
+                }
+                r
             }
         };
+        let v = v.inspect_err(|why| {
+            self.diag.rejected_since += 1;
+            self.diag.last_rejection = format!("{}: {why}", input.topic());
+        })?;
         self.queue.push((input, v));
         Ok(())
     }
@@ -593,7 +629,86 @@ impl Session {
             res.out.push(Outgoing::Clock(msgs::Clock { clock: now }));
         }
         res.wall_s = t0.elapsed().as_secs_f64();
+        self.diag.step_wall_s += res.wall_s;
+        self.diag.step_wall_max_s = self.diag.step_wall_max_s.max(res.wall_s);
+        for (_, h) in &res.hits {
+            self.diag.stages.add(&h.times);
+            self.diag.hit_wall_s += h.wall_s;
+        }
+        if res.time - self.diag.last >= self.params.diagnostics_period - 1e-9 {
+            res.out.push(Outgoing::Diagnostics(self.diagnostics(now)));
+            self.diag.last = res.time;
+            self.diag.rejected_since = 0;
+            self.diag.step_wall_max_s = 0.0;
+        }
         Ok(res)
+    }
+
+    /// The `/diagnostics` report now: `shatter: inputs` (WARN while inputs
+    /// are being rejected, with the last reason) and `shatter: simulation`
+    /// (steps, hits, fragments, wall time per stage in s).
+    pub fn diagnostics(&self, stamp: Time) -> msgs::DiagnosticArray {
+        let kv = |k: &str, v: String| msgs::KeyValue { key: k.into(), value: v };
+        let st = &self.stats;
+        let d = &self.diag;
+        let inputs = msgs::DiagnosticStatus {
+            level: if d.rejected_since > 0 {
+                msgs::DiagnosticStatus::WARN
+            } else {
+                msgs::DiagnosticStatus::OK
+            },
+            name: "shatter: inputs".into(),
+            message: if d.rejected_since > 0 {
+                format!(
+                    "{} inputs rejected since the last report (last: {})",
+                    d.rejected_since, d.last_rejection
+                )
+            } else {
+                "inputs accepted".into()
+            },
+            hardware_id: String::new(),
+            values: vec![
+                kv("impacts_received", st.impacts_received.to_string()),
+                kv("impacts_rejected", st.impacts_rejected.to_string()),
+                kv("impacts_applied", st.impacts_applied.to_string()),
+                kv("projectiles_received", st.projectiles_received.to_string()),
+                kv("projectiles_rejected", st.projectiles_rejected.to_string()),
+                kv("projectiles_launched", st.projectiles_launched.to_string()),
+                kv("rejected_since_last_report", d.rejected_since.to_string()),
+                kv("last_rejection", d.last_rejection.clone()),
+            ],
+        };
+        let t = &d.stages;
+        let sim = msgs::DiagnosticStatus {
+            level: msgs::DiagnosticStatus::OK,
+            name: "shatter: simulation".into(),
+            message: format!(
+                "{} steps, {} hits, {} fragments, {:.3} s simulated",
+                st.steps,
+                st.hits,
+                self.world.fragment_count(),
+                self.time()
+            ),
+            hardware_id: String::new(),
+            values: vec![
+                kv("sim_time_s", format!("{:.6}", self.time())),
+                kv("steps", st.steps.to_string()),
+                kv("hits", st.hits.to_string()),
+                kv("fractures", st.fractures.to_string()),
+                kv("fragments", self.world.fragment_count().to_string()),
+                kv("oversized_markers", st.oversized.to_string()),
+                kv("step_wall_s_total", format!("{:.6}", d.step_wall_s)),
+                kv("step_wall_s_max_since_last_report", format!("{:.6}", d.step_wall_max_s)),
+                kv("hit_wall_s_total", format!("{:.6}", d.hit_wall_s)),
+                kv("stage_preprocess_s", format!("{:.6}", t.preprocess_s)),
+                kv("stage_shell_s", format!("{:.6}", t.shell_s)),
+                kv("stage_springs_build_s", format!("{:.6}", t.springs_build_s)),
+                kv("stage_springs_s", format!("{:.6}", t.springs_s)),
+                kv("stage_fracture_s", format!("{:.6}", t.fracture_s)),
+                kv("stage_fragments_s", format!("{:.6}", t.fragments_s)),
+            ],
+        };
+        msgs::DiagnosticArray { header: header(&self.params.frame, stamp), status: vec![inputs, sim] }
     }
 
     fn validate_impact(&self, m: &msgs::Impact) -> Result<Valid, Rejected> {

@@ -139,3 +139,23 @@ fn usage_errors_exit_2() {
     });
     assert_eq!(code, 2);
 }
+
+#[test]
+fn launch_scripts_start_the_node_and_compile() {
+    let repo = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"));
+    // run_node.sh passes its arguments through to `shatter node`.
+    let out = std::process::Command::new(repo.join("launch_scripts/run_node.sh"))
+        .arg("--help")
+        .output()
+        .expect("run launch_scripts/run_node.sh");
+    let text = String::from_utf8_lossy(&out.stdout);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(text.contains("--ros-args") && text.contains("--record"), "{text}");
+    // The launch file is valid Python (no ROS 2 `launch` wheel to run it with).
+    let st = std::process::Command::new("python3")
+        .args(["-m", "py_compile"])
+        .arg(repo.join("launch_scripts/shatter.launch.py"))
+        .status()
+        .expect("python3");
+    assert!(st.success());
+}

@@ -113,6 +113,7 @@ fn rust_mirrors_match_the_official_msg_definitions() {
         share.join("visualization_msgs/msg"),
         share.join("rosgraph_msgs/msg"),
         share.join("sensor_msgs/msg"),
+        share.join("diagnostic_msgs/msg"),
         repo.join("target/ros/src/tf2_msgs/msg"),
     ];
     let mut defs = std::collections::BTreeMap::new();
@@ -155,6 +156,9 @@ fn rust_mirrors_match_the_official_msg_definitions() {
         ("visualization_msgs/MeshFile", fields::<msgs::MeshFile>()),
         ("visualization_msgs/Marker", fields::<msgs::Marker>()),
         ("visualization_msgs/MarkerArray", fields::<msgs::MarkerArray>()),
+        ("diagnostic_msgs/KeyValue", fields::<msgs::KeyValue>()),
+        ("diagnostic_msgs/DiagnosticStatus", fields::<msgs::DiagnosticStatus>()),
+        ("diagnostic_msgs/DiagnosticArray", fields::<msgs::DiagnosticArray>()),
     ];
     for (name, rust) in &ours {
         let def = defs.get(*name).unwrap_or_else(|| panic!("no official definition of {name}"));

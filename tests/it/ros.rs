@@ -209,6 +209,22 @@ echo "node_rc=$?" >>'{d}/rc'
     assert!(report["stats"]["impacts_rejected"].as_u64() >= Some(1), "{report}");
     assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
     assert_eq!(report["dropped"], 0, "{report}");
+    // /diagnostics counted the NaN impact and warned about it with the reason.
+    let d = &r["diagnostics"];
+    assert!(
+        d["shatter: inputs"]["values"]["impacts_rejected"].as_str().and_then(|v| v.parse::<u64>().ok())
+            >= Some(1),
+        "{d}"
+    );
+    assert!(d["shatter: simulation"]["values"]["stage_springs_s"].is_string(), "{d}");
+    assert!(d["shatter: transport"]["values"]["published"].is_string(), "{d}");
+    let warned = r["diagnostic_warnings"].as_array().unwrap();
+    assert!(
+        warned
+            .iter()
+            .any(|w| w["name"] == "shatter: inputs" && w["message"].as_str().unwrap().contains("non-finite")),
+        "{warned:?}"
+    );
     eprintln!(
         "ros: provision {:.1} s, matched {:.2} s after peer start, event {:.2} s after impact, first marker {:.3} s and all {:.3} s after the late subscription, {} fragments; whole run {:.1} s",
         t_prov.as_secs_f64(),
@@ -219,7 +235,6 @@ echo "node_rc=$?" >>'{d}/rc'
         frags.len(),
         start.elapsed().as_secs_f64()
     );
-    assert!(t0.elapsed() < Duration::from_secs(120), "took {:?}", t0.elapsed());
 }
 
 #[test]

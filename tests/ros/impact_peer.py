@@ -48,6 +48,7 @@ def main():
     from shatter.msg import FractureEvent, FragmentArray, Impact
     from tf2_msgs.msg import TFMessage
     from visualization_msgs.msg import MarkerArray
+    from diagnostic_msgs.msg import DiagnosticArray
 
     def qos(durability=DurabilityPolicy.VOLATILE):
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -55,7 +56,7 @@ def main():
 
     rclpy.init()
     node = rclpy.create_node("shatter_impact_peer")
-    got = {"events": [], "fragments": [], "tf": set(), "markers": []}
+    got = {"events": [], "fragments": [], "tf": set(), "markers": [], "diagnostics": {}, "warnings": []}
     t = {}
 
     def on_event(m):
@@ -75,6 +76,14 @@ def main():
         for tr in m.transforms:
             got["tf"].add((tr.header.frame_id, tr.child_frame_id))
 
+    def on_diagnostics(m):
+        for st in m.status:
+            got["diagnostics"][st.name] = {"level": int.from_bytes(st.level, "little") if isinstance(st.level, bytes) else int(st.level),
+                                           "message": st.message,
+                                           "values": {kv.key: kv.value for kv in st.values}}
+            if got["diagnostics"][st.name]["level"] > 0:
+                got["warnings"].append({"name": st.name, "message": st.message})
+
     def on_markers(m):
         t.setdefault("markers", time.monotonic())
         t["markers_last"] = time.monotonic()
@@ -85,7 +94,8 @@ def main():
 
     subs = [node.create_subscription(FractureEvent, "/fracture_events", on_event, qos()),
             node.create_subscription(FragmentArray, "/fragments", on_fragments, qos()),
-            node.create_subscription(TFMessage, "/tf", on_tf, qos())]
+            node.create_subscription(TFMessage, "/tf", on_tf, qos()),
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, qos())]
     pub = node.create_publisher(Impact, "/impacts", qos())
     deadline = time.monotonic() + args.timeout
 
@@ -131,6 +141,11 @@ def main():
     out["markers_last_s"] = t["markers_last"] - t["late"] if "markers" in t else None
     out["markers"] = got["markers"]
     out["tf"] = sorted([list(p) for p in got["tf"]])
+    # /diagnostics (1 Hz): the NaN impact is counted there too.
+    rej = lambda: int(got["diagnostics"].get("shatter: inputs", {}).get("values", {}).get("impacts_rejected", "0"))
+    spin_until(lambda: rej() >= 1, time.monotonic() + 5.0)
+    out["diagnostics"] = got["diagnostics"]
+    out["diagnostic_warnings"] = got["warnings"]
     print("RESULT " + json.dumps(out), flush=True)
     del late, subs
     node.destroy_node()
