@@ -123,6 +123,8 @@ pub struct DemoObject {
     pub stage_times: crate::pipeline::StageTimes,
     /// The hits that were simulated.
     pub hits: Vec<crate::world::Hit>,
+    /// Impacts taken rigidly (too weak to crack).
+    pub rigid_impacts: u64,
 }
 
 /// What became of `o` in `world`.
@@ -133,7 +135,7 @@ fn demo_object(world: &crate::world::World, o: &crate::world::Object) -> DemoObj
         .iter()
         .find(|h| h.broke)
         .or_else(|| {
-            o.hits.iter().max_by(|a, b| {
+            o.hits.iter().chain(o.largest_rigid.iter()).max_by(|a, b| {
                 let n = |h: &crate::world::Hit| crate::geom::V3::from(h.impulse).norm();
                 n(a).total_cmp(&n(b))
             })
@@ -171,6 +173,7 @@ fn demo_object(world: &crate::world::World, o: &crate::world::Object) -> DemoObj
         removed_mass: o.hits.iter().map(|h| h.removed_mass.max(0.0)).sum(),
         stage_times: times,
         hits: o.hits.clone(),
+        rigid_impacts: o.rigid_impacts,
     }
 }
 

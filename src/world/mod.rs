@@ -166,8 +166,13 @@ pub struct Object {
     pub fragments: Vec<Piece>,
     /// What became of it.
     pub state: State,
-    /// Hits that were simulated.
+    /// Hits that were simulated (springs built).
     pub hits: Vec<Hit>,
+    /// Impacts taken rigidly (too weak to crack): how many, and the largest
+    /// (a flood of gentle pushes costs no memory).
+    pub rigid_impacts: u64,
+    /// The largest impact taken rigidly (by impulse).
+    pub largest_rigid: Option<Hit>,
     /// Mass of the intact object, kg.
     pub mass: f64,
     /// Statistics of its thick shell (built for the intact body).
@@ -286,6 +291,8 @@ impl World {
                         fragments: vec![],
                         state: State::Intact,
                         hits: vec![],
+                        rigid_impacts: 0,
+                        largest_rigid: None,
                         mass,
                         shell: sh.stats.clone(),
                         cracked: None,
@@ -449,7 +456,11 @@ impl World {
             times: StageTimes::default(),
             wall_s: t0.elapsed().as_secs_f64(),
         };
-        o.hits.push(hit.clone());
+        o.rigid_impacts += 1;
+        let n = |h: &Hit| V3::from(h.impulse).norm();
+        if o.largest_rigid.as_ref().is_none_or(|l| n(&hit) > n(l)) {
+            o.largest_rigid = Some(hit.clone());
+        }
         hit
     }
 

@@ -26,7 +26,8 @@ fn demo_runs_on_the_bundled_scene() {
     assert_eq!(objs.len(), 4);
     let by = |n: &str| objs.iter().find(|o| o["object"] == n).unwrap().clone();
     assert_ne!(by("box")["state"], "broken", "a gentle push broke the box");
-    assert_eq!(by("box")["hits"][0]["rigid"], true, "the push built springs: {}", by("box"));
+    assert_eq!(by("box")["decisive_hit"]["rigid"], true, "the push built springs: {}", by("box"));
+    assert_eq!(by("box")["rigid_impacts"], 1, "{}", by("box"));
     let mut broken = 0;
     for o in objs {
         assert!(o["cause"].is_string() && o["stage_times"].is_object(), "{o}");

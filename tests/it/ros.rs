@@ -103,7 +103,7 @@ fn node_fractures_the_tile_for_an_rclpy_peer() {
 cd '{repo}'
 env -u RUST_LOG ROS_DOMAIN_ID={DOMAIN} '{bin}' node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
-( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN}
+( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 80 python3 tests/ros/impact_peer.py --object {OBJECT} --point={POINT} --impulse={IMPULSE} --timeout 50 --markers-wait 20 --also-frames vase,glass,box
 ) >'{d}/peer.out' 2>'{d}/peer.err'
 echo "peer_rc=$?" >'{d}/rc'
@@ -273,7 +273,7 @@ fn node_with_peer(tag: &str, node_args: &str, peer: &str) -> (Value, Value, Stri
 cd '{repo}'
 env -u RUST_LOG ROS_DOMAIN_ID={DOMAIN} '{bin}' node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
-( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN}
+( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 90 {peer}
 ) >'{d}/peer.out' 2>'{d}/peer.err'
 echo "peer_rc=$?" >'{d}/rc'
@@ -412,4 +412,57 @@ fn node_fractures_the_tile_for_a_cyclone_dds_peer() {
     assert_eq!(ins.impacts[0].msg.object, OBJECT);
     let ev = b.messages.iter().find(|m| m.topic == "/fracture_events").unwrap();
     assert!(ev.log_time_ns >= ins.impacts[0].log_time_ns, "the event was recorded before its impact");
+}
+
+#[test]
+fn node_survives_a_flood_of_impacts_and_stays_responsive() {
+    if !is_root() {
+        eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
+        return;
+    }
+    // 10,000 impacts/s for 5 s (every tenth malformed), gentle pushes on the
+    // box that the node takes rigidly; the peer asks for a parameter twice
+    // a second and samples the node's memory.
+    let (r, report, logs) = node_with_peer(
+        "flood",
+        "--localhost",
+        "python3 tests/ros/flood_peer.py --rate 10000 --seconds 5 --object box --timeout 60",
+    );
+    assert_eq!(r["matched"], true, "{logs}");
+    let sent = r["sent"].as_u64().unwrap();
+    assert_eq!(sent, 50_000, "{r}");
+    // Responsive: every parameter question during the flood answered, and one after it.
+    let rep = &r["replies"];
+    assert!(rep["asked"].as_u64() >= Some(5) && rep["asked"] == rep["answered"], "{rep}");
+    assert_eq!(r["after_flood_answered"], true, "{r}");
+    // Memory bounded: resident size after the flood within 64 MB of before it.
+    let rss: Vec<u64> = r["rss_kb"].as_array().unwrap().iter().filter_map(|v| v.as_u64()).collect();
+    assert!(rss.len() >= 3, "{r}");
+    let (first, peak) = (rss[0], *rss.iter().max().unwrap());
+    assert!(peak < first + 64 * 1024, "memory grew from {first} kB to {peak} kB: {rss:?}");
+    // Everything that arrived is accounted for: applied, rejected (the NaN
+    // ones), or refused by the full input queue; nothing crashed.
+    assert_eq!(report["stopped_by"], "signal", "{report}\n{logs}");
+    let st = &report["stats"];
+    let received = st["impacts_received"].as_u64().unwrap();
+    let queue_full = report["undecodable"].as_u64().unwrap();
+    assert!(received + queue_full <= sent && received > 0, "{report}");
+    assert_eq!(
+        st["impacts_applied"].as_u64().unwrap() + st["impacts_rejected"].as_u64().unwrap(),
+        received,
+        "{report}"
+    );
+    assert!(
+        st["impacts_rejected"].as_u64() >= Some(received / 10 / 2),
+        "the NaN impacts were not rejected: {report}"
+    );
+    let d = &r["diagnostics"]["shatter: inputs"];
+    assert!(d["impacts_rejected"].as_str().and_then(|v| v.parse::<u64>().ok()) >= Some(1), "{d}");
+    eprintln!(
+        "flood: {sent} impacts in {:.2} s ({:.0}/s); node received {received}, refused {queue_full} (queue full); \
+         slowest parameter reply {:.3} s; RSS {rss:?} kB",
+        r["seconds"].as_f64().unwrap_or(f64::NAN),
+        r["rate"].as_f64().unwrap_or(f64::NAN),
+        rep["slowest_s"].as_f64().unwrap_or(f64::NAN),
+    );
 }
