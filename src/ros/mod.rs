@@ -600,6 +600,20 @@ fn sim_loop_inner(
             }
         }
     }
+    // Shutdown: the last state of every frame and fragment goes out (and
+    // into the recording) before the publisher is closed.
+    if announced {
+        let stamp = session.stamp();
+        let t_ns = stamp_ns(&stamp);
+        for m in [Outgoing::Tf(session.tf(stamp, true)), Outgoing::Fragments(session.fragments(stamp))] {
+            if let Some(r) = rec.as_mut() {
+                r.outgoing(&m, t_ns);
+            }
+            if out.send(m).is_err() {
+                Counters::inc(&counters.dropped);
+            }
+        }
+    }
     add_stats(&mut totals, session.stats());
     Ok((names, totals))
 }
