@@ -331,6 +331,16 @@ enum Bench {
         #[arg(long, default_value_os_t = app::source_dir().join("bench"))]
         out: PathBuf,
     },
+    /// What idle objects cost: scenes of N intact cows, a quiet second and
+    /// a second that starts with one impact (wall time per simulated second).
+    Idle {
+        /// Cow counts.
+        #[arg(long, value_delimiter = ',', default_values_t = [1, 10, 100])]
+        cows: Vec<usize>,
+        /// Runs per count (median).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+    },
     /// MCAP bag write and read throughput on a synthetic node recording.
     Bag {
         /// Simulated seconds to record (100 Hz /tf and /fragments).
@@ -807,6 +817,11 @@ fn run(cli: Cli) -> Result<(), Error> {
             } else {
                 emit!("{}", app::fracture_bench::convergence_table(&rows));
             }
+        }
+        Command::Bench { which: Bench::Idle { cows, runs } } => {
+            let cfg = g.config()?;
+            let r = app::bench::idle(&cfg, &cows, runs, tty)?;
+            emitln!("{}", json(&r)?);
         }
         Command::Bench { which: Bench::Bag { seconds } } => {
             let r = app::bench::bag(seconds)?;

@@ -452,3 +452,95 @@ pub fn bag(seconds: f64) -> Result<BagBench, Error> {
         read_msgs_per_s: b.messages.len() as f64 / read_s.max(1e-12),
     })
 }
+
+/// One row of `shatter bench idle`: a scene of `cows` intact cows, one hit.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct IdleRow {
+    /// Breakable cows in the scene.
+    pub cows: usize,
+    /// Building the world (a thick shell per cow), s.
+    pub build_s: f64,
+    /// Wall time per simulated second with nothing happening (median), s/s.
+    pub idle_wall_per_sim_s: f64,
+    /// Wall time per simulated second of one second that starts with an
+    /// impact on cow 0 (the hit's spring/fracture window included; median), s/s.
+    pub hit_wall_per_sim_s: f64,
+    /// Whether the hit broke cow 0 (the same in every row).
+    pub broke: bool,
+}
+
+/// The URDF of `n` cows (tests/data/cow.obj scaled to 0.3 m, porcelain, 4 mm
+/// shells) on a 0.6 m grid on a floor.
+fn cow_scene(n: usize) -> String {
+    let cow = super::source_dir().join("tests/data/cow.obj");
+    let mut s = String::from(
+        "<robot name=\"cows\"><link name=\"world\"/><link name=\"floor\"><visual><origin xyz=\"0 0 -0.01\"/>\
+         <geometry><box size=\"20 20 0.02\"/></geometry></visual></link>\
+         <joint name=\"floor_joint\" type=\"fixed\"><parent link=\"world\"/><child link=\"floor\"/></joint>",
+    );
+    let side = (n as f64).sqrt().ceil() as usize;
+    for i in 0..n {
+        let (x, y) = ((i % side) as f64 * 0.6, (i / side) as f64 * 0.6);
+        s += &format!(
+            "<link name=\"cow{i}\"><visual><geometry><mesh filename=\"file://{}\" scale=\"0.03 0.03 0.03\"/>\
+             </geometry></visual><shatter material=\"porcelain\" thickness=\"0.004\"/></link>\
+             <joint name=\"cow{i}_joint\" type=\"floating\"><parent link=\"floor\"/><child link=\"cow{i}\"/>\
+             <origin xyz=\"{x} {y} 0.112\" rpy=\"1.5707963 0 0\"/></joint>",
+            cow.display()
+        );
+    }
+    s + "</robot>"
+}
+
+/// `shatter bench idle`: what idle objects cost. For each count, a scene of
+/// that many intact cows: one simulated second with nothing happening, then
+/// one that starts with an impact (2 N*s, 5 mm, instantaneous) on cow 0;
+/// wall time per simulated second of each (median of `runs`).
+pub fn idle(config: &Config, counts: &[usize], runs: usize, progress: bool) -> Result<Vec<IdleRow>, Error> {
+    use crate::world::{World, WorldParams};
+    let mut rows = vec![];
+    let bar = super::output::spinner(progress, "idle scaling");
+    for &n in counts {
+        let dir = std::env::temp_dir();
+        let scene = crate::scene::load_urdf_str("cows", &cow_scene(n), &dir, config)?;
+        let (mut idle, mut hit, mut build, mut broke) = (vec![], vec![], 0.0, false);
+        for r in 0..runs.max(1) {
+            bar.set_message(format!("{n} cows, run {}", r + 1));
+            let t = Instant::now();
+            let mut w = World::from_scene(&scene, config, &WorldParams::default())?;
+            build = t.elapsed().as_secs_f64();
+            let steps = (1.0 / w.params.rigid.dt).round() as usize;
+            // Let them settle first (not measured), then a quiet second.
+            for _ in 0..steps / 4 {
+                w.step()?;
+            }
+            let t = Instant::now();
+            for _ in 0..steps {
+                w.step()?;
+            }
+            idle.push(t.elapsed().as_secs_f64());
+            let target = w.objects[0].body.and_then(|b| w.rigid.center_of_mass(b)).unwrap_or_default();
+            let t = Instant::now();
+            let top = target + crate::geom::V3::new(0.0, 0.0, 0.1);
+            let h = w.impact_spread(0, top, crate::geom::V3::new(0.0, 0.0, -2.0), 0.0, 0.005)?;
+            for _ in 0..steps {
+                w.step()?;
+            }
+            hit.push(t.elapsed().as_secs_f64());
+            broke = h.is_some_and(|h| h.broke);
+        }
+        let med = |v: &mut Vec<f64>| {
+            v.sort_by(f64::total_cmp);
+            v[v.len() / 2]
+        };
+        rows.push(IdleRow {
+            cows: n,
+            build_s: build,
+            idle_wall_per_sim_s: med(&mut idle),
+            hit_wall_per_sim_s: med(&mut hit),
+            broke,
+        });
+    }
+    bar.finish_and_clear();
+    Ok(rows)
+}

@@ -137,8 +137,8 @@ def main():
     p.header.frame_id = "world"
     x, y, z = got["tf"]["tile"][1:4]
     p.position.x, p.position.y, p.position.z = x, y, z + 0.1
-    p.velocity.z = -15.0
-    p.mass = 0.2
+    p.velocity.z = -20.0
+    p.mass = 0.4
     p.radius = 0.015
     shots.publish(p)
     out["sim_at_shot"] = sim["t"]
