@@ -351,12 +351,25 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
     if let Some(w) = &world {
         drawables.extend(w.drawables());
     }
-    let cam = args.camera.camera(&drawables, args.width, args.height)?;
-    let options = options_for(&drawables, args.supersample);
+    let time = world.as_ref().map_or(0.0, |w| w.time());
+    draw_and_write(args, &drawables, args.title.clone(), time, t0)
+}
+
+/// Frames `drawables` with `args`' camera, renders, titles, writes the PNG
+/// and reports (`time`: the simulated time shown, s).
+fn draw_and_write(
+    args: &RenderArgs,
+    drawables: &[Drawable],
+    title: Option<String>,
+    time: f64,
+    t0: Instant,
+) -> Result<RenderReport, Error> {
+    let cam = args.camera.camera(drawables, args.width, args.height)?;
+    let options = options_for(drawables, args.supersample);
     let t1 = Instant::now();
-    let mut img = render::render(&drawables, &cam, &options)?;
+    let mut img = render::render(drawables, &cam, &options)?;
     let render_s = t1.elapsed().as_secs_f64();
-    annotate(&mut img, args.title.as_deref(), &[], &small_markers(&drawables, &cam))?;
+    annotate(&mut img, title.as_deref(), &[], &small_markers(drawables, &cam))?;
     write_image(&args.out, &img)?;
     Ok(RenderReport {
         file: args.out.clone(),
@@ -364,7 +377,7 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
         height: img.height,
         drawables: drawables.len(),
         triangles: drawables.iter().map(|d| d.mesh.triangles.len()).sum(),
-        time: world.as_ref().map_or(0.0, |w| w.time()),
+        time,
         eye: cam.eye.into(),
         target: cam.target.into(),
         render_s,
@@ -520,26 +533,8 @@ fn render_bag(args: &RenderArgs, t0: Instant) -> Result<RenderReport, Error> {
             d.frame = false;
         }
     }
-    let cam = args.camera.camera(&drawables, args.width, args.height)?;
-    let options = options_for(&drawables, args.supersample);
-    let t1 = Instant::now();
-    let mut img = render::render(&drawables, &cam, &options)?;
-    let render_s = t1.elapsed().as_secs_f64();
     let title = args.title.clone().unwrap_or_else(|| format!("t = {time:.2} s"));
-    annotate(&mut img, Some(&title), &[], &small_markers(&drawables, &cam))?;
-    write_image(&args.out, &img)?;
-    Ok(RenderReport {
-        file: args.out.clone(),
-        width: img.width,
-        height: img.height,
-        drawables: drawables.len(),
-        triangles: drawables.iter().map(|d| d.mesh.triangles.len()).sum(),
-        time,
-        eye: cam.eye.into(),
-        target: cam.target.into(),
-        render_s,
-        seconds: t0.elapsed().as_secs_f64(),
-    })
+    draw_and_write(args, &drawables, Some(title), time, t0)
 }
 
 /// One sample of the demo's timeline.

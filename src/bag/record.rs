@@ -108,13 +108,9 @@ impl Recorder {
             self.shared.dropped.fetch_add(1, Ordering::Relaxed);
             return false;
         }
-        let Ok(e) = Encoded::new(topic, log_time_ns, publish_time_ns, msg) else {
-            self.shared.dropped.fetch_add(1, Ordering::Relaxed);
-            return false;
-        };
-        match self.tx.as_ref().map(|tx| tx.try_send(e)) {
-            Some(Ok(())) => true,
-            Some(Err(TrySendError::Full(_) | TrySendError::Disconnected(_))) | None => {
+        match Encoded::new(topic, log_time_ns, publish_time_ns, msg) {
+            Ok(e) => self.record_encoded(e),
+            Err(_) => {
                 self.shared.dropped.fetch_add(1, Ordering::Relaxed);
                 false
             }
