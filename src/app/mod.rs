@@ -273,7 +273,12 @@ pub fn demo(
     bar.set_message("cleaning and analysing breakable objects");
     let rep = inspect::report(&scene, config)?;
     bar.set_message("thick shells of the breakable objects");
-    let params = crate::session::SessionParams { clock: true, epoch: 0.0, ..config.session.clone() };
+    let params = crate::session::SessionParams {
+        clock: true,
+        epoch: 0.0,
+        diagnostics_wall_times: false,
+        ..config.session.clone()
+    };
     let mut session = crate::session::Session::new(&scene, config, &params)?;
     let shells = session
         .world

@@ -74,7 +74,13 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
         (None, None) => (crate::scene::load(&super::default_scene(), config)?, "the bundled scene".into()),
     };
     let epoch = exp.epoch_ns as f64 * 1e-9;
-    let params = crate::session::SessionParams { clock: true, epoch, ..config.session.clone() };
+    // No wall times in /diagnostics: the same bag gives the same bytes.
+    let params = crate::session::SessionParams {
+        clock: true,
+        epoch,
+        diagnostics_wall_times: false,
+        ..config.session.clone()
+    };
     let bar = super::output::spinner(progress, "building the scene");
     let mut session = crate::session::Session::new(&scene, config, &params)?;
     let wopts = WriterOptions {

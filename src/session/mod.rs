@@ -95,6 +95,10 @@ pub struct SessionParams {
     /// `/diagnostics` (counters, rejected inputs, per-stage timers) goes out
     /// this often, s (simulated time).
     pub diagnostics_period: f64,
+    /// Put wall times (per step, per hit, per stage, s) into `/diagnostics`.
+    /// The node does; offline runs (`demo`, `replay`) do not, so that the
+    /// same inputs give the same bytes.
+    pub diagnostics_wall_times: bool,
     /// Stamps are this time plus the simulated time, s (the node: the wall
     /// time at start; replays and the demo: 0).
     pub epoch: f64,
@@ -114,6 +118,7 @@ impl Default for SessionParams {
             fragments_period: 0.1,
             tf_refresh: 1.0,
             diagnostics_period: 1.0,
+            diagnostics_wall_times: true,
             epoch: 0.0,
             clock: false,
             frame: WORLD.into(),
@@ -690,23 +695,35 @@ impl Session {
                 self.time()
             ),
             hardware_id: String::new(),
-            values: vec![
+            values: [
                 kv("sim_time_s", format!("{:.6}", self.time())),
                 kv("steps", st.steps.to_string()),
                 kv("hits", st.hits.to_string()),
                 kv("fractures", st.fractures.to_string()),
                 kv("fragments", self.world.fragment_count().to_string()),
                 kv("oversized_markers", st.oversized.to_string()),
-                kv("step_wall_s_total", format!("{:.6}", d.step_wall_s)),
-                kv("step_wall_s_max_since_last_report", format!("{:.6}", d.step_wall_max_s)),
-                kv("hit_wall_s_total", format!("{:.6}", d.hit_wall_s)),
-                kv("stage_preprocess_s", format!("{:.6}", t.preprocess_s)),
-                kv("stage_shell_s", format!("{:.6}", t.shell_s)),
-                kv("stage_springs_build_s", format!("{:.6}", t.springs_build_s)),
-                kv("stage_springs_s", format!("{:.6}", t.springs_s)),
-                kv("stage_fracture_s", format!("{:.6}", t.fracture_s)),
-                kv("stage_fragments_s", format!("{:.6}", t.fragments_s)),
-            ],
+            ]
+            .into_iter()
+            .chain(
+                self.params
+                    .diagnostics_wall_times
+                    .then(|| {
+                        [
+                            kv("step_wall_s_total", format!("{:.6}", d.step_wall_s)),
+                            kv("step_wall_s_max_since_last_report", format!("{:.6}", d.step_wall_max_s)),
+                            kv("hit_wall_s_total", format!("{:.6}", d.hit_wall_s)),
+                            kv("stage_preprocess_s", format!("{:.6}", t.preprocess_s)),
+                            kv("stage_shell_s", format!("{:.6}", t.shell_s)),
+                            kv("stage_springs_build_s", format!("{:.6}", t.springs_build_s)),
+                            kv("stage_springs_s", format!("{:.6}", t.springs_s)),
+                            kv("stage_fracture_s", format!("{:.6}", t.fracture_s)),
+                            kv("stage_fragments_s", format!("{:.6}", t.fragments_s)),
+                        ]
+                    })
+                    .into_iter()
+                    .flatten(),
+            )
+            .collect(),
         };
         msgs::DiagnosticArray { header: header(&self.params.frame, stamp), status: vec![inputs, sim] }
     }

@@ -14,6 +14,8 @@ fn session(window: f64) -> Session {
     let scene = shatter::scene::load(&default_scene(), &cfg).unwrap();
     let mut p = SessionParams::default();
     p.world.window = window;
+    // Wall times in /diagnostics differ run to run; everything else must not.
+    p.diagnostics_wall_times = false;
     Session::new(&scene, &cfg, &p).unwrap()
 }
 
