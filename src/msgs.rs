@@ -31,6 +31,11 @@ impl Time {
         Time { sec: sec as i32, nanosec }
     }
 
+    /// This time in nanoseconds since its epoch, ns (negative times: 0).
+    pub fn nanos(&self) -> u64 {
+        self.sec.max(0) as u64 * 1_000_000_000 + self.nanosec as u64
+    }
+
     /// This time in seconds, s.
     pub fn secs(&self) -> f64 {
         self.sec as f64 + self.nanosec as f64 * 1e-9

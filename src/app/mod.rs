@@ -127,8 +127,8 @@ pub struct DemoObject {
     pub rigid_impacts: u64,
 }
 
-/// What became of `o` in `world`.
-fn demo_object(world: &crate::world::World, o: &crate::world::Object) -> DemoObject {
+/// What became of `o`.
+fn demo_object(o: &crate::world::Object) -> DemoObject {
     let masses: Vec<f64> = o.fragments.iter().map(|p| p.mass).collect();
     let decisive = o
         .hits
@@ -158,7 +158,6 @@ fn demo_object(world: &crate::world::World, o: &crate::world::Object) -> DemoObj
     for h in &o.hits {
         times.add(&h.times);
     }
-    let _ = world;
     DemoObject {
         object: o.name.clone(),
         material: o.material.name.clone(),
@@ -300,7 +299,7 @@ pub fn demo(
     bar.set_message("pictures: before.png, after.png, timeline.png");
     files.extend(render::demo_pictures(out, &scene, &rec, &session.world)?);
     let world = &session.world;
-    let experiment: Vec<DemoObject> = world.objects.iter().map(|o| demo_object(world, o)).collect();
+    let experiment: Vec<DemoObject> = world.objects.iter().map(demo_object).collect();
     bar.finish_and_clear();
     let summary = out.join("summary.json");
     let text = serde_json::to_string_pretty(&serde_json::json!({

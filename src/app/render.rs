@@ -179,15 +179,23 @@ pub fn scene_drawables(scene: &Scene, breakables: bool) -> Vec<Drawable<'_>> {
             d
         })
         .collect();
-    let boxes: Vec<Aabb> = out.iter().map(|d| d.world_aabb()).collect();
-    for (i, d) in out.iter_mut().enumerate() {
+    mark_floors(&mut out, |i| links[i].breakable.is_none());
+    out
+}
+
+/// Gives every drawable that is a floor (flat, lowest; `may(i)` says which
+/// may be) the grid and leaves it out of the framing. Returns the world
+/// boxes of all drawables.
+fn mark_floors(drawables: &mut [Drawable], may: impl Fn(usize) -> bool) -> Vec<Aabb> {
+    let boxes: Vec<Aabb> = drawables.iter().map(|d| d.world_aabb()).collect();
+    for (i, d) in drawables.iter_mut().enumerate() {
         let others: Vec<Aabb> = boxes.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, b)| *b).collect();
-        if links[i].breakable.is_none() && is_floor(&boxes[i], &others) {
+        if may(i) && is_floor(&boxes[i], &others) {
             d.grid = true;
             d.frame = false;
         }
     }
-    out
+    boxes
 }
 
 /// The default render options for `drawables`: the ground plane in the
@@ -515,15 +523,7 @@ fn render_bag(args: &RenderArgs, t0: Instant) -> Result<RenderReport, Error> {
         ))
         .into());
     }
-    // A floor (flat, lowest) gets the grid and stays out of the framing.
-    let boxes: Vec<Aabb> = drawables.iter().map(|d| d.world_aabb()).collect();
-    for (i, d) in drawables.iter_mut().enumerate() {
-        let others: Vec<Aabb> = boxes.iter().enumerate().filter(|(j, _)| *j != i).map(|(_, b)| *b).collect();
-        if is_floor(&boxes[i], &others) {
-            d.grid = true;
-            d.frame = false;
-        }
-    }
+    let boxes = mark_floors(&mut drawables, |_| true);
     // Chips thrown far away stay out of the framing (they get rings).
     let diag = |b: &Aabb| (0..3).map(|k| (b.max[k] - b.min[k]).powi(2)).sum::<f64>().sqrt();
     let largest =

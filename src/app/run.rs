@@ -11,10 +11,9 @@
 use std::collections::BTreeMap;
 use std::time::Instant;
 
-use crate::bag::{self, BagSummary, BagWriter, Encoded};
-use crate::msgs;
+use crate::bag::{self, BagWriter, Encoded};
 use crate::script::{EventKind, Script};
-use crate::session::{Input, Outgoing, Session};
+use crate::session::{Input, Session};
 use crate::world::Hit;
 use crate::Error;
 
@@ -163,15 +162,13 @@ impl Sink for Discard {
     }
 }
 
-/// Topic of a message of the node in namespace `ns` (`/` for the root):
-/// absolute names stay, relative ones go under the namespace.
-pub fn resolve(ns: &str, topic: &str) -> String {
+/// The topic of a message of a node in the root namespace: absolute names
+/// stay, relative ones get a leading `/`.
+pub fn root_topic(topic: &str) -> String {
     if topic.starts_with('/') {
         topic.to_string()
-    } else if ns == "/" || ns.is_empty() {
-        format!("/{topic}")
     } else {
-        format!("{}/{topic}", ns.trim_end_matches('/'))
+        format!("/{topic}")
     }
 }
 
@@ -202,7 +199,7 @@ pub fn run(
         sink.put(e)
     };
     for o in session.start() {
-        let topic = resolve("/", o.topic());
+        let topic = root_topic(o.topic());
         put(&mut rep, o.encode(&topic, epoch + ns_of(session.time()))?)?;
     }
     let dt = session.step_length();
@@ -221,7 +218,7 @@ pub fn run(
                 Input::Impact(m) => m.header.stamp = stamp,
                 Input::Projectile(m) => m.header.stamp = stamp,
             }
-            let topic = resolve("/", input.topic());
+            let topic = root_topic(input.topic());
             match session.submit(input.clone()) {
                 Ok(()) => put(&mut rep, input.encode(&topic, epoch + ev.at_ns)?)?,
                 Err(why) => rep.rejected.push((ev.at, topic, why.to_string())),
@@ -231,12 +228,8 @@ pub fn run(
         rep.fracture_s += s.fracture_s;
         let t_ns = epoch + ns_of(s.time);
         for o in &s.out {
-            let topic = resolve("/", o.topic());
-            let t = match o {
-                Outgoing::Event(m) => msgs_time_ns(&m.header.stamp),
-                _ => t_ns,
-            };
-            put(&mut rep, o.encode(&topic, t)?)?;
+            let topic = root_topic(o.topic());
+            put(&mut rep, o.encode(&topic, o.log_time_ns(t_ns))?)?;
         }
         for (i, h) in s.hits {
             rep.hits.push((session.world.objects[i].name.clone(), h));
@@ -250,13 +243,4 @@ pub fn run(
     rep.speed = if rep.wall_s > 0.0 { rep.sim_time / rep.wall_s } else { 0.0 };
     rep.stats = session.stats().clone();
     Ok(rep)
-}
-
-fn msgs_time_ns(t: &msgs::Time) -> u64 {
-    (t.sec.max(0) as u64) * 1_000_000_000 + t.nanosec as u64
-}
-
-/// A bag's summary as `(topic, type, count)` rows plus totals, for reports.
-pub fn summary_rows(s: &BagSummary) -> Vec<(String, String, u64)> {
-    s.topics.clone()
 }

@@ -919,6 +919,19 @@ impl RigidWorld {
         true
     }
 
+    /// Applies an impulse `j` (N*s, world) at `point` (m, world) to a body:
+    /// its velocity changes by j / m and its angular velocity by
+    /// I^-1 (point - com) x j (its exact mass properties). False if there
+    /// is no such body.
+    pub fn apply_impulse(&mut self, id: BodyId, point: P3, j: V3) -> bool {
+        let (Some((mass, com, inertia)), Some((v0, w0))) = (self.mass_properties(id), self.velocity(id))
+        else {
+            return false;
+        };
+        let dw = inertia.try_inverse().map(|inv| inv * (point - com).cross(&j)).unwrap_or_default();
+        self.set_velocity(id, v0 + j / mass, w0 + dw)
+    }
+
     /// Advances the world by `params.dt`: rapier's step, then the
     /// non-finite scan (quarantine) and the impacts.
     pub fn step(&mut self) -> RigidStepReport {

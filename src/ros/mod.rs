@@ -207,14 +207,19 @@ impl Rec {
         }
     }
 
+    /// The resolved name of the node's topic `t`.
+    fn topic<'a>(&'a self, t: &'a str) -> &'a str {
+        self.topics.get(t).map_or(t, String::as_str)
+    }
+
     fn outgoing(&mut self, m: &Outgoing, t_ns: u64) {
-        let topic = self.topics.get(m.topic()).cloned().unwrap_or_else(|| m.topic().to_string());
-        self.put(m.encode(&topic, t_ns));
+        let e = m.encode(self.topic(m.topic()), t_ns);
+        self.put(e);
     }
 
     fn input(&mut self, m: &Input, t_ns: u64) {
-        let topic = self.topics.get(m.topic()).cloned().unwrap_or_else(|| m.topic().to_string());
-        self.put(m.encode(&topic, t_ns));
+        let e = m.encode(self.topic(m.topic()), t_ns);
+        self.put(e);
     }
 
     fn finish(self) -> RecordingReport {
@@ -226,10 +231,6 @@ impl Rec {
             error: r.error.map(|e| e.to_string()),
         }
     }
-}
-
-fn stamp_ns(t: &msgs::Time) -> u64 {
-    t.sec.max(0) as u64 * 1_000_000_000 + t.nanosec as u64
 }
 
 /// The domain id from `ROS_DOMAIN_ID` (unset or empty: 0). ros2-client's
@@ -380,7 +381,7 @@ fn announce(
     msgs.extend(session.start());
     // Startup state is what late subscribers need (transient local): wait
     // for queue space rather than drop it.
-    let t_ns = stamp_ns(&session.stamp());
+    let t_ns = session.stamp().nanos();
     for m in msgs {
         if let Some(r) = rec.as_mut() {
             r.outgoing(&m, t_ns);
@@ -538,12 +539,12 @@ fn sim_loop_inner(
         }
         let res = session.step()?;
         if let Some(r) = rec.as_mut() {
-            let t_in = stamp_ns(&session.stamp_at(res.start));
+            let t_in = session.stamp_at(res.start).nanos();
             for m in &res.inputs {
                 r.input(m, t_in);
             }
         }
-        let t_out = stamp_ns(&session.stamp());
+        let t_out = session.stamp().nanos();
         for (i, h) in &res.hits {
             tracing::info!(
                 "'{}' hit ({}): {} splits, broke: {}, {} fragments, {:.2} s",
@@ -573,8 +574,7 @@ fn sim_loop_inner(
                 continue;
             }
             if let Some(r) = rec.as_mut() {
-                let t = if let Outgoing::Event(e) = &m { stamp_ns(&e.header.stamp) } else { t_out };
-                r.outgoing(&m, t);
+                r.outgoing(&m, m.log_time_ns(t_out));
             }
             if let Pace::Fast = setup.pace {
                 // Free-running: the publisher paces the simulation (lossless).
@@ -604,7 +604,7 @@ fn sim_loop_inner(
     // into the recording) before the publisher is closed.
     if announced {
         let stamp = session.stamp();
-        let t_ns = stamp_ns(&stamp);
+        let t_ns = stamp.nanos();
         for m in [Outgoing::Tf(session.tf(stamp, true)), Outgoing::Fragments(session.fragments(stamp))] {
             if let Some(r) = rec.as_mut() {
                 r.outgoing(&m, t_ns);
@@ -932,7 +932,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
             let mut stream = std::pin::pin!(sub.async_stream());
             while let Some(r) = stream.next().await {
                 if let Ok((m, _)) = r {
-                    let t = m.clock.sec.max(0) as u64 * 1_000_000_000 + m.clock.nanosec as u64;
+                    let t = m.clock.nanos();
                     cns.fetch_max(t.max(1), Ordering::Relaxed);
                 }
             }

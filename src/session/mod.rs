@@ -241,6 +241,15 @@ impl Outgoing {
 }
 
 impl Outgoing {
+    /// Its log time in a bag, ns: a fracture event's own stamp (the hit's
+    /// time), else `now_ns` (the end of the step that produced it).
+    pub fn log_time_ns(&self, now_ns: u64) -> u64 {
+        match self {
+            Outgoing::Event(e) => e.header.stamp.nanos(),
+            _ => now_ns,
+        }
+    }
+
     /// Serialized (CDR) for a bag on `topic` at `t_ns` (log and publish time).
     pub fn encode(&self, topic: &str, t_ns: u64) -> Result<crate::bag::Encoded, crate::bag::BagError> {
         use crate::bag::Encoded;

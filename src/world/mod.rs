@@ -428,12 +428,7 @@ impl World {
     fn rigid_impact(&mut self, i: usize, point: P3, j: V3, stress: f64) -> Hit {
         let t0 = Instant::now();
         let body = self.objects[i].body.expect("intact object has a body");
-        if let (Some((mass, com, inertia)), Some((v0, w0))) =
-            (self.rigid.mass_properties(body), self.rigid.velocity(body))
-        {
-            let dw = inertia.try_inverse().map(|inv| inv * (point - com).cross(&j)).unwrap_or_default();
-            self.rigid.set_velocity(body, v0 + j / mass, w0 + dw);
-        }
+        self.rigid.apply_impulse(body, point, j);
         let o = &mut self.objects[i];
         if o.state == State::Intact {
             o.state = State::Survived;
@@ -596,9 +591,7 @@ impl World {
             // Unbroken: the body takes the impulse (external) or keeps the
             // velocity the solver gave it (contact), and sleeps springs-free.
             if !contact {
-                let (v0, w0) = self.rigid.velocity(body).unwrap_or((V3::zeros(), V3::zeros()));
-                let dw = inertia.try_inverse().map(|inv| inv * (point - com).cross(&j)).unwrap_or_default();
-                self.rigid.set_velocity(body, v0 + j / mass, w0 + dw);
+                self.rigid.apply_impulse(body, point, j);
             }
             self.objects[i].state = State::Survived;
             if b.fracture.stats.splits > 0 {
