@@ -90,6 +90,8 @@ pub struct FractureReport {
     pub seed: u64,
     /// Spring layers.
     pub layers: Layers,
+    /// Why that many (the surface's curvature; see `springs::choose_layers`).
+    pub layer_choice: crate::springs::LayerChoice,
     /// Shell vertices and triangles after preprocessing.
     pub vertices: usize,
     /// Triangles of S.
@@ -260,6 +262,7 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
         mode: opts.mode,
         seed: opts.seed,
         layers: obj.layers,
+        layer_choice: obj.layer_choice.clone(),
         vertices: obj.shell.outer.positions.len(),
         shell_triangles: obj.shell.outer.triangles.len(),
         mass: obj.sim.model.total_mass(),

@@ -441,7 +441,9 @@ impl Fracture {
             }
         }
         self.live.retain(|&s| !self.spent[s as usize]);
-        sim.topology_changed();
+        if rep.splits > 0 {
+            sim.topology_changed();
+        }
         Ok(rep)
     }
 

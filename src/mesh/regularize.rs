@@ -79,7 +79,9 @@ fn feature_degree(m: &TriMesh, edges: &HashMap<(u32, u32), Vec<u32>>) -> (Vec<u3
 
 /// Returns `mesh` with edges split above 4/3 `target` and collapsed below
 /// 0.4 `target` (m) where shape and topology allow, and flat edges flipped
-/// towards Delaunay; `passes` rounds.
+/// towards Delaunay; `passes` rounds. Vertices come out in spatial
+/// (Morton) order and triangles by their lowest vertex (see
+/// [`spatial_order`]).
 pub fn regularize(mesh: &TriMesh, target: f64, passes: u32) -> TriMesh {
     let mut m = subdivide(mesh, 4.0 / 3.0 * target);
     for _ in 0..passes {
@@ -90,7 +92,63 @@ pub fn regularize(mesh: &TriMesh, target: f64, passes: u32) -> TriMesh {
         }
     }
     compact(&mut m);
-    m
+    spatial_order(&m)
+}
+
+/// `mesh` with its vertices renumbered in Morton (Z-curve) order of their
+/// positions on a 2^21 grid over the bounding box (ties by old index) and
+/// its triangles sorted by their lowest new vertex (ties kept), each
+/// triangle's corners rotated, never reflected (orientation kept). Same
+/// surface; neighbours get nearby indices, so the spring stage's passes
+/// over points and springs stay in cache (the regularized glass ran its
+/// force pass about twice as fast).
+pub fn spatial_order(mesh: &TriMesh) -> TriMesh {
+    let n = mesh.positions.len();
+    let bb = mesh.aabb();
+    let (lo, hi) = (crate::geom::V3::from(bb.min), crate::geom::V3::from(bb.max));
+    let ext = (hi - lo).map(|e| if e > 0.0 { e } else { 1.0 });
+    let scale = ((1u64 << 21) - 1) as f64;
+    let spread = |mut v: u64| {
+        // Bit i of v to bit 3i.
+        v &= 0x1f_ffff;
+        v = (v | v << 32) & 0x1f00000000ffff;
+        v = (v | v << 16) & 0x1f0000ff0000ff;
+        v = (v | v << 8) & 0x100f00f00f00f00f;
+        v = (v | v << 4) & 0x10c30c30c30c30c3;
+        (v | v << 2) & 0x1249249249249249
+    };
+    let code = |p: &crate::geom::P3| {
+        let q = (p.coords - lo).component_div(&ext) * scale;
+        let c = |x: f64| if x.is_finite() { x.clamp(0.0, scale) as u64 } else { 0 };
+        spread(c(q.x)) | spread(c(q.y)) << 1 | spread(c(q.z)) << 2
+    };
+    let mut order: Vec<u32> = (0..n as u32).collect();
+    let codes: Vec<u64> = mesh.positions.iter().map(code).collect();
+    order.sort_by_key(|&i| (codes[i as usize], i));
+    let mut new_of = vec![0u32; n];
+    for (new, &old) in order.iter().enumerate() {
+        new_of[old as usize] = new as u32;
+    }
+    let mut tris: Vec<(usize, [u32; 3])> = mesh
+        .triangles
+        .iter()
+        .enumerate()
+        .map(|(k, t)| {
+            let t = t.map(|v| new_of[v as usize]);
+            let r = (0..3).min_by_key(|&i| t[i]).unwrap_or(0);
+            (k, [t[r], t[(r + 1) % 3], t[(r + 2) % 3]])
+        })
+        .collect();
+    tris.sort_by_key(|&(k, t)| (t[0], k));
+    TriMesh {
+        positions: order.iter().map(|&i| mesh.positions[i as usize]).collect(),
+        triangles: tris.iter().map(|e| e.1).collect(),
+        colors: if mesh.colors.len() == mesh.triangles.len() {
+            tris.iter().map(|e| mesh.colors[e.0]).collect()
+        } else {
+            mesh.colors.clone()
+        },
+    }
 }
 
 /// Collapses edges shorter than `short`; returns how many.

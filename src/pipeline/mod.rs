@@ -75,10 +75,11 @@ pub struct Setup {
     pub resolution: Resolution,
     /// Thick-shell parameters (thickness in m unless relative).
     pub shell: ShellParams,
-    /// Spring-model parameters; `layers` None: from the material (one layer
-    /// for brittle, two for ductile).
+    /// Spring-model parameters (their `layers` is ignored: see `layers`).
     pub springs: SpringParams,
-    /// Override of the layer choice.
+    /// Override of the layer choice; None: [`springs::choose_layers`]
+    /// (two for ductile materials; for brittle ones, one only on surfaces
+    /// curved in two directions).
     pub layers: Option<Layers>,
     /// Fracture parameters.
     pub fracture: FractureParams,
@@ -153,6 +154,9 @@ pub struct AdvanceReport {
     pub splits: usize,
     /// Largest outer-spring strain seen, unitless.
     pub max_strain: f64,
+    /// [`Breakable::advance_until_quiet`]: when it stopped early (s after
+    /// its start); None: it ran its whole time.
+    pub quiet_at: Option<f64>,
 }
 
 /// One breakable object: its shell, spring simulation and fracture state.
@@ -168,6 +172,8 @@ pub struct Breakable {
     pub fracture: Fracture,
     /// The layer count used.
     pub layers: Layers,
+    /// Why (curvature measure and reason).
+    pub layer_choice: springs::LayerChoice,
     /// Safety factor on the stability limit.
     pub stability_fraction: f64,
     /// Time per stage.
@@ -231,10 +237,15 @@ impl Breakable {
         let shell = shell::build(&fine, &setup.shell)?;
         times.shell_s = t1.elapsed().as_secs_f64();
         let t2 = Instant::now();
-        let layers = setup.layers.unwrap_or(match material.behaviour {
-            Behaviour::Brittle => Layers::One,
-            Behaviour::Ductile => Layers::Two,
-        });
+        let layer_choice = match setup.layers {
+            Some(layers) => springs::LayerChoice {
+                layers,
+                curved_fraction: f64::NAN,
+                reason: "set by the configuration".into(),
+            },
+            None => springs::choose_layers(&shell, material.behaviour == Behaviour::Brittle),
+        };
+        let layers = layer_choice.layers;
         let params = SpringParams { layers, ..setup.springs.clone() };
         let model = springs::build(&shell, material, &params)?;
         let mut sim = Simulator::new(model, springs::Integrator::SymplecticEuler);
@@ -260,6 +271,7 @@ impl Breakable {
             sim,
             fracture,
             layers,
+            layer_choice,
             stability_fraction: setup.stability_fraction,
             times,
             substeps: 0,
@@ -306,6 +318,42 @@ impl Breakable {
             rep.splits += f.splits;
             rep.max_strain = rep.max_strain.max(f.max_strain);
             self.substeps += 1;
+        }
+        Ok(rep)
+    }
+
+    /// Like [`Breakable::advance`] for at most `max` seconds, but stops
+    /// early once nothing breaks any more: at the first substep boundary at
+    /// least `quiet` seconds after both `load_end` (simulated time, s: when
+    /// the last load stops) and the last vertex split. Cracks that have
+    /// stopped for several elastic wave transits of the object do not start
+    /// again by themselves; the rest of the window would only ring down.
+    pub fn advance_until_quiet(
+        &mut self,
+        max: f64,
+        load_end: f64,
+        quiet: f64,
+        loads: &Loads,
+    ) -> Result<AdvanceReport, Error> {
+        let mut rep = AdvanceReport { max_strain: f64::NEG_INFINITY, ..Default::default() };
+        let start = self.sim.state.time;
+        let end = start + max;
+        let mut last_split = start;
+        while self.sim.state.time < end {
+            let t = self.sim.state.time;
+            if quiet.is_finite() && t >= load_end.max(last_split) + quiet {
+                rep.quiet_at = Some(t - start);
+                break;
+            }
+            // Up to the next possible stop, so a quiet window ends on time.
+            let h = self.max_substep().min(end - t);
+            let r = self.advance(h, loads)?;
+            if r.splits > 0 {
+                last_split = self.sim.state.time;
+            }
+            rep.substeps += r.substeps;
+            rep.splits += r.splits;
+            rep.max_strain = rep.max_strain.max(r.max_strain);
         }
         Ok(rep)
     }

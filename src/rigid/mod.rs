@@ -1127,6 +1127,49 @@ impl RigidWorld {
         }
     }
 
+    /// The fixed scene's surfaces body `id` touches now (its contact
+    /// manifolds with static colliders whose points are within `margin` m):
+    /// one plane per manifold as (a point on the static surface, m; its
+    /// outward unit normal, towards the body), planes within 1e-6 of each
+    /// other merged, in contact order. What the spring stage needs to keep
+    /// an object hit on a table from passing through it.
+    pub fn static_supports(&self, id: BodyId, margin: f64) -> Vec<(P3, V3)> {
+        let mut out: Vec<(P3, V3)> = vec![];
+        let Some(rec) = self.records.get(&id.0) else { return out };
+        let Some(rb) = self.world.bodies.get(rec.handle) else { return out };
+        for &xc in rb.colliders() {
+            for pair in self.world.narrow_phase.contact_pairs_with(xc) {
+                let static_first = pair.collider1 != xc;
+                let sc = if static_first { pair.collider1 } else { pair.collider2 };
+                if !matches!(self.other_of(sc), Some(Other::Static(_))) {
+                    continue;
+                }
+                let Some(col) = self.world.colliders.get(sc) else { continue };
+                let iso = convert::to_isometry(col.position());
+                for m in pair.manifolds() {
+                    let local_n = if static_first { m.local_n1 } else { m.local_n2 };
+                    let n = iso.rotation * convert::to_v3(local_n);
+                    let near: Vec<P3> = m
+                        .points
+                        .iter()
+                        .filter(|pt| pt.dist <= margin)
+                        .map(|pt| iso * convert::to_p3(if static_first { pt.local_p1 } else { pt.local_p2 }))
+                        .collect();
+                    let Some(n) = n.try_normalize(1e-12) else { continue };
+                    if near.is_empty() {
+                        continue;
+                    }
+                    let p = P3::from(near.iter().map(|q| q.coords).sum::<V3>() / near.len() as f64);
+                    let same = |(q, k): &(P3, V3)| (k - n).norm() < 1e-6 && (p - q).dot(&n).abs() < 1e-6;
+                    if !out.iter().any(same) {
+                        out.push((p, n));
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// Ids of all bodies (quarantined ones included), in order of addition.
     pub fn bodies(&self) -> impl Iterator<Item = BodyId> + '_ {
         self.records.keys().map(|&k| BodyId(k))

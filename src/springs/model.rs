@@ -358,3 +358,80 @@ impl SpringModel {
             .fold(f64::INFINITY, f64::min)
     }
 }
+
+/// Why a layer count was chosen for an object (see [`choose_layers`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct LayerChoice {
+    /// The layers used.
+    pub layers: Layers,
+    /// Fraction of the outer surface's area that is curved in two
+    /// directions (|Gaussian curvature| >= 1 / diagonal^2), unitless.
+    pub curved_fraction: f64,
+    /// One line on why.
+    pub reason: String,
+}
+
+/// Area fraction of a curved surface needed for one layer, unitless.
+pub const ONE_LAYER_CURVED_FRACTION: f64 = 0.9;
+
+/// The layer count for a shell of a material that breaks brittle
+/// (`brittle`) or deforms (ductile: always two, deformation is shown).
+///
+/// One layer of springs on S has no bending stiffness: it only resists
+/// deformations that stretch S. A surface curved in two directions (a
+/// sphere, an egg) cannot bend without stretching, so one layer holds it; a
+/// flat or singly curved part (a tile's faces, a glass's wall, a cone) can
+/// (inextensional bending), and one layer lets it crumple freely, with
+/// strains far above the real ones and cracks scattered over the whole
+/// object (measured on the bundled tile: strains of 0.1 against a failure
+/// strain of 5e-4, 1,200 splits everywhere and no fragment; two layers: one
+/// straight crack through the impact). So brittle objects get one layer
+/// only where at least [`ONE_LAYER_CURVED_FRACTION`] of the area has a
+/// discrete Gaussian curvature (angle defect over a third of the incident
+/// area, 1/m^2) of at least 1 / d^2, d the bounding-box diagonal (m); the
+/// boundary vertices of an open surface count as flat.
+pub fn choose_layers(shell: &Shell, brittle: bool) -> LayerChoice {
+    let m = &shell.outer;
+    let n = m.positions.len();
+    let mut defect = vec![std::f64::consts::TAU; n];
+    let mut area = vec![0.0; n];
+    let mut edge_use: std::collections::HashMap<(u32, u32), u32> = std::collections::HashMap::new();
+    for t in &m.triangles {
+        let p = t.map(|i| m.positions[i as usize]);
+        let a = 0.5 * (p[1] - p[0]).cross(&(p[2] - p[0])).norm();
+        for k in 0..3 {
+            let (u, v) = (p[(k + 1) % 3] - p[k], p[(k + 2) % 3] - p[k]);
+            let nu = u.norm() * v.norm();
+            if nu > 0.0 {
+                defect[t[k] as usize] -= (u.dot(&v) / nu).clamp(-1.0, 1.0).acos();
+            }
+            area[t[k] as usize] += a / 3.0;
+            let (x, y) = (t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3]));
+            *edge_use.entry((x, y)).or_default() += 1;
+        }
+    }
+    let mut boundary = vec![false; n];
+    for (&(x, y), &c) in &edge_use {
+        if c == 1 {
+            boundary[x as usize] = true;
+            boundary[y as usize] = true;
+        }
+    }
+    let d = m.aabb().diagonal();
+    let k_min = if d > 0.0 { 1.0 / (d * d) } else { f64::INFINITY };
+    let total: f64 = area.iter().sum();
+    let curved: f64 = (0..n)
+        .filter(|&i| !boundary[i] && area[i] > 0.0 && (defect[i] / area[i]).abs() >= k_min)
+        .map(|i| area[i])
+        .sum();
+    let curved_fraction = if total > 0.0 { curved / total } else { 0.0 };
+    let pct = 100.0 * curved_fraction;
+    let (layers, reason) = if !brittle {
+        (Layers::Two, "ductile: the deformation is shown".to_string())
+    } else if curved_fraction >= ONE_LAYER_CURVED_FRACTION {
+        (Layers::One, format!("brittle and {pct:.0}% curved in two directions: one layer cannot bend"))
+    } else {
+        (Layers::Two, format!("brittle but only {pct:.0}% curved in two directions: one layer would crumple"))
+    };
+    LayerChoice { layers, curved_fraction, reason }
+}

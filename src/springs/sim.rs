@@ -144,6 +144,58 @@ fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64
     (l > 0.0).then(|| (a, b, l, d / l))
 }
 
+/// Models with fewer springs run their force pass on one thread (the
+/// fork-join would cost more than it saves).
+const PARALLEL_SPRINGS: usize = 4096;
+
+/// Adds the forces of springs `range` into `force` (N: +f on the first end,
+/// -f on the second; a spring of zero length adds nothing), listing into
+/// `over` the outer springs beyond `watch`'s thresholds with their strains;
+/// the largest outer strain among them (unitless; -inf without a watch or
+/// without outer springs). One square root and one division per spring:
+/// the strain's division is only done for springs that can be listed or
+/// raise the maximum (this loop is the spring stage's cost).
+#[inline]
+fn spring_pass(
+    m: &SpringModel,
+    x: &[P3],
+    v: &[V3],
+    range: std::ops::Range<usize>,
+    force: &mut [V3],
+    watch: Option<StrainWatch>,
+    over: &mut Vec<(u32, f64)>,
+) -> f64 {
+    over.clear();
+    let mut best = f64::NEG_INFINITY;
+    for s in range {
+        let (a, b) = (m.a[s] as usize, m.b[s] as usize);
+        let d = x[b] - x[a];
+        let l = d.norm();
+        if !(l > 0.0) {
+            continue;
+        }
+        let u = d * (1.0 / l);
+        let l0 = m.rest_length[s];
+        let stretch = l - l0;
+        let f = m.k[s] * stretch + m.c[s] * (v[b] - v[a]).dot(&u);
+        force[a] += u * f;
+        force[b] -= u * f;
+        if let Some(w) = watch {
+            // Rest lengths are positive: e > t  <=>  l - l0 > t l0.
+            if m.kind[s] == SpringKind::Outer
+                && (stretch > best * l0 || stretch > w.tension * l0 || stretch < -w.compression * l0)
+            {
+                let e = stretch / l0;
+                best = best.max(e);
+                if e > w.tension || e < -w.compression {
+                    over.push((s as u32, e));
+                }
+            }
+        }
+    }
+    best
+}
+
 /// Fraction of impulse `imp` that falls in the substep [t, t + h).
 #[inline]
 fn impulse_fraction(imp: &Impulse, t: f64, h: f64) -> f64 {
@@ -417,6 +469,10 @@ pub struct Simulator {
     region: Option<Region>,
     /// Per impulse of the last loads: its contact patch.
     impulse_weights: Vec<Option<ImpulseCache>>,
+    /// The second half of the springs' forces (two-thread force pass), N.
+    force_b: Vec<V3>,
+    /// The watched springs of the second half.
+    over_b: Vec<(u32, f64)>,
 }
 
 impl Simulator {
@@ -443,6 +499,8 @@ impl Simulator {
             external: vec![V3::zeros(); n],
             region: None,
             impulse_weights: vec![],
+            force_b: vec![],
+            over_b: vec![],
         }
     }
 
@@ -715,6 +773,8 @@ impl Simulator {
             strain_watch,
             watched_max_strain,
             spring_evaluations,
+            force_b,
+            over_b,
             ..
         } = self;
         let (x, v) = (&state.x, &state.v);
@@ -773,36 +833,37 @@ impl Simulator {
         }
         for i in 0..m.points {
             external[i] = loads.gravity * m.mass[i];
-            force[i] = V3::zeros();
         }
         *spring_evaluations += m.a.len() as u64;
-        if let Some(w) = strain_watch {
-            // The same loop, also collecting the outer springs beyond the
-            // thresholds (the fracture criterion reads them: no second pass).
-            over.clear();
-            let mut best = f64::NEG_INFINITY;
-            for s in 0..m.a.len() {
-                let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
-                let l0 = m.rest_length[s];
-                let f = m.k[s] * (l - l0) + m.c[s] * (v[b] - v[a]).dot(&u);
-                force[a] += u * f;
-                force[b] -= u * f;
-                if m.kind[s] == SpringKind::Outer {
-                    let e = (l - l0) / l0;
-                    best = best.max(e);
-                    if e > w.tension || e < -w.compression {
-                        over.push((s as u32, e));
-                    }
-                }
+        // The springs in two fixed halves, each summed into its own buffer
+        // (on two threads for large models), then added: the same bits
+        // whatever the thread count.
+        let watch = *strain_watch;
+        let ns = m.a.len();
+        let best = if ns >= PARALLEL_SPRINGS {
+            let half = ns / 2;
+            force_b.clear();
+            force_b.resize(m.points, V3::zeros());
+            let (fa, fb) = (&mut *force, &mut *force_b);
+            let (oa, ob) = (&mut *over, &mut *over_b);
+            let (ea, eb) = rayon::join(
+                || {
+                    fa.iter_mut().for_each(|f| *f = V3::zeros());
+                    spring_pass(m, x, v, 0..half, fa, watch, oa)
+                },
+                || spring_pass(m, x, v, half..ns, fb, watch, ob),
+            );
+            for (f, g) in force.iter_mut().zip(force_b.iter()) {
+                *f += g;
             }
-            *watched_max_strain = best;
+            over.extend_from_slice(over_b);
+            ea.max(eb)
         } else {
-            for s in 0..m.a.len() {
-                let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
-                let f = m.k[s] * (l - m.rest_length[s]) + m.c[s] * (v[b] - v[a]).dot(&u);
-                force[a] += u * f;
-                force[b] -= u * f;
-            }
+            force.iter_mut().for_each(|f| *f = V3::zeros());
+            spring_pass(m, x, v, 0..ns, force, watch, over)
+        };
+        if watch.is_some() {
+            *watched_max_strain = best;
         }
         for &(i, f) in &loads.forces {
             if i < m.points {

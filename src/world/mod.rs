@@ -28,7 +28,7 @@ use crate::{
     rigid::{BodyId, Other, RigidParams, RigidWorld},
     scene::Scene,
     shell::ShellParams,
-    springs::{Impulse, Loads},
+    springs::{Impulse, Loads, Obstacle},
     Error,
 };
 
@@ -51,8 +51,13 @@ pub struct WorldParams {
     /// fraction of the material's tensile strength moves the body rigidly
     /// and builds no springs (see [`World::impact_spread`]), unitless.
     pub rigid_stress_fraction: f64,
-    /// Simulated time of spring dynamics after a hit, s.
+    /// Longest simulated time of spring dynamics after a hit, s.
     pub window: f64,
+    /// The window ends early once this many elastic wave transits of the
+    /// object (bounding-box diagonal / sqrt(E / rho)) have passed since
+    /// both the end of the load and the last vertex split, unitless
+    /// (infinity: always the whole window).
+    pub quiet_transits: f64,
     /// Contact patch an impulse is spread over, m (external impacts with
     /// radius 0 use it too).
     pub contact_radius: f64,
@@ -62,15 +67,34 @@ pub struct WorldParams {
     pub projectile_lifetime: f64,
 }
 
+/// Static surfaces within this distance of a hit object hold it during
+/// the spring window, m.
+const SUPPORT_MARGIN: f64 = 1e-3;
+/// Coulomb friction of those surfaces on the shell's points, unitless.
+const SUPPORT_FRICTION: f64 = 0.5;
+
 impl Default for WorldParams {
     fn default() -> Self {
         WorldParams {
             rigid: RigidParams::default(),
-            setup: Setup::default(),
+            // Large-fragment fracture (4.2.2): cracks run on along their
+            // plane, so a hit object falls apart into pieces within the
+            // window. Fine and coarse cracks, which only the criterion
+            // drives, grow slowly and rarely close a loop in 2 ms (the
+            // bundled demo with coarse cracks: the vase and the glass
+            // cracked and stayed whole, 256 s of spring time).
+            setup: Setup {
+                fracture: crate::fracture::FractureParams {
+                    mode: crate::fracture::Mode::Large,
+                    ..Default::default()
+                },
+                ..Setup::default()
+            },
             min_impulse: 1e-2,
             rehit_fraction: 0.8,
             rigid_stress_fraction: 0.1,
             window: 2e-3,
+            quiet_transits: 5.0,
             contact_radius: 0.01,
             contact_time: 1e-4,
             projectile_lifetime: 5.0,
@@ -128,6 +152,13 @@ pub struct Hit {
     pub times: StageTimes,
     /// Wall time of the whole hand-over, s.
     pub wall_s: f64,
+    /// Simulated time of spring dynamics this hit ran, s (the window, or
+    /// less when it ended quiet).
+    pub window_s: f64,
+    /// Spring layers of the object (see `springs::choose_layers`).
+    pub layers: Option<crate::springs::Layers>,
+    /// Static surfaces (planes) that held the object during the window.
+    pub supports: usize,
 }
 
 /// A conservative estimate of the peak stress an impulse `j` (N*s) spread
@@ -450,6 +481,9 @@ impl World {
             largest: 0.0,
             times: StageTimes::default(),
             wall_s: t0.elapsed().as_secs_f64(),
+            window_s: 0.0,
+            layers: None,
+            supports: 0,
         };
         o.rigid_impacts += 1;
         let n = |h: &Hit| V3::from(h.impulse).norm();
@@ -530,7 +564,31 @@ impl World {
             let r = b.sim.state.x[k] - com;
             b.sim.state.v[k] = v + w.cross(&r);
         }
+        // The fixed scene it rests on or leans against holds it during the
+        // window (a blow pushes it into the table, not through it). Each
+        // surface becomes a plane moved back to the object's deepest point
+        // if the rigid contact left some behind it: the springs start
+        // unstrained.
+        let obstacles = self
+            .rigid
+            .static_supports(body, SUPPORT_MARGIN)
+            .into_iter()
+            .map(|(p, n)| {
+                let x = &b.sim.state.x;
+                let deepest = x.iter().map(|q| (q - p).dot(&n)).fold(f64::INFINITY, f64::min);
+                let p = if deepest < 0.0 { p + n * deepest } else { p };
+                Obstacle::Plane {
+                    point: p.into(),
+                    normal: n.into(),
+                    velocity: [0.0; 3],
+                    restitution: 0.0,
+                    friction: SUPPORT_FRICTION,
+                }
+            })
+            .collect::<Vec<_>>();
+        let supports = obstacles.len();
         let loads = Loads {
+            obstacles,
             impulses: vec![Impulse {
                 point: point.into(),
                 impulse: j.into(),
@@ -543,7 +601,15 @@ impl World {
         // A fresh shell's preparation belongs to this hit.
         let times0 = if fresh { StageTimes::default() } else { b.times };
         let (splits0, energy0) = (b.fracture.stats.splits, b.fracture.stats.released_energy);
-        b.advance(self.params.window.max(spread.duration), &loads)?;
+        let material_c = (material.youngs_modulus / material.density).sqrt();
+        let quiet = self.params.quiet_transits * b.shell.outer.aabb().diagonal() / material_c;
+        let start = b.sim.state.time;
+        let window = b.advance_until_quiet(
+            self.params.window.max(spread.duration),
+            start + spread.duration,
+            if quiet.is_nan() { f64::INFINITY } else { quiet },
+            &loads,
+        )?;
         let frags = b.fragments();
         let mut hit = Hit {
             time: self.rigid.time(),
@@ -562,6 +628,9 @@ impl World {
             largest: frags.first().map(|f| f.mass).unwrap_or(0.0),
             times: b.times.since(&times0),
             wall_s: 0.0,
+            window_s: window.quiet_at.unwrap_or(b.sim.state.time - start),
+            layers: Some(b.layers),
+            supports,
         };
         let density = material.density;
         if hit.broke {
