@@ -48,3 +48,11 @@ tessellation:
   sphere_subdivisions: 3
   # Longest edge on boxes and cylinder sides, m; null: coarsest.
   max_edge: null
+
+# On-disk cache of thick shells: a scene's second run does no shell work.
+cache:
+  # false: build every shell every time (as `--no-cache`).
+  enabled: true
+  # Cache directory (relative to this file); null: $XDG_CACHE_HOME/shatter,
+  # else $HOME/.cache/shatter. $SHATTER_CACHE_DIR overrides both.
+  dir: null

@@ -9,7 +9,8 @@
 //!    (`shatter node`), the only module that knows ros2-client.
 //!
 //! [`geom`] holds the geometric kernel shared by the stages (exact predicates,
-//! bounding-volume hierarchy); [`config`] the user-facing configuration and the
+//! bounding-volume hierarchy); [`cache`] the on-disk shell cache (the only module
+//! that reads or writes shell files); [`config`] the user-facing configuration and the
 //! materials table; [`app`] the command implementations behind the `shatter`
 //! binary. See `ARCHITECTURE.md` for the invariants.
 //!
@@ -20,6 +21,7 @@
 
 pub mod app;
 pub mod bag;
+pub mod cache;
 pub mod config;
 pub mod error;
 pub mod fracture;

@@ -35,6 +35,10 @@ struct Global {
     /// Skip links whose meshes cannot be found or read, with a warning.
     #[arg(long, global = true)]
     skip_missing: bool,
+    /// Build every thick shell instead of taking it from the shell cache
+    /// ($SHATTER_CACHE_DIR, else $XDG_CACHE_HOME/shatter or ~/.cache/shatter).
+    #[arg(long, global = true)]
+    no_cache: bool,
 }
 
 fn parse_package(s: &str) -> Result<(String, PathBuf), String> {
@@ -537,6 +541,7 @@ fn run(cli: Cli) -> Result<(), Error> {
         config: cli.global.config.clone(),
         packages: cli.global.packages.clone(),
         skip_missing: cli.global.skip_missing,
+        no_cache: cli.global.no_cache,
     };
     let tty = std::io::stderr().is_terminal();
     match cli.command {

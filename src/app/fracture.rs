@@ -212,7 +212,7 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
         opts.active_region.map(|m| crate::pipeline::ActiveRegion { margin_edges: m, ..Default::default() });
     let bar = if progress { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
     bar.set_message(format!("thick shell and springs of '{object}'"));
-    let mut obj = Breakable::new(&mesh, &material, &setup)?;
+    let mut obj = Breakable::with_store(&mesh, &material, &setup, &*crate::cache::open(config))?;
     let dt0 = obj.sim.critical_dt();
     let at = P3::from(opts.at);
     let applied = obj.nearest_surface_point(at);

@@ -29,6 +29,9 @@ pub struct GlobalOptions {
     pub packages: Vec<(String, PathBuf)>,
     /// `--skip-missing`.
     pub skip_missing: bool,
+    /// `--no-cache`: build every thick shell (the config's `cache.enabled`
+    /// off).
+    pub no_cache: bool,
 }
 
 impl GlobalOptions {
@@ -48,6 +51,9 @@ impl GlobalOptions {
             cfg.packages.insert(k.clone(), abs);
         }
         cfg.skip_missing |= self.skip_missing;
+        if self.no_cache {
+            cfg.cache.enabled = false;
+        }
         Ok(cfg)
     }
 }
@@ -84,6 +90,8 @@ pub struct DemoReport {
     pub scene: inspect::InspectReport,
     /// The thick shell of every breakable object.
     pub shells: Vec<DemoShell>,
+    /// The shell cache directory (None: off).
+    pub cache: Option<PathBuf>,
     /// The scripted experiment: what became of each object.
     pub experiment: Vec<DemoObject>,
     /// The run: steps, simulated and wall time, counters, messages per topic.
@@ -199,7 +207,23 @@ impl std::fmt::Display for DemoReport {
                     if m.report.closed { "yes" } else { "no" },
                     col(&|s| s.mean_depth * 1e3),
                     col(&|s| s.full_depth_fraction * 100.0),
-                    col(&|s| s.timings.total_s * 1e3),
+                    match sh {
+                        Some(s) if s.stats.cached => "cached".to_string(),
+                        _ => col(&|s| s.timings.total_s * 1e3),
+                    },
+                )?;
+            }
+        }
+        match &self.cache {
+            None => writeln!(f, "shell cache off: every shell built")?,
+            Some(d) => {
+                let at_load = self.shells.iter().filter(|s| s.stats.cached).count();
+                let at_hits: u32 = self.experiment.iter().map(|o| o.stage_times.cached_shells).sum();
+                writeln!(
+                    f,
+                    "shell cache {}: {at_load} of {} shells at load and {at_hits} at hits taken from it",
+                    d.display(),
+                    self.shells.len()
                 )?;
             }
         }
@@ -278,7 +302,9 @@ pub fn demo(
         diagnostics_wall_times: false,
         ..config.session.clone()
     };
-    let mut session = crate::session::Session::new(&scene, config, &params)?;
+    let cache = config.cache.enabled.then(|| crate::cache::dir(&config.cache, &config.base_dir)).flatten();
+    let mut session =
+        crate::session::Session::with_store(&scene, config, &params, crate::cache::open(config))?;
     let shells = session
         .world
         .objects
@@ -315,5 +341,5 @@ pub fn demo(
     let text = serde_json::to_string_pretty(&rep).map_err(|e| Error::Internal(e.to_string()))?;
     output::write_atomic(&path, text.as_bytes())?;
     files.insert(0, path);
-    Ok(DemoReport { scene: rep, shells, experiment, run, files, seconds: t0.elapsed().as_secs_f64() })
+    Ok(DemoReport { scene: rep, shells, cache, experiment, run, files, seconds: t0.elapsed().as_secs_f64() })
 }

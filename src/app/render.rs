@@ -347,7 +347,8 @@ pub fn run(args: &RenderArgs, config: &Config) -> Result<RenderReport, Error> {
     let scene = crate::scene::load(&args.scene, config)?;
     let world = match args.at {
         Some(t) => {
-            let mut w = World::from_scene(&scene, config, &WorldParams::default())?;
+            let shells = crate::cache::open(config);
+            let mut w = World::with_store(&scene, config, &WorldParams::default(), shells)?;
             while w.time() < t - 1e-12 {
                 w.step()?;
             }

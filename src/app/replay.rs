@@ -82,7 +82,8 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
         ..config.session.clone()
     };
     let bar = super::output::spinner(progress, "building the scene");
-    let mut session = crate::session::Session::new(&scene, config, &params)?;
+    let mut session =
+        crate::session::Session::with_store(&scene, config, &params, crate::cache::open(config))?;
     let wopts = WriterOptions {
         layout: if opts.rosbag2_dir { Layout::Rosbag2Dir } else { Layout::File },
         atomic: true,

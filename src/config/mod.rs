@@ -124,6 +124,8 @@ pub struct Config {
     /// bounds, publishing periods, the world (rigid stage, fracture window).
     /// Every key is also a ROS parameter of the node (dotted name).
     pub session: crate::session::SessionParams,
+    /// The on-disk thick-shell cache (on, or off; its directory).
+    pub cache: crate::cache::CacheConfig,
     /// Directory relative paths in this config resolve against.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -144,6 +146,7 @@ impl Default for Config {
             mesh: MeshOptions::default(),
             tessellation: Tessellation::default(),
             session: Default::default(),
+            cache: Default::default(),
             base_dir: PathBuf::from("."),
             materials: Materials::builtin(),
         }

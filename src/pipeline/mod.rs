@@ -5,7 +5,11 @@
 //! [`Breakable::advance`] is the simulation step: a short list of named,
 //! timed stage calls per substep (springs, then fracture), with non-finite
 //! state caught by the spring stage (reset to the last finite state and
-//! reported as an error, never propagated). Pure: no I/O.
+//! reported as an error, never propagated). [`thick_shell`] is the
+//! preparation's first half on its own (resolution preprocessing, then the
+//! shell), asked of a [`ShellStore`] first ([`Breakable::with_store`]):
+//! the on-disk cache (`cache::DiskStore`, which `app` and `ros` pass in) or
+//! [`NoStore`]. Pure: no I/O of its own; the store is the caller's.
 
 use std::time::Instant;
 
@@ -118,6 +122,9 @@ pub struct StageTimes {
     pub fracture_s: f64,
     /// Fragment extraction, s.
     pub fragments_s: f64,
+    /// Thick shells taken from a [`ShellStore`] instead of built (their
+    /// `preprocess_s` is 0 and `shell_s` the lookup's), count.
+    pub cached_shells: u32,
 }
 
 impl StageTimes {
@@ -130,10 +137,11 @@ impl StageTimes {
             springs_s: self.springs_s - earlier.springs_s,
             fracture_s: self.fracture_s - earlier.fracture_s,
             fragments_s: self.fragments_s - earlier.fragments_s,
+            cached_shells: self.cached_shells.saturating_sub(earlier.cached_shells),
         }
     }
 
-    /// Adds `o`'s times to these, stage by stage (s).
+    /// Adds `o`'s times (s) and counts to these, stage by stage.
     pub fn add(&mut self, o: &StageTimes) {
         self.preprocess_s += o.preprocess_s;
         self.shell_s += o.shell_s;
@@ -141,7 +149,114 @@ impl StageTimes {
         self.springs_s += o.springs_s;
         self.fracture_s += o.fracture_s;
         self.fragments_s += o.fragments_s;
+        self.cached_shells += o.cached_shells;
     }
+}
+
+/// What a [`ShellStore`] is asked for: the thick shell of `mesh` (clean,
+/// oriented, m) after the resolution preprocessing `resolution`, built with
+/// `params` (thickness in m, or relative to the bounding-box diagonal).
+/// These three decide the result bit for bit.
+#[derive(Debug, Clone, Copy)]
+pub struct ShellQuery<'a> {
+    /// The input mesh, before preprocessing, m.
+    pub mesh: &'a TriMesh,
+    /// The resolution preprocessing.
+    pub resolution: Resolution,
+    /// The shell parameters.
+    pub params: &'a ShellParams,
+}
+
+/// Where thick shells are kept between runs: [`thick_shell`] asks `get`
+/// before it builds, and gives every shell it built to `put`. A store
+/// handles its own failures: a lookup that fails is a miss, a write that
+/// fails is dropped (with a warning), never an error of the run.
+pub trait ShellStore: Send + Sync {
+    /// The shell of `query` as built before, exactly (its `outer` is the
+    /// preprocessed mesh, m), or None.
+    fn get(&self, query: &ShellQuery<'_>) -> Option<Shell>;
+    /// Keeps `shell`, just built for `query`.
+    fn put(&self, query: &ShellQuery<'_>, shell: &Shell);
+}
+
+/// A [`ShellStore`] that keeps nothing: every shell is built.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct NoStore;
+
+impl ShellStore for NoStore {
+    fn get(&self, _: &ShellQuery<'_>) -> Option<Shell> {
+        None
+    }
+
+    fn put(&self, _: &ShellQuery<'_>, _: &Shell) {}
+}
+
+/// A thick shell from [`thick_shell`] and what it cost.
+#[derive(Debug, Clone)]
+pub struct ThickShell {
+    /// The shell of the preprocessed mesh (`shell.outer`, m).
+    pub shell: Shell,
+    /// Resolution preprocessing, s (0 when cached).
+    pub preprocess_s: f64,
+    /// Building the shell, or looking it up when cached, s.
+    pub shell_s: f64,
+    /// Taken from the store (no preprocessing, no shell work).
+    pub cached: bool,
+}
+
+/// The mesh `mesh` (m) after the resolution preprocessing `resolution`
+/// for a shell with `params`: no edge longer than the target, and none
+/// much shorter (the stable step follows the shortest edge; see
+/// [`crate::mesh::regularize()`]).
+pub fn preprocess(mesh: &TriMesh, resolution: Resolution, params: &ShellParams) -> Result<TriMesh, Error> {
+    let diag = mesh.aabb().diagonal();
+    let thickness = if params.relative { params.thickness * diag } else { params.thickness };
+    let target = match resolution {
+        Resolution::Auto => Some(auto_resolution(diag, thickness)),
+        Resolution::MaxEdge(l) if l > 0.0 && l.is_finite() => Some(l),
+        Resolution::MaxEdge(l) => {
+            return Err(Error::Shell(shell::ShellError::Params(format!(
+                "resolution edge length must be positive, got {l} m"
+            ))))
+        }
+        Resolution::Input => None,
+    };
+    Ok(match target {
+        Some(l) => regularize(mesh, 0.75 * l, 5),
+        None => mesh.clone(),
+    })
+}
+
+/// The thick shell of `mesh` (clean, oriented, m) after the resolution
+/// preprocessing `resolution`, with `params`: from `store` if it has it,
+/// else preprocessed and built (and given to `store`). Either way the
+/// shell is the same, bit for bit; `stats.cached` tells which.
+pub fn thick_shell(
+    mesh: &TriMesh,
+    resolution: Resolution,
+    params: &ShellParams,
+    store: &dyn ShellStore,
+) -> Result<ThickShell, Error> {
+    // Only shells that were built are stored: bad parameters never hit.
+    let query = ShellQuery { mesh, resolution, params };
+    let t0 = Instant::now();
+    if let Some(mut shell) = store.get(&query) {
+        shell.stats.cached = true;
+        return Ok(ThickShell {
+            shell,
+            preprocess_s: 0.0,
+            shell_s: t0.elapsed().as_secs_f64(),
+            cached: true,
+        });
+    }
+    let t0 = Instant::now();
+    let fine = preprocess(mesh, resolution, params)?;
+    let preprocess_s = t0.elapsed().as_secs_f64();
+    let t1 = Instant::now();
+    let shell = shell::build(&fine, params)?;
+    let shell_s = t1.elapsed().as_secs_f64();
+    store.put(&query, &shell);
+    Ok(ThickShell { shell, preprocess_s, shell_s, cached: false })
 }
 
 /// What one [`Breakable::advance`] did.
@@ -203,33 +318,28 @@ pub fn region_params(
 }
 
 impl Breakable {
-    /// Prepares `mesh` (clean, oriented, m) in `material`.
+    /// Prepares `mesh` (clean, oriented, m) in `material`, building its
+    /// thick shell (no store).
     pub fn new(mesh: &TriMesh, material: &Material, setup: &Setup) -> Result<Breakable, Error> {
-        let mut times = StageTimes::default();
-        let t0 = Instant::now();
-        let diag = mesh.aabb().diagonal();
-        let thickness =
-            if setup.shell.relative { setup.shell.thickness * diag } else { setup.shell.thickness };
-        let target = match setup.resolution {
-            Resolution::Auto => Some(auto_resolution(diag, thickness)),
-            Resolution::MaxEdge(l) if l > 0.0 && l.is_finite() => Some(l),
-            Resolution::MaxEdge(l) => {
-                return Err(Error::Shell(shell::ShellError::Params(format!(
-                    "resolution edge length must be positive, got {l} m"
-                ))))
-            }
-            Resolution::Input => None,
+        Self::with_store(mesh, material, setup, &NoStore)
+    }
+
+    /// As [`Breakable::new`], with the thick shell from `store` when it has
+    /// it ([`thick_shell`]); the result is the same bit for bit.
+    pub fn with_store(
+        mesh: &TriMesh,
+        material: &Material,
+        setup: &Setup,
+        store: &dyn ShellStore,
+    ) -> Result<Breakable, Error> {
+        let thick = thick_shell(mesh, setup.resolution, &setup.shell, store)?;
+        let mut times = StageTimes {
+            preprocess_s: thick.preprocess_s,
+            shell_s: thick.shell_s,
+            cached_shells: thick.cached as u32,
+            ..Default::default()
         };
-        // No edge longer than the target, and none much shorter (the
-        // stable step follows the shortest edge): see `mesh::regularize`.
-        let fine = match target {
-            Some(l) => regularize(mesh, 0.75 * l, 5),
-            None => mesh.clone(),
-        };
-        times.preprocess_s = t0.elapsed().as_secs_f64();
-        let t1 = Instant::now();
-        let shell = shell::build(&fine, &setup.shell)?;
-        times.shell_s = t1.elapsed().as_secs_f64();
+        let shell = thick.shell;
         let t2 = Instant::now();
         let layers = setup.layers.unwrap_or(match material.behaviour {
             Behaviour::Brittle => Layers::One,

@@ -338,6 +338,9 @@ struct SimSetup {
     config: Config,
     params: SessionParams,
     pace: Pace,
+    /// The shell cache of `config` (one for the node's lifetime: a reset or
+    /// a new `/robot_description` takes its shells from it).
+    shells: std::sync::Arc<dyn crate::pipeline::ShellStore>,
 }
 
 fn build_session(setup: &SimSetup) -> Result<Session, Error> {
@@ -350,7 +353,7 @@ fn build_session(setup: &SimSetup) -> Result<Session, Error> {
     if let Pace::Fast = setup.pace {
         p.clock = true;
     }
-    let s = Session::new(&setup.scene, &setup.config, &p)?;
+    let s = Session::with_store(&setup.scene, &setup.config, &p, setup.shells.clone())?;
     tracing::info!(
         "scene '{}' ready in {:.2} s: objects {}",
         setup.scene.name,
@@ -878,7 +881,8 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
             Some(Rec { recorder, file: path.clone(), topics, warned: false })
         }
     };
-    let sim_setup = SimSetup { scene, config: config.clone(), params: session_params, pace };
+    let shells = crate::cache::open(config);
+    let sim_setup = SimSetup { scene, config: config.clone(), params: session_params, pace, shells };
     let (sc, ss) = (counters.clone(), stop.clone());
     let sim_thread = thread::Builder::new()
         .name("shatter-sim".into())

@@ -12,7 +12,9 @@
 //!
 //! Deterministic: the outputs depend only on the scene, the parameters and
 //! the inputs with their step indices; every stamp is
-//! [`SessionParams::epoch`] plus the simulated time. Pure: no I/O, no ROS.
+//! [`SessionParams::epoch`] plus the simulated time. Pure: no I/O of its
+//! own (thick shells may come from the store given to
+//! [`Session::with_store`], which changes no output), no ROS.
 
 use std::time::Instant;
 
@@ -403,7 +405,19 @@ struct Diag {
 impl Session {
     /// The session of `scene`: its world built (every breakable object's
     /// thick shell as one rigid body; seconds for the bundled scene).
+    /// Every thick shell is built (no store).
     pub fn new(scene: &Scene, config: &Config, params: &SessionParams) -> Result<Session, Error> {
+        Self::with_store(scene, config, params, std::sync::Arc::new(crate::pipeline::NoStore))
+    }
+
+    /// As [`Session::new`], with thick shells taken from `shells` when it
+    /// has them ([`World::with_store`]; the outputs are the same).
+    pub fn with_store(
+        scene: &Scene,
+        config: &Config,
+        params: &SessionParams,
+        shells: std::sync::Arc<dyn crate::pipeline::ShellStore>,
+    ) -> Result<Session, Error> {
         params.validate().map_err(|message| {
             Error::Config(crate::config::ConfigError::Invalid {
                 file: "session parameters".into(),
@@ -411,7 +425,7 @@ impl Session {
                 message,
             })
         })?;
-        let world = World::from_scene(scene, config, &params.world)?;
+        let world = World::with_store(scene, config, &params.world, shells)?;
         let mut fixed = vec![];
         for l in scene.links.iter().filter(|l| l.breakable.is_none() && !l.mesh.triangles.is_empty()) {
             let c = l.mesh.colors.first().copied();
@@ -727,6 +741,7 @@ impl Session {
                             kv("stage_springs_s", format!("{:.6}", t.springs_s)),
                             kv("stage_fracture_s", format!("{:.6}", t.fracture_s)),
                             kv("stage_fragments_s", format!("{:.6}", t.fragments_s)),
+                            kv("stage_cached_shells", t.cached_shells.to_string()),
                         ]
                     })
                     .into_iter()

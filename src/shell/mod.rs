@@ -175,6 +175,10 @@ pub struct ShellStats {
     pub input_intersecting_elements: usize,
     /// Time per phase.
     pub timings: ShellTimings,
+    /// Taken from a shell store ([`crate::pipeline::ShellStore`], the
+    /// on-disk cache) instead of built: no shell work was done, and
+    /// `timings` are those of the build that stored it. [`build`] sets false.
+    pub cached: bool,
 }
 
 /// A thick shell.
@@ -399,6 +403,7 @@ pub fn build_with_progress(
         input_intersecting_elements: tainted.iter().filter(|&&t| t).count(),
         non_manifold_edges: crate::mesh::count_non_manifold_edges(input),
         timings,
+        cached: false,
     };
     Ok(Shell { outer: input.clone(), inner, depth, normals: input_normals, stats })
 }

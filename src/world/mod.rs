@@ -12,9 +12,12 @@
 //! [`WorldParams::window`] seconds of simulated time, and, if it broke, its
 //! fragments replace it in the rigid world (momentum of the spring points
 //! kept exactly). An object that does not break stays one rigid body.
-//! Pure: no I/O.
+//! Thick shells (the intact body's at load, the springs' at the first hit)
+//! come from the [`ShellStore`] given to [`World::with_store`] when it has
+//! them (the on-disk cache, [`crate::cache`]), else they are built and
+//! given to it; the results are the same bit for bit. No I/O of its own.
 
-use std::time::Instant;
+use std::{sync::Arc, time::Instant};
 
 use nalgebra::Isometry3;
 
@@ -24,7 +27,7 @@ use crate::{
     config::{Config, Material},
     geom::{P3, V3},
     mesh::TriMesh,
-    pipeline::{Breakable, Setup, StageTimes},
+    pipeline::{Breakable, NoStore, Resolution, Setup, ShellStore, StageTimes},
     rigid::{BodyId, Other, RigidParams, RigidWorld},
     scene::Scene,
     shell::ShellParams,
@@ -175,7 +178,8 @@ pub struct Object {
     pub largest_rigid: Option<Hit>,
     /// Mass of the intact object, kg.
     pub mass: f64,
-    /// Statistics of its thick shell (built for the intact body).
+    /// Statistics of its thick shell (built for the intact body, or taken
+    /// from the shell store: `cached`).
     pub shell: crate::shell::ShellStats,
     /// After a hit it survived: its cracked shell and the body pose then
     /// (the cracks stay for the next hit).
@@ -251,12 +255,25 @@ pub struct World {
     /// Projectiles in flight, in launch order.
     pub projectiles: Vec<Projectile>,
     launched: u32,
+    shells: Arc<dyn ShellStore>,
 }
 
 impl World {
     /// The rigid world of `scene`: fixed links as static colliders (their
     /// cleaned visual meshes), breakable links as one dynamic body each.
+    /// Every thick shell is built (no store).
     pub fn from_scene(scene: &Scene, config: &Config, params: &WorldParams) -> Result<World, Error> {
+        Self::with_store(scene, config, params, Arc::new(NoStore))
+    }
+
+    /// As [`World::from_scene`], with thick shells taken from `shells`
+    /// when it has them and given to it when built (at load and at hits).
+    pub fn with_store(
+        scene: &Scene,
+        config: &Config,
+        params: &WorldParams,
+        shells: Arc<dyn ShellStore>,
+    ) -> Result<World, Error> {
         let mut rigid = RigidWorld::new(&params.rigid)?;
         let mut objects = vec![];
         for l in &scene.links {
@@ -274,10 +291,13 @@ impl World {
                     let index = objects.len() as u32;
                     // The intact body is the thick shell as a solid (S, S'
                     // and the rim), so its mass is the springs' mass.
-                    let sh = crate::shell::build(
+                    let sh = crate::pipeline::thick_shell(
                         &mesh,
+                        Resolution::Input,
                         &ShellParams { thickness: b.thickness, ..Default::default() },
-                    )?;
+                        &*shells,
+                    )?
+                    .shell;
                     let solid = crate::fragments::closed_shell(&sh);
                     let body = rigid.add_object(index, &solid, material.density, true)?;
                     let mass = rigid.mass_properties(body).map(|m| m.0).unwrap_or(0.0);
@@ -300,7 +320,7 @@ impl World {
                 }
             }
         }
-        Ok(World { params: params.clone(), rigid, objects, projectiles: vec![], launched: 0 })
+        Ok(World { params: params.clone(), rigid, objects, projectiles: vec![], launched: 0, shells })
     }
 
     /// The index of the object named `name`.
@@ -469,7 +489,7 @@ impl World {
         mesh.transform(pose);
         let mut setup = self.params.setup.clone();
         setup.shell = ShellParams { thickness: o.thickness, relative: false, ..setup.shell };
-        let mut b = Breakable::new(&mesh, &o.material, &setup)?;
+        let mut b = Breakable::with_store(&mesh, &o.material, &setup, &*self.shells)?;
         // The springs' lumped masses (of the preprocessed mesh's shell) are
         // scaled to the intact body's exact mass, so fragments share exactly
         // what the object weighed (they differed by up to a few per cent on

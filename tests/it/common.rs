@@ -10,10 +10,19 @@ pub fn data(name: &str) -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name)
 }
 
-/// The `shatter` binary, with no ROS search paths from the environment.
+/// The shell cache of the tests that run the binary: under target/tmp,
+/// never the user's ~/.cache (shared by those tests; their results are the
+/// same with and without it).
+pub fn test_cache_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("shell-cache")
+}
+
+/// The `shatter` binary, with no ROS search paths from the environment and
+/// its shell cache in [`test_cache_dir`].
 pub fn shatter() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_shatter"));
     c.env_remove("AMENT_PREFIX_PATH").env_remove("ROS_PACKAGE_PATH").env_remove("RUST_LOG");
+    c.env("SHATTER_CACHE_DIR", test_cache_dir());
     c
 }
 

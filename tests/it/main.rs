@@ -16,5 +16,6 @@ mod ros;
 mod scene_urdf;
 mod session;
 mod shell;
+mod shell_cache;
 mod springs;
 mod world;

@@ -101,7 +101,7 @@ fn node_fractures_the_tile_for_an_rclpy_peer() {
     let script = format!(
         r#"set -u
 cd '{repo}'
-env -u RUST_LOG ROS_DOMAIN_ID={DOMAIN} '{bin}' node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
+env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
 ( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 80 python3 tests/ros/impact_peer.py --object {OBJECT} --point={POINT} --impulse={IMPULSE} --timeout 50 --markers-wait 20 --also-frames vase,glass,box
@@ -114,6 +114,7 @@ echo "node_rc=$?" >>'{d}/rc'
 "#,
         repo = repo.display(),
         bin = env!("CARGO_BIN_EXE_shatter"),
+        cache = crate::common::test_cache_dir().display(),
         d = d.display(),
     );
     let netns = format!("shatter-it-{}", std::process::id());
@@ -271,7 +272,7 @@ fn node_with_peer(tag: &str, node_args: &str, peer: &str) -> (Value, Value, Stri
     let script = format!(
         r#"set -u
 cd '{repo}'
-env -u RUST_LOG ROS_DOMAIN_ID={DOMAIN} '{bin}' node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
+env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
 ( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 90 {peer}
@@ -284,6 +285,7 @@ echo "node_rc=$?" >>'{d}/rc'
 "#,
         repo = repo.display(),
         bin = env!("CARGO_BIN_EXE_shatter"),
+        cache = crate::common::test_cache_dir().display(),
         d = d.display(),
     );
     let netns = format!("shatter-{tag}-{}", std::process::id());
