@@ -406,6 +406,45 @@ mod tests {
     }
 
     #[test]
+    fn spatial_order_keeps_the_surface_and_its_orientation() {
+        let mut m = primitives::icosphere(3);
+        // Scramble the vertex order, then sort it back spatially.
+        let n = m.positions.len() as u32;
+        let perm: Vec<u32> = (0..n).map(|i| (i * 7919) % n).collect();
+        let mut scrambled = m.clone();
+        for (i, &p) in perm.iter().enumerate() {
+            scrambled.positions[p as usize] = m.positions[i];
+        }
+        scrambled.triangles = m.triangles.iter().map(|t| t.map(|v| perm[v as usize])).collect();
+        m.colors = (0..m.triangles.len()).map(|k| [k as f32, 0.0, 0.0, 1.0]).collect();
+        scrambled.colors = m.colors.clone();
+        let o = spatial_order(&scrambled);
+        assert_eq!(o.positions.len(), m.positions.len());
+        // The same triangles (as position triples, up to rotation), each
+        // with its colour, and every normal still outward.
+        let key = |mesh: &TriMesh, k: usize| {
+            let c = mesh.corners(k).map(|p| [p.x.to_bits(), p.y.to_bits(), p.z.to_bits()]);
+            let r = (0..3).min_by_key(|&i| c[i]).unwrap();
+            ([c[r], c[(r + 1) % 3], c[(r + 2) % 3]], mesh.colors[k][0].to_bits())
+        };
+        let mut a: Vec<_> = (0..m.triangles.len()).map(|k| key(&scrambled, k)).collect();
+        let mut b: Vec<_> = (0..o.triangles.len()).map(|k| key(&o, k)).collect();
+        a.sort();
+        b.sort();
+        assert_eq!(a, b);
+        // Neighbours get near indices: the mean index gap along edges is far
+        // below that of the scrambled order.
+        let gap = |mesh: &TriMesh| {
+            let s: u64 = mesh.triangles.iter().map(|t| (t[0] as i64 - t[1] as i64).unsigned_abs()).sum();
+            s as f64 / mesh.triangles.len() as f64
+        };
+        assert!(gap(&o) < 0.25 * gap(&scrambled), "{} vs {}", gap(&o), gap(&scrambled));
+        // Triangles sorted by their lowest vertex, which comes first.
+        assert!(o.triangles.windows(2).all(|w| w[0][0] <= w[1][0]));
+        assert!(o.triangles.iter().all(|t| t[0] < t[1] && t[0] < t[2]));
+    }
+
+    #[test]
     fn thin_box_gets_no_slivers_and_keeps_its_volume_and_closure() {
         // 20 x 20 x 0.8 cm: bisection alone leaves 0.25 mm edges on the sides.
         let b = primitives::cuboid([0.2, 0.2, 0.008], &Default::default()).unwrap();

@@ -138,8 +138,8 @@ impl Default for RigidParams {
             max_convex_parts: 16,
             margin_fraction: 0.02,
             max_margin: 0.0005,
-            max_fragments_per_object: 64,
-            max_fragments: 1000,
+            max_fragments_per_object: 256,
+            max_fragments: 2000,
             impact_speed: 0.5,
             length_unit: 0.1,
             solver_iterations: 4,
@@ -811,10 +811,13 @@ impl RigidWorld {
                 }),
             }
         }
-        solids.sort_by(|a, b| b.1.mass.total_cmp(&a.1.mass).then(a.0.cmp(&b.0)));
+        solids.sort_by(|a, b| fragments[b.0].mass.total_cmp(&fragments[a.0].mass).then(a.0.cmp(&b.0)));
         for (k, solid) in solids {
             let f = &fragments[k];
-            let mass = solid.mass;
+            // Budgets rank and report fragments by the mass they carry
+            // (`Fragment::mass`, what their object's mass is shared as),
+            // so that bodies plus removals add up to the object exactly.
+            let mass = f.mass;
             // Make room, or give up on this fragment.
             let mut admitted = true;
             for scope in [RemovalReason::ObjectBudget, RemovalReason::SceneBudget] {

@@ -724,6 +724,9 @@ impl Session {
                 kv("hits", st.hits.to_string()),
                 kv("fractures", st.fractures.to_string()),
                 kv("fragments", self.world.fragment_count().to_string()),
+                // Fragment mass the debris budget removed so far, kg (what
+                // the fragments on `fragments` lack of their objects' mass).
+                kv("removed_mass_kg", format!("{:e}", self.world.rigid.removed_mass())),
                 kv("oversized_markers", st.oversized.to_string()),
             ]
             .into_iter()

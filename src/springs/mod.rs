@@ -12,7 +12,9 @@ pub mod model;
 pub mod region;
 pub mod sim;
 
-pub use model::{build, choose_layers, LayerChoice, Layers, SpringError, SpringKind, SpringModel, SpringParams};
+pub use model::{
+    build, choose_layers, LayerChoice, Layers, SpringError, SpringKind, SpringModel, SpringParams,
+};
 pub use region::{Region, RegionParams, Seed};
 pub use sim::{
     Ground, Impulse, Integrator, Loads, Obstacle, PhaseTimes, Simulator, State, StepReport, StrainWatch,

@@ -141,7 +141,7 @@ fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64
     let (a, b) = (m.a[s] as usize, m.b[s] as usize);
     let d = x[b] - x[a];
     let l = d.norm();
-    (l > 0.0).then(|| (a, b, l, d / l))
+    (l > 0.0).then(|| (a, b, l, d * (1.0 / l)))
 }
 
 /// Models with fewer springs run their force pass on one thread (the
@@ -168,13 +168,7 @@ fn spring_pass(
     over.clear();
     let mut best = f64::NEG_INFINITY;
     for s in range {
-        let (a, b) = (m.a[s] as usize, m.b[s] as usize);
-        let d = x[b] - x[a];
-        let l = d.norm();
-        if !(l > 0.0) {
-            continue;
-        }
-        let u = d * (1.0 / l);
+        let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
         let l0 = m.rest_length[s];
         let stretch = l - l0;
         let f = m.k[s] * stretch + m.c[s] * (v[b] - v[a]).dot(&u);
@@ -789,14 +783,24 @@ impl Simulator {
             let grow = r.params.grow_strain;
             *spring_evaluations += r.springs.len() as u64;
             let mut absorbed = V3::zeros();
+            // The same two halves as the full pass (the same bits while
+            // the region covers the whole object).
+            let half = if m.a.len() >= PARALLEL_SPRINGS { m.a.len() / 2 } else { usize::MAX };
+            if half != usize::MAX {
+                force_b.resize(m.points, V3::zeros());
+                for &i in &r.points {
+                    force_b[i as usize] = V3::zeros();
+                }
+            }
             for &s in &r.springs {
                 let s = s as usize;
                 let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
                 let l0 = m.rest_length[s];
                 let f = m.k[s] * (l - l0) + m.c[s] * (v[b] - v[a]).dot(&u);
                 // A held end's force is never read.
-                force[a] += u * f;
-                force[b] -= u * f;
+                let acc = if s < half { &mut *force } else { &mut *force_b };
+                acc[a] += u * f;
+                acc[b] -= u * f;
                 let both = r.active[a] && r.active[b];
                 let e = (l - l0) / l0;
                 if !both {
@@ -814,6 +818,11 @@ impl Simulator {
                             over.push((s as u32, e));
                         }
                     }
+                }
+            }
+            if half != usize::MAX {
+                for &i in &r.points {
+                    force[i as usize] += force_b[i as usize];
                 }
             }
             r.absorbed += absorbed * h;

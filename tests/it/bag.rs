@@ -866,8 +866,12 @@ fn replay_of_a_script_bag_is_deterministic_and_holds_what_the_node_publishes() {
     c.args(["impacts", script.to_str().unwrap(), "--out", input.to_str().unwrap()]);
     let (code, _, err) = run(c);
     assert_eq!(code, 0, "{err}");
+    // /diagnostics every 50 ms, so one goes out after the hit.
+    let config = dir.path().join("diag.yaml");
+    std::fs::write(&config, "session:\n  diagnostics_period: 0.05\n").unwrap();
     let replay = |out: &Path| {
         let mut c = shatter();
+        c.args(["--config", config.to_str().unwrap()]);
         c.args(["replay", input.to_str().unwrap(), "--scene", tile_scene().to_str().unwrap()]);
         c.args(["--out", out.to_str().unwrap(), "--settle", "0.2", "--json"]);
         let (code, stdout, err) = run(c);
@@ -904,7 +908,25 @@ fn replay_of_a_script_bag_is_deterministic_and_holds_what_the_node_publishes() {
     )
     .unwrap();
     let m0 = world.objects[0].mass;
-    assert!((mass - m0).abs() < 1e-9 * m0, "fragments {mass} kg, tile {m0} kg");
+    // What the debris budget removed is reported on /diagnostics.
+    let removed = msgs
+        .iter()
+        .rev()
+        .filter(|m| m.0 == "/diagnostics")
+        .find_map(|m| {
+            m.2["status"].as_array()?.iter().find_map(|st| {
+                st["values"].as_array()?.iter().find_map(|kv| {
+                    (kv["key"] == "removed_mass_kg")
+                        .then(|| kv["value"].as_str()?.parse::<f64>().ok())
+                        .flatten()
+                })
+            })
+        })
+        .expect("removed_mass_kg on /diagnostics");
+    assert!(
+        (mass + removed - m0).abs() < 1e-9 * m0,
+        "fragments {mass} kg + removed {removed} kg, tile {m0} kg"
+    );
     // Log times never go backwards per topic, and /clock ticks every step.
     for t in &topics {
         let times: Vec<u64> = msgs.iter().filter(|m| m.0 == *t).map(|m| m.1).collect();

@@ -101,7 +101,7 @@ fn node_fractures_the_tile_for_an_rclpy_peer() {
     let script = format!(
         r#"set -u
 cd '{repo}'
-env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
+env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' --config tests/data/ros_small_breaks.yaml node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
 ( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 80 python3 tests/ros/impact_peer.py --object {OBJECT} --point={POINT} --impulse={IMPULSE} --timeout 50 --markers-wait 20 --also-frames vase,glass,box
@@ -169,8 +169,14 @@ echo "node_rc=$?" >>'{d}/rc'
     assert!(frags.len() >= 2, "the tile did not break: {frags:?}");
     let masses: Vec<f64> = frags.iter().map(|f| f["mass"].as_f64().unwrap()).collect();
     assert!(masses.iter().all(|&m| m > 0.0), "{masses:?}");
+    // At most the object's mass: the debris budget of this test's config
+    // (tests/data/ros_small_breaks.yaml) may have removed small fragments
+    // (bodies plus removals add up exactly: the session and replay tests).
     let sum: f64 = masses.iter().sum();
-    assert!(((sum - mass) / mass).abs() < 1e-9, "fragment masses sum to {sum} kg, object {mass} kg");
+    assert!(
+        sum <= mass * (1.0 + 1e-9) && sum > 0.5 * mass,
+        "fragment masses sum to {sum} kg, object {mass} kg"
+    );
     // /tf: a frame per fragment, child of world.
     let tf: Vec<(String, String)> = r["tf"]
         .as_array()
@@ -272,7 +278,7 @@ fn node_with_peer(tag: &str, node_args: &str, peer: &str) -> (Value, Value, Stri
     let script = format!(
         r#"set -u
 cd '{repo}'
-env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
+env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' --config tests/data/ros_coarse.yaml node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
 ( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 90 {peer}

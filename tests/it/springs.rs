@@ -320,3 +320,69 @@ fn reduced_stress_matrix() {
     }
     assert_eq!(cells, 96);
 }
+
+/// One layer only where it cannot crumple: a sphere (curved in two
+/// directions everywhere) gets one, a flat tile and an open cylinder get
+/// two, and a ductile material always two.
+#[test]
+fn layers_follow_the_curvature() {
+    let thick = |m: &shatter::mesh::TriMesh| {
+        shell::build(m, &ShellParams { thickness: 0.004, ..Default::default() }).unwrap()
+    };
+    let mut sphere = primitives::icosphere(3);
+    sphere.scale([0.1; 3]);
+    let c = springs::choose_layers(&thick(&sphere), true);
+    assert_eq!(c.layers, Layers::One, "{c:?}");
+    assert!(c.curved_fraction > 0.99, "{c:?}");
+    assert_eq!(springs::choose_layers(&thick(&sphere), false).layers, Layers::Two);
+    let t = shatter::mesh::primitives::Tessellation { max_edge: Some(0.01), ..Default::default() };
+    let tile = primitives::cuboid([0.15, 0.15, 0.008], &t).unwrap();
+    let c = springs::choose_layers(&thick(&tile), true);
+    assert_eq!(c.layers, Layers::Two, "{c:?}");
+    assert!(c.curved_fraction < 0.05, "{c:?}");
+    assert!(c.reason.contains("crumple"), "{c:?}");
+}
+
+/// The spring pass runs in two fixed halves, on two threads for large
+/// models: one thread and two give the same bits.
+#[test]
+fn the_force_pass_gives_the_same_bits_on_one_and_two_threads() {
+    let cfg = Config::builtin();
+    let mut m = primitives::icosphere(4);
+    m.scale([0.1; 3]);
+    let s = shell::build(&m, &ShellParams { thickness: 0.005, ..Default::default() }).unwrap();
+    let mat = cfg.materials.get("porcelain", "").unwrap();
+    let model = springs::build(&s, mat, &SpringParams { layers: Layers::Two, ..Default::default() }).unwrap();
+    assert!(model.a.len() > 8192, "large enough to run in parallel: {} springs", model.a.len());
+    let run = |threads: usize| {
+        let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+        pool.install(|| {
+            let mut sim = Simulator::new(model.clone(), Integrator::SymplecticEuler);
+            let loads = Loads {
+                impulses: vec![springs::Impulse {
+                    point: [0.1, 0.0, 0.0],
+                    impulse: [-0.5, 0.0, 0.0],
+                    radius: 0.02,
+                    start: 0.0,
+                    duration: 1e-5,
+                }],
+                ..Default::default()
+            };
+            let dt = 0.9 * sim.critical_dt();
+            for _ in 0..200 {
+                sim.step(dt, &loads).unwrap();
+            }
+            sim.state
+        })
+    };
+    let (a, b) = (run(1), run(2));
+    let bits = |s: &springs::State| -> Vec<u64> {
+        s.x.iter()
+            .map(|p| p.coords)
+            .chain(s.v.iter().copied())
+            .flat_map(|v| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()])
+            .collect()
+    };
+    assert!(a.v.iter().any(|v| v.norm() > 0.0), "the impulse must move something");
+    assert_eq!(bits(&a), bits(&b), "one and two threads differ");
+}

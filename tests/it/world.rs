@@ -113,3 +113,79 @@ fn cracks_stay_for_the_next_hit() {
     assert!(o.state == State::Broken || after > before, "the second blow found no crack to extend");
     let _ = P3::origin();
 }
+
+/// A blow down onto the tile lying on the table: the table holds the shell
+/// during the spring window (the static surfaces it rests on become
+/// planes), so no fragment starts inside the table.
+/// Without the planes the tile moved 8 mm into the table top in 2 ms and its
+/// largest fragment rested with its centre of mass at z = 0.714 m.
+#[test]
+fn a_blow_onto_a_table_leaves_no_fragment_inside_it() {
+    let mut w = bundled();
+    for _ in 0..30 {
+        w.step().unwrap();
+    }
+    let t = w.find("tile").unwrap();
+    let body = w.objects[t].body.unwrap();
+    let c = w.rigid.center_of_mass(body).unwrap();
+    let (_, bottom) = {
+        let o = &w.objects[t];
+        let pose = w.rigid.pose(body).unwrap();
+        let zs: Vec<f64> = o.mesh.positions.iter().map(|p| (pose * p).z).collect();
+        (
+            zs.iter().cloned().fold(f64::NEG_INFINITY, f64::max),
+            zs.iter().cloned().fold(f64::INFINITY, f64::min),
+        )
+    };
+    let hit = w
+        .impact_spread(t, c + V3::new(0.0, 0.0, 0.01), V3::new(0.0, 0.0, -3.0), 0.001, 0.008)
+        .unwrap()
+        .unwrap();
+    eprintln!(
+        "tile hit: {} fragments, {} splits, {} supports, window {} s",
+        hit.fragments, hit.splits, hit.supports, hit.window_s
+    );
+    assert!(hit.supports >= 1, "the table must hold the tile: {hit:?}");
+    assert!(hit.broke, "{hit:?}");
+    let lowest = |w: &World| {
+        w.objects[t]
+            .fragments
+            .iter()
+            .filter_map(|f| w.rigid.center_of_mass(f.body))
+            .map(|p| p.z)
+            .fold(f64::INFINITY, f64::min)
+    };
+    // Every fragment's centre of mass is above the tile's bottom face, less
+    // a millimetre (the table top is at most there).
+    let z0 = lowest(&w);
+    assert!(z0 > bottom - 1e-3, "a fragment starts at z = {z0} m, the tile's bottom was at {bottom} m");
+}
+
+/// The window ends once nothing has split for `quiet_transits` wave
+/// transits after the load, and runs to its end with that set to infinity.
+#[test]
+fn the_spring_window_ends_when_the_cracks_stop() {
+    let mut w = bundled();
+    let t = w.find("tile").unwrap();
+    let c = w.rigid.center_of_mass(w.objects[t].body.unwrap()).unwrap();
+    let p = c + V3::new(0.0, 0.0, 0.01);
+    // Far too weak to crack: the window ends quiet_transits after the load.
+    let h = w.impact_spread(t, p, V3::new(0.0, 0.0, -0.05), 2e-4, 0.008).unwrap().unwrap();
+    assert!(!h.rigid && h.splits == 0, "{h:?}");
+    let mat = &w.objects[t].material;
+    let transit = w.objects[t].mesh.aabb().diagonal() / (mat.youngs_modulus / mat.density).sqrt();
+    let expect = 2e-4 + WorldParams::default().quiet_transits * transit;
+    assert!(
+        (h.window_s - expect).abs() < 2e-6 && h.window_s < WorldParams::default().window,
+        "window {} s, expected {expect} s",
+        h.window_s
+    );
+    let mut w = World::from_scene(
+        &shatter::scene::load(&default_scene(), &Config::builtin()).unwrap(),
+        &Config::builtin(),
+        &WorldParams { quiet_transits: f64::INFINITY, window: 1e-3, ..WorldParams::default() },
+    )
+    .unwrap();
+    let h = w.impact_spread(t, p, V3::new(0.0, 0.0, -0.05), 2e-4, 0.008).unwrap().unwrap();
+    assert!((h.window_s - 1e-3).abs() < 1e-9, "window {} s", h.window_s);
+}
