@@ -221,11 +221,15 @@ pub fn options_for(drawables: &[Drawable], supersample: u32) -> RenderOptions {
     o
 }
 
+/// Most rings drawn in one picture: a shattered object's chips would cover it.
+const MAX_RINGS: usize = 24;
+
 /// Rings around drawables that are too small to see in `cam`'s picture
-/// (under 8 px across): (x px, y px, colour).
+/// (under 8 px across): (x px, y px, colour); at most [`MAX_RINGS`], the
+/// largest (bounding-box diagonal, m) first, in drawable order among equals.
 pub fn small_markers(drawables: &[Drawable], cam: &Camera) -> Vec<(f64, f64, Rgba)> {
-    let mut out = vec![];
-    for d in drawables {
+    let mut out: Vec<(f64, usize, (f64, f64, Rgba))> = vec![];
+    for (k, d) in drawables.iter().enumerate() {
         let b = d.world_aabb();
         if b.is_empty() {
             continue;
@@ -238,10 +242,11 @@ pub fn small_markers(drawables: &[Drawable], cam: &Camera) -> Vec<(f64, f64, Rgb
             let color = match d.paint {
                 Paint::Uniform(c) | Paint::PerTriangle(c) => c,
             };
-            out.push((p[0], p[1], color));
+            out.push((b.diagonal(), k, (p[0], p[1], color)));
         }
     }
-    out
+    out.sort_by(|a, b| b.0.total_cmp(&a.0).then(a.1.cmp(&b.1)));
+    out.into_iter().take(MAX_RINGS).map(|e| e.2).collect()
 }
 
 /// Draws a title (top left), a legend (bottom left: swatches of one or

@@ -134,6 +134,13 @@ mod tests {
             apply(&p, "world.rigid.gravity", &ParameterValue::DoubleArray(vec![0.0, 0.0, -1.62])).unwrap();
         assert_eq!(g.world.rigid.gravity, [0.0, 0.0, -1.62]);
         assert!(apply(&p, "world.window", &ParameterValue::Double(-1.0)).is_err());
+        // The quiet end of the window: positive (infinity, "never", only
+        // from a configuration file: parameters are finite).
+        let q = apply(&p, "world.quiet_transits", &ParameterValue::Double(1e9)).unwrap();
+        assert_eq!(q.world.quiet_transits, 1e9);
+        assert!(apply(&p, "world.quiet_transits", &ParameterValue::Double(f64::INFINITY)).is_err());
+        assert!(apply(&p, "world.quiet_transits", &ParameterValue::Double(0.0)).is_err());
+        assert!(apply(&p, "world.quiet_transits", &ParameterValue::Double(f64::NAN)).is_err());
         assert!(apply(&p, "step", &ParameterValue::String("fast".into())).is_err());
         assert!(apply(&p, "world.nope", &ParameterValue::Double(1.0)).unwrap_err().contains("no parameter"));
         assert!(apply(&p, "world", &ParameterValue::Double(1.0)).is_err());

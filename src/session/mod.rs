@@ -163,6 +163,12 @@ impl SessionParams {
         if !(w.min_impulse.is_finite() && w.min_impulse >= 0.0) {
             return Err(format!("world.min_impulse = {}: must be finite and >= 0", w.min_impulse));
         }
+        if w.quiet_transits.is_nan() || w.quiet_transits <= 0.0 {
+            return Err(format!(
+                "world.quiet_transits = {}: must be positive (infinity: always the whole window)",
+                w.quiet_transits
+            ));
+        }
         if !(0.0..=1.0).contains(&w.rehit_fraction) {
             return Err(format!("world.rehit_fraction = {}: must be in [0, 1]", w.rehit_fraction));
         }

@@ -278,7 +278,7 @@ fn node_with_peer(tag: &str, node_args: &str, peer: &str) -> (Value, Value, Stri
     let script = format!(
         r#"set -u
 cd '{repo}'
-env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' --config tests/data/ros_coarse.yaml node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
+env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' node {node_args} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
 ( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 90 {peer}
@@ -342,7 +342,8 @@ fn node_in_a_namespace_with_remaps_parameters_sim_time_projectiles_and_reset() {
     }
     let (r, report, logs) = node_with_peer(
         "graph",
-        "--localhost --ros-args -r __ns:=/lab -r __node:=breaker -r impacts:=hits \
+        // Coarse cracks: a few small messages (see the file).
+        "--config tests/data/ros_coarse.yaml --localhost --ros-args -r __ns:=/lab -r __node:=breaker -r impacts:=hits \
          -p use_sim_time:=true -p world.window:=0.001",
         "python3 tests/ros/graph_peer.py 60",
     );
