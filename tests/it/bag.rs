@@ -854,18 +854,11 @@ fn messages(path: &Path) -> Vec<(String, u64, serde_json::Value)> {
 #[test]
 fn replay_of_a_script_bag_is_deterministic_and_holds_what_the_node_publishes() {
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("tile.yaml");
-    std::fs::write(
-        &script,
+    let input = crate::common::script_bag(
+        dir.path(),
         "duration: 0.1\nevents:\n  - at: 0.02\n    impact: {object: tile, point: [0.0, 0.0, 0.008], \
          impulse: [0.0, 0.0, -5.0], duration: 0.001, radius: 0.008}\n",
-    )
-    .unwrap();
-    let input = dir.path().join("in.mcap");
-    let mut c = shatter();
-    c.args(["impacts", script.to_str().unwrap(), "--out", input.to_str().unwrap()]);
-    let (code, _, err) = run(c);
-    assert_eq!(code, 0, "{err}");
+    );
     // /diagnostics every 50 ms, so one goes out after the hit.
     let config = dir.path().join("diag.yaml");
     std::fs::write(&config, "session:\n  diagnostics_period: 0.05\n").unwrap();

@@ -36,6 +36,19 @@ pub fn run(mut c: Command) -> (i32, String, String) {
     )
 }
 
+/// Writes the experiment script `yaml` into `dir` and turns it into an
+/// input bag with `shatter impacts`; the bag's path.
+pub fn script_bag(dir: &Path, yaml: &str) -> PathBuf {
+    let script = dir.join("script.yaml");
+    std::fs::write(&script, yaml).expect("write the script");
+    let bag = dir.join("in.mcap");
+    let mut c = shatter();
+    c.args(["impacts", script.to_str().unwrap(), "--out", bag.to_str().unwrap()]);
+    let (code, _, err) = run(c);
+    assert_eq!(code, 0, "shatter impacts: {err}");
+    bag
+}
+
 /// A binary STL of `tris` (each three corners).
 pub fn binary_stl(tris: &[[[f32; 3]; 3]]) -> Vec<u8> {
     let mut b = vec![b' '; 80];

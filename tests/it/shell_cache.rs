@@ -85,18 +85,11 @@ fn shell_cache_second_world_does_no_shell_work_and_breaks_the_same() {
 #[test]
 fn shell_cache_replays_are_byte_identical_cold_warm_and_off() {
     let dir = tempfile::tempdir().unwrap();
-    let script = dir.path().join("tile.yaml");
-    std::fs::write(
-        &script,
+    let input = crate::common::script_bag(
+        dir.path(),
         "duration: 0.05\nevents:\n  - at: 0.02\n    impact: {object: tile, point: [0.0, 0.0, 0.008], \
          impulse: [0.0, 0.0, -5.0], duration: 0.0005, radius: 0.008}\n",
-    )
-    .unwrap();
-    let input = dir.path().join("in.mcap");
-    let mut c = shatter();
-    c.args(["impacts", script.to_str().unwrap(), "--out", input.to_str().unwrap()]);
-    let (code, _, err) = run(c);
-    assert_eq!(code, 0, "{err}");
+    );
     let cache = dir.path().join("cache");
     let replay = |out: &Path, extra: &[&str]| {
         let mut c = shatter();
