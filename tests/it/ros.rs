@@ -203,8 +203,15 @@ echo "node_rc=$?" >>'{d}/rc'
             "no marker for {frame}"
         );
     }
+    // Every other object is drawn: intact in its own frame, or in pieces
+    // (the tile's fragments can break the vase or the glass next to it).
     for other in ["vase", "glass", "box"] {
-        assert!(markers.iter().any(|m| m["ns"] == other && m["frame"] == other), "no marker for {other}");
+        let pieces = format!("{other}/fragment_");
+        assert!(
+            markers.iter().any(|m| m["ns"] == other
+                && (m["frame"] == other || m["frame"].as_str().is_some_and(|f| f.starts_with(&pieces)))),
+            "no marker for {other}"
+        );
     }
 
     // The node's report: stopped by the signal, the NaN impact rejected, the good one applied.
