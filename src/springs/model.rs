@@ -384,7 +384,7 @@ pub const ONE_LAYER_CURVED_FRACTION: f64 = 0.9;
 /// (inextensional bending), and one layer lets it crumple freely, with
 /// strains far above the real ones and cracks scattered over the whole
 /// object (measured on the bundled tile: strains of 0.1 against a failure
-/// strain of 5e-4, 1,200 splits everywhere and no fragment; two layers: one
+/// strain of 7e-4, 1,200 splits everywhere and no fragment; two layers: one
 /// straight crack through the impact). So brittle objects get one layer
 /// only where at least [`ONE_LAYER_CURVED_FRACTION`] of the area has a
 /// discrete Gaussian curvature (angle defect over a third of the incident
