@@ -568,7 +568,15 @@ impl RigidWorld {
     }
 
     /// Adds a world-frame triangle mesh (m) of the fixed scene as a fixed
-    /// triangle-mesh collider (two-sided, internal edges fixed).
+    /// triangle-mesh collider (`ORIENTED` when closed, for inside tests).
+    ///
+    /// Without parry's internal-edge fix (`TriMeshFlags::FIX_INTERNAL_EDGES`,
+    /// one- or two-sided): it drops contacts that hold thin, spinning bodies,
+    /// and a 5.8 g tile chip spinning at 57 rad/s fell through a 12-triangle
+    /// table top (test `rigid::a_spinning_chip_stays_on_a_mesh_table`; rapier
+    /// issue #524). The price is the occasional bump of a body rolling over an
+    /// edge between two coplanar triangles. URDF primitives should be added
+    /// with [`RigidWorld::add_static_primitive`] instead.
     pub fn add_static_mesh(&mut self, name: &str, mesh: &TriMesh) -> Result<StaticId, RigidError> {
         let err = |reason: String| RigidError::Static { name: name.to_string(), reason };
         if let Some(v) = mesh.first_non_finite() {
@@ -581,12 +589,10 @@ impl RigidWorld {
             return Err(err(format!("index {t} out of range ({} vertices)", mesh.positions.len())));
         }
         let vertices: Vec<Vector> = mesh.positions.iter().map(convert::point).collect();
-        let c = ColliderBuilder::trimesh_with_flags(
-            vertices,
-            mesh.triangles.clone(),
-            TriMeshFlags::FIX_INTERNAL_EDGES_TWO_SIDED,
-        )
-        .map_err(|e| err(e.to_string()))?;
+        let closed = crate::mesh::analyze(mesh, false).closed;
+        let flags = if closed { TriMeshFlags::ORIENTED } else { TriMeshFlags::empty() };
+        let c = ColliderBuilder::trimesh_with_flags(vertices, mesh.triangles.clone(), flags)
+            .map_err(|e| err(e.to_string()))?;
         Ok(self.add_static(name, c))
     }
 

@@ -100,6 +100,8 @@ pub struct Visual {
     pub color: Option<Rgba>,
     /// Line of the `<visual>` element in the URDF (1-based).
     pub line: Option<u32>,
+    /// Its triangles in the link's merged mesh ([`Link::mesh`]).
+    pub triangles: std::ops::Range<usize>,
 }
 
 /// Where a link's breakable settings came from.
@@ -366,6 +368,7 @@ fn load_bare_mesh(path: &Path, config: &Config) -> Result<Scene, SceneError> {
                 },
                 color,
                 line: None,
+                triangles: 0..mesh.triangles.len(),
             }],
             mesh,
             breakable: Some(Breakable {

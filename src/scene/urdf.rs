@@ -295,6 +295,7 @@ pub(super) fn load_urdf(
                     part.colors = vec![c; part.triangles.len()];
                 }
             }
+            let first = mesh.triangles.len();
             mesh.append(&part, fill);
             visuals.push(Visual {
                 name: v.name.clone(),
@@ -302,6 +303,7 @@ pub(super) fn load_urdf(
                 geometry,
                 color: color.or_else(|| part.colors.first().copied()),
                 line: Some(vline),
+                triangles: first..mesh.triangles.len(),
             });
         }
         let breakable = breakable_for(&l.name, lx.tag.as_ref(), config)?;
@@ -315,7 +317,7 @@ pub(super) fn load_urdf(
                 let target = crate::mesh::auto_resolution(mesh.aabb().diagonal(), b.thickness);
                 let tess = primitives::Tessellation { max_edge: Some(target / 1.5), ..config.tessellation };
                 let mut fine = TriMesh::default();
-                for v in &visuals {
+                for v in &mut visuals {
                     let at = format!("{}:{}: ", path.display(), v.line.unwrap_or(lx.line));
                     let mut part = match v.geometry {
                         Geometry::Box { size } => primitives::cuboid(size, &tess),
@@ -334,7 +336,9 @@ pub(super) fn load_urdf(
                     if v.color.is_some() {
                         part.colors = vec![fill; part.triangles.len()];
                     }
+                    let first = fine.triangles.len();
                     fine.append(&part, fill);
+                    v.triangles = first..fine.triangles.len();
                 }
                 mesh = fine;
             }

@@ -28,12 +28,40 @@ use crate::{
     geom::{P3, V3},
     mesh::TriMesh,
     pipeline::{Breakable, NoStore, Resolution, Setup, ShellStore, StageTimes},
-    rigid::{BodyId, Other, RigidParams, RigidWorld},
-    scene::Scene,
+    rigid::{BodyId, Other, RigidParams, RigidWorld, StaticShape},
+    scene::{Geometry, Link, Scene},
     shell::ShellParams,
     springs::{Impulse, Loads, Obstacle},
     Error,
 };
+
+/// Adds static link `l` to `rigid`: its URDF primitives as rapier
+/// primitives (exact and cheap, with a solid inside), its mesh visuals as one
+/// fixed triangle mesh, cleaned but never subdivided (the fracture
+/// resolution is for breakable objects only).
+fn add_static_link(rigid: &mut RigidWorld, l: &Link, config: &Config) -> Result<(), Error> {
+    let mut triangles = Vec::new();
+    for v in &l.visuals {
+        let shape = match v.geometry {
+            Geometry::Box { size } => StaticShape::Box { size },
+            Geometry::Sphere { radius } => StaticShape::Sphere { radius },
+            Geometry::Cylinder { radius, length } => StaticShape::Cylinder { radius, length },
+            Geometry::Capsule { radius, length } => StaticShape::Capsule { radius, length },
+            Geometry::Mesh { .. } => {
+                triangles.extend_from_slice(&l.mesh.triangles[v.triangles.clone()]);
+                continue;
+            }
+        };
+        rigid.add_static_primitive(&l.name, &(l.world_pose * v.origin), &shape)?;
+    }
+    if !triangles.is_empty() {
+        let raw = TriMesh { positions: l.mesh.positions.clone(), triangles, colors: vec![] };
+        let (mut mesh, _) = crate::mesh::clean(&format!("link '{}'", l.name), &raw, &config.mesh.clean)?;
+        mesh.transform(&l.world_pose);
+        rigid.add_static_mesh(&l.name, &mesh)?;
+    }
+    Ok(())
+}
 
 /// Parameters of a [`World`] (config struct).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
@@ -311,45 +339,42 @@ impl World {
             if l.mesh.triangles.is_empty() {
                 continue;
             }
+            let Some(b) = &l.breakable else {
+                add_static_link(&mut rigid, l, config)?;
+                continue;
+            };
             let mut mesh = crate::mesh::prepare(&format!("link '{}'", l.name), &l.mesh, &config.mesh)?.mesh;
             mesh.transform(&l.world_pose);
-            match &l.breakable {
-                None => {
-                    rigid.add_static_mesh(&l.name, &mesh)?;
-                }
-                Some(b) => {
-                    let material = config.materials.get(&b.material, &format!("link '{}'", l.name))?.clone();
-                    let index = objects.len() as u32;
-                    // The intact body is the thick shell as a solid (S, S'
-                    // and the rim), so its mass is the springs' mass.
-                    let sh = crate::pipeline::thick_shell(
-                        &mesh,
-                        Resolution::Input,
-                        &ShellParams { thickness: b.thickness, ..Default::default() },
-                        &*shells,
-                    )?
-                    .shell;
-                    let solid = crate::fragments::closed_shell(&sh);
-                    let body = rigid.add_object(index, &solid, material.density, true)?;
-                    let mass = rigid.mass_properties(body).map(|m| m.0).unwrap_or(0.0);
-                    objects.push(Object {
-                        name: l.name.clone(),
-                        material,
-                        thickness: b.thickness,
-                        mesh,
-                        link_pose: l.world_pose,
-                        body: Some(body),
-                        fragments: vec![],
-                        state: State::Intact,
-                        hits: vec![],
-                        rigid_impacts: 0,
-                        largest_rigid: None,
-                        mass,
-                        shell: sh.stats.clone(),
-                        cracked: None,
-                    });
-                }
-            }
+            let material = config.materials.get(&b.material, &format!("link '{}'", l.name))?.clone();
+            let index = objects.len() as u32;
+            // The intact body is the thick shell as a solid (S, S'
+            // and the rim), so its mass is the springs' mass.
+            let sh = crate::pipeline::thick_shell(
+                &mesh,
+                Resolution::Input,
+                &ShellParams { thickness: b.thickness, ..Default::default() },
+                &*shells,
+            )?
+            .shell;
+            let solid = crate::fragments::closed_shell(&sh);
+            let body = rigid.add_object(index, &solid, material.density, true)?;
+            let mass = rigid.mass_properties(body).map(|m| m.0).unwrap_or(0.0);
+            objects.push(Object {
+                name: l.name.clone(),
+                material,
+                thickness: b.thickness,
+                mesh,
+                link_pose: l.world_pose,
+                body: Some(body),
+                fragments: vec![],
+                state: State::Intact,
+                hits: vec![],
+                rigid_impacts: 0,
+                largest_rigid: None,
+                mass,
+                shell: sh.stats.clone(),
+                cracked: None,
+            });
         }
         Ok(World { params: params.clone(), rigid, objects, projectiles: vec![], launched: 0, shells })
     }

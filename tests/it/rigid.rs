@@ -524,3 +524,34 @@ fn body_body_impacts_come_in_pairs() {
     // The lower cube did not hit the ground (it was resting on it).
     assert!(impacts.iter().all(|i| !(i.body == lower && matches!(i.other, Other::Static(_)))));
 }
+
+/// A flat chip of the tile, landing spinning on a table mesh (a box of 12
+/// triangles, the chip near the diagonal edge of the top face), stays on it.
+/// Found in the bundled scene: with parry's internal-edge fix
+/// (`TriMeshFlags::FIX_INTERNAL_EDGES`, two-sided or not) the chip's contacts
+/// were dropped and it fell 2.9 cm into the 4 cm top in 13 steps; on a box
+/// primitive, or on a finely gridded top, it rested.
+#[test]
+fn a_spinning_chip_stays_on_a_mesh_table() {
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tile-chip.obj")).unwrap();
+    let chip = shatter::mesh::parse(std::path::Path::new("tile-chip.obj"), &bytes, shatter::mesh::MeshFormat::Obj, |_| {
+        Err(std::io::Error::other("no material libraries"))
+    })
+    .unwrap();
+    let mut table = primitives::cuboid([1.2, 0.8, 0.04], &Default::default()).unwrap();
+    table.transform(&Isometry3::translation(0.0, 0.0, 0.73));
+    assert_eq!(table.triangles.len(), 12);
+    let lowest = chip.positions.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+    assert!((lowest - 0.75).abs() < 5e-4, "the chip starts on the table top: {lowest} m");
+    let mut world = RigidWorld::new(&params()).unwrap();
+    world.add_static_mesh("table", &table).unwrap();
+    let f = resting_fragment(0, chip, 2300.0).unwrap();
+    let id = world.add_fragments(0, &[f], 2300.0).unwrap().bodies[0].unwrap();
+    // Its velocity when the spring window handed it over.
+    world.set_velocity(id, V3::new(-0.175, 0.232, -0.693), V3::new(-53.2, -21.3, -1.57));
+    for step in 0..120 {
+        world.step();
+        let z = world.center_of_mass(id).unwrap().z;
+        assert!(z > 0.75 - 1e-3, "step {step}: the chip's centre of mass is at z = {z} m, inside the table top");
+    }
+}

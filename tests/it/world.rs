@@ -159,6 +159,33 @@ fn a_blow_onto_a_table_leaves_no_fragment_inside_it() {
     // a millimetre (the table top is at most there).
     let z0 = lowest(&w);
     assert!(z0 > bottom - 1e-3, "a fragment starts at z = {z0} m, the tile's bottom was at {bottom} m");
+    // And none gets into the table top afterwards (fragments flying off its
+    // edge may fall past it). Its box, from the bundled URDF. A chip landing
+    // fast may overlap it for a few steps before rapier pushes it out
+    // (measured: a 3 cm chip landing at 2.1 m/s, spinning at 100 rad/s, had
+    // its centre 2 mm inside for one step and was out 3 steps later); one
+    // inside for 10 steps (42 ms), or past the middle of the top, is sinking.
+    let scene = shatter::scene::load(&default_scene(), &Config::builtin()).unwrap();
+    let table = scene.link("table").unwrap();
+    let top = &table.visuals[0];
+    let shatter::scene::Geometry::Box { size } = top.geometry else { panic!("the table top is a box: {top:?}") };
+    let to_top = (table.world_pose * top.origin).inverse();
+    let mut inside_for = std::collections::BTreeMap::<u32, u32>::new();
+    for step in 1..=120 {
+        w.step().unwrap();
+        for f in &w.objects[t].fragments {
+            let Some(c) = w.rigid.center_of_mass(f.body) else { continue };
+            let q = to_top * c;
+            let inside = (0..3).all(|k| q[k].abs() < size[k] / 2.0 - if k == 2 { 1e-3 } else { 0.0 });
+            let n = inside_for.entry(f.id).or_default();
+            *n = if inside { *n + 1 } else { 0 };
+            assert!(
+                *n < 10 && !(inside && q.z < 0.0),
+                "step {step}: fragment {} has had its centre of mass inside the table top for {n} steps, at {c}",
+                f.id
+            );
+        }
+    }
 }
 
 /// The window ends once nothing has split for `quiet_transits` wave
@@ -189,3 +216,4 @@ fn the_spring_window_ends_when_the_cracks_stop() {
     let h = w.impact_spread(t, p, V3::new(0.0, 0.0, -0.05), 2e-4, 0.008).unwrap().unwrap();
     assert!((h.window_s - 1e-3).abs() < 1e-9, "window {} s", h.window_s);
 }
+
