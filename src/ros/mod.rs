@@ -260,9 +260,56 @@ struct Publishers {
     events: ros2_client::Publisher<msgs::FractureEvent>,
     tf: ros2_client::Publisher<msgs::TFMessage>,
     tf_static: ros2_client::Publisher<msgs::TFMessage>,
-    markers: ros2_client::Publisher<msgs::MarkerArray>,
     clock: ros2_client::Publisher<msgs::Clock>,
     diagnostics: ros2_client::Publisher<msgs::DiagnosticArray>,
+}
+
+/// Rate at which the marker thread sends geometry, bytes/s. A burst of
+/// marker messages (a shattered tile: 256 fragments, a few MB) overflows a
+/// Fast DDS reader's socket receive buffer on Linux defaults (208 KiB); the
+/// lost DATAFRAGs of the samples sent during the burst took seconds to
+/// repair, or did not arrive. Measured with the graph test
+/// (tests/it/ros.rs, rclpy peer): when markers and state shared one queue,
+/// the FragmentArray published right after the burst missed its 0.5 s in 3
+/// of 6 runs, and in none of 5 with `net.core.rmem_default` = 4 MiB. At
+/// 16 MB/s a 128 kB message is followed by an 8 ms pause.
+pub const MARKER_BYTES_PER_S: f64 = 16e6;
+
+/// The simulation thread's side of the two publishing queues: small state
+/// messages (fragments, /tf, events, /clock, diagnostics) and geometry
+/// (markers, paced), so that a burst of geometry never delays state.
+#[derive(Clone)]
+struct Outbox {
+    state: SyncSender<Outgoing>,
+    geometry: SyncSender<Outgoing>,
+}
+
+impl Outbox {
+    fn queue(&self, m: &Outgoing) -> &SyncSender<Outgoing> {
+        if matches!(m, Outgoing::Markers(_)) {
+            &self.geometry
+        } else {
+            &self.state
+        }
+    }
+
+    /// Hands `m` over without blocking; counts a drop if its queue is full.
+    fn send(&self, m: Outgoing, counters: &Counters) {
+        match self.queue(&m).try_send(m) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                Counters::inc(&counters.dropped)
+            }
+        }
+    }
+
+    /// Hands `m` over, waiting for room (lossless); counts a drop only if
+    /// the publishing thread is gone.
+    fn send_wait(&self, m: Outgoing, counters: &Counters) {
+        if self.queue(&m).send(m).is_err() {
+            Counters::inc(&counters.dropped);
+        }
+    }
 }
 
 fn publisher<M: Serialize>(
@@ -278,6 +325,21 @@ fn publisher<M: Serialize>(
     node.create_publisher::<M>(&t, Some(q)).map_err(setup(topic))
 }
 
+/// Counts a publish result; warns at most once a second.
+fn tally(r: Result<(), String>, counters: &Counters, warned: &mut Option<Instant>) {
+    match r {
+        Ok(()) => Counters::inc(&counters.published),
+        Err(e) => {
+            Counters::inc(&counters.publish_errors);
+            if warned.is_none_or(|t: Instant| t.elapsed() > Duration::from_secs(1)) {
+                tracing::warn!("publish failed: {e}");
+                *warned = Some(Instant::now());
+            }
+        }
+    }
+}
+
+/// The state publishing thread: everything but markers, in order.
 fn publish_loop(p: Publishers, rx: Receiver<Outgoing>, counters: Arc<Counters>) {
     let mut warned = None::<Instant>;
     for m in rx {
@@ -286,28 +348,35 @@ fn publish_loop(p: Publishers, rx: Receiver<Outgoing>, counters: Arc<Counters>) 
             Outgoing::Event(m) => p.events.publish(m).map_err(|e| e.to_string()),
             Outgoing::Tf(m) => p.tf.publish(m).map_err(|e| e.to_string()),
             Outgoing::TfStatic(m) => p.tf_static.publish(m).map_err(|e| e.to_string()),
-            Outgoing::Markers(m) => p.markers.publish(m).map_err(|e| e.to_string()),
             Outgoing::Clock(m) => p.clock.publish(m).map_err(|e| e.to_string()),
             Outgoing::Diagnostics(m) => p.diagnostics.publish(m).map_err(|e| e.to_string()),
+            Outgoing::Markers(_) => Err("a marker message on the state queue".into()),
         };
-        match r {
-            Ok(()) => Counters::inc(&counters.published),
-            Err(e) => {
-                Counters::inc(&counters.publish_errors);
-                if warned.is_none_or(|t: Instant| t.elapsed() > Duration::from_secs(1)) {
-                    tracing::warn!("publish failed: {e}");
-                    warned = Some(Instant::now());
-                }
-            }
-        }
+        tally(r, &counters, &mut warned);
     }
 }
 
-/// Hands `m` to the publishing thread without blocking; counts a drop if the queue is full.
-fn send(tx: &SyncSender<Outgoing>, m: Outgoing, counters: &Counters) {
-    match tx.try_send(m) {
-        Ok(()) => {}
-        Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => Counters::inc(&counters.dropped),
+/// The geometry publishing thread: markers, in order, at most
+/// [`MARKER_BYTES_PER_S`].
+fn marker_loop(
+    p: ros2_client::Publisher<msgs::MarkerArray>,
+    rx: Receiver<Outgoing>,
+    counters: Arc<Counters>,
+) {
+    let mut warned = None::<Instant>;
+    let mut next = Instant::now();
+    for m in rx {
+        let Outgoing::Markers(m) = m else {
+            tally(Err("a state message on the marker queue".into()), &counters, &mut warned);
+            continue;
+        };
+        let now = Instant::now();
+        if next > now {
+            thread::sleep(next - now);
+        }
+        let bytes = crate::session::marker_array_bytes(&m);
+        tally(p.publish(m).map_err(|e| e.to_string()), &counters, &mut warned);
+        next = Instant::now().max(next) + Duration::from_secs_f64(bytes as f64 / MARKER_BYTES_PER_S);
     }
 }
 
@@ -364,13 +433,7 @@ fn build_session(setup: &SimSetup) -> Result<Session, Error> {
 }
 
 /// Publishes a new session's latched state, replacing the old markers.
-fn announce(
-    session: &mut Session,
-    out: &SyncSender<Outgoing>,
-    counters: &Counters,
-    rec: &mut Option<Rec>,
-    replace: bool,
-) {
+fn announce(session: &mut Session, out: &Outbox, counters: &Counters, rec: &mut Option<Rec>, replace: bool) {
     let mut msgs = vec![];
     if replace {
         msgs.push(Outgoing::Markers(msgs::MarkerArray {
@@ -389,9 +452,7 @@ fn announce(
         if let Some(r) = rec.as_mut() {
             r.outgoing(&m, t_ns);
         }
-        if out.send(m).is_err() {
-            Counters::inc(&counters.dropped);
-        }
+        out.send_wait(m, counters);
     }
 }
 
@@ -445,7 +506,7 @@ fn sim_loop(
     mut setup: SimSetup,
     inputs: Receiver<Input>,
     control: Receiver<Control>,
-    out: SyncSender<Outgoing>,
+    out: Outbox,
     counters: Arc<Counters>,
     stop: Arc<AtomicBool>,
     mut rec: Option<Rec>,
@@ -458,7 +519,7 @@ fn sim_loop_inner(
     setup: &mut SimSetup,
     inputs: Receiver<Input>,
     control: Receiver<Control>,
-    out: SyncSender<Outgoing>,
+    out: Outbox,
     counters: Arc<Counters>,
     stop: Arc<AtomicBool>,
     rec: &mut Option<Rec>,
@@ -561,7 +622,11 @@ fn sim_loop_inner(
         }
         // Catching up with /clock after a long step: periodic messages of
         // the intermediate steps are superseded by the next ones, so only
-        // state changes (markers, events) go out until the session is level.
+        // state changes (markers, events, and the /tf and fragments of a
+        // step whose frames changed) go out until the session is level.
+        // The graph test's peer missed the fragments of a hit for this: the
+        // hit's own FragmentArray was skipped while the node caught up with
+        // the seconds the hit took.
         let behind = match &setup.pace {
             Pace::SimTime(clock) => {
                 let c = clock.load(Ordering::Relaxed) as f64 * 1e-9;
@@ -573,7 +638,12 @@ fn sim_loop_inner(
             if let Outgoing::Diagnostics(d) = &mut m {
                 d.status.push(transport_status(&counters, rec.as_ref()));
             }
-            if behind && matches!(m, Outgoing::Tf(_) | Outgoing::Fragments(_) | Outgoing::Clock(_)) {
+            let periodic = match m {
+                Outgoing::Tf(_) | Outgoing::Fragments(_) => !res.changed,
+                Outgoing::Clock(_) => true,
+                _ => false,
+            };
+            if behind && periodic {
                 continue;
             }
             if let Some(r) = rec.as_mut() {
@@ -581,11 +651,9 @@ fn sim_loop_inner(
             }
             if let Pace::Fast = setup.pace {
                 // Free-running: the publisher paces the simulation (lossless).
-                if out.send(m).is_err() {
-                    Counters::inc(&counters.dropped);
-                }
+                out.send_wait(m, &counters);
             } else {
-                send(&out, m, &counters);
+                out.send(m, &counters);
             }
         }
         if let Pace::RealTime = setup.pace {
@@ -612,9 +680,7 @@ fn sim_loop_inner(
             if let Some(r) = rec.as_mut() {
                 r.outgoing(&m, t_ns);
             }
-            if out.send(m).is_err() {
-                Counters::inc(&counters.dropped);
-            }
+            out.send_wait(m, &counters);
         }
     }
     add_stats(&mut totals, session.stats());
@@ -753,6 +819,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let resolve = |n: &str| names.resolve(n).map_err(RosError::Args);
     let volatile = qos(Durability::Volatile, 10);
     let latched = qos(Durability::TransientLocal, 10);
+    let markers = publisher::<msgs::MarkerArray>(
+        &mut node,
+        &resolve("markers")?,
+        "visualization_msgs",
+        "MarkerArray",
+        qos(Durability::TransientLocal, MARKER_HISTORY),
+    )?;
     let pubs = Publishers {
         fragments: publisher(
             &mut node,
@@ -770,13 +843,6 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         )?,
         tf: publisher(&mut node, &resolve("/tf")?, "tf2_msgs", "TFMessage", volatile.clone())?,
         tf_static: publisher(&mut node, &resolve("/tf_static")?, "tf2_msgs", "TFMessage", latched.clone())?,
-        markers: publisher(
-            &mut node,
-            &resolve("markers")?,
-            "visualization_msgs",
-            "MarkerArray",
-            qos(Durability::TransientLocal, MARKER_HISTORY),
-        )?,
         clock: publisher(&mut node, &resolve("/clock")?, "rosgraph_msgs", "Clock", volatile.clone())?,
         diagnostics: publisher(
             &mut node,
@@ -842,12 +908,19 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     }
 
     let counters = Arc::new(Counters::default());
-    let (out_tx, out_rx) = mpsc::sync_channel::<Outgoing>(opts.queue.max(1));
+    let (state_tx, state_rx) = mpsc::sync_channel::<Outgoing>(opts.queue.max(1));
+    let (geometry_tx, geometry_rx) = mpsc::sync_channel::<Outgoing>(opts.queue.max(1));
+    let out_tx = Outbox { state: state_tx, geometry: geometry_tx };
     let (in_tx, in_rx) = mpsc::sync_channel::<Input>(256);
     let pc = counters.clone();
     let publisher_thread = thread::Builder::new()
         .name("shatter-publish".into())
-        .spawn(move || publish_loop(pubs, out_rx, pc))
+        .spawn(move || publish_loop(pubs, state_rx, pc))
+        .map_err(|e| RosError::Thread(e.to_string()))?;
+    let mc = counters.clone();
+    let marker_thread = thread::Builder::new()
+        .name("shatter-markers".into())
+        .spawn(move || marker_loop(markers, geometry_rx, mc))
         .map_err(|e| RosError::Thread(e.to_string()))?;
     let clock_ns = Arc::new(AtomicU64::new(0));
     let pace = if fast {
@@ -998,6 +1071,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         }
     }
     publisher_thread.join().map_err(|_| RosError::Thread("publishing thread panicked".into()))?;
+    marker_thread.join().map_err(|_| RosError::Thread("marker thread panicked".into()))?;
     // The node first (its drop stops the spinner, still owned by the
     // executor), then the executor, then the DDS participant.
     drop((impacts, projectiles, description, clock_sub, reset));

@@ -349,6 +349,9 @@ pub struct StepOutput {
     pub wall_s: f64,
     /// Of which the spring and fracture hand-overs, s.
     pub fracture_s: f64,
+    /// Whether the set of frames changed (an object broke, a projectile was
+    /// launched): this step's `/tf` and fragments are news, not a refresh.
+    pub changed: bool,
 }
 
 /// A validated input in the world frame.
@@ -643,9 +646,7 @@ impl Session {
             markers.extend(self.object_markers(i, now));
         }
         markers.extend(self.projectile_markers(&launched, now));
-        if !markers.is_empty() {
-            res.out.extend(self.pack(markers).into_iter().map(Outgoing::Markers));
-        }
+        res.changed = !changed.is_empty() || !launched.is_empty();
         let refresh = res.time - self.last_tf >= self.params.tf_refresh - 1e-9;
         let tf = self.tf(now, refresh || !changed.is_empty() || !launched.is_empty());
         if refresh {
@@ -659,6 +660,10 @@ impl Session {
             self.last_fragments = res.time;
         }
         res.out.extend(events.into_iter().map(Outgoing::Event));
+        // Geometry last: the frames it is drawn in are out first.
+        if !markers.is_empty() {
+            res.out.extend(self.pack(markers).into_iter().map(Outgoing::Markers));
+        }
         if self.params.clock {
             res.out.push(Outgoing::Clock(msgs::Clock { clock: now }));
         }
@@ -1030,6 +1035,11 @@ fn header(frame: &str, stamp: Time) -> Header {
 /// Serialized size estimate of a marker, bytes.
 fn marker_bytes(m: &Marker) -> usize {
     400 + m.ns.len() + m.header.frame_id.len() + 24 * m.points.len() + 16 * m.colors.len()
+}
+
+/// Serialized size estimate of a marker array, bytes.
+pub fn marker_array_bytes(a: &MarkerArray) -> usize {
+    4 + a.markers.iter().map(marker_bytes).sum::<usize>()
 }
 
 /// Triangle-list markers of `mesh` (in `frame`), split so that none is above

@@ -534,9 +534,12 @@ fn body_body_impacts_come_in_pairs() {
 #[test]
 fn a_spinning_chip_stays_on_a_mesh_table() {
     let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tile-chip.obj")).unwrap();
-    let chip = shatter::mesh::parse(std::path::Path::new("tile-chip.obj"), &bytes, shatter::mesh::MeshFormat::Obj, |_| {
-        Err(std::io::Error::other("no material libraries"))
-    })
+    let chip = shatter::mesh::parse(
+        std::path::Path::new("tile-chip.obj"),
+        &bytes,
+        shatter::mesh::MeshFormat::Obj,
+        |_| Err(std::io::Error::other("no material libraries")),
+    )
     .unwrap();
     let mut table = primitives::cuboid([1.2, 0.8, 0.04], &Default::default()).unwrap();
     table.transform(&Isometry3::translation(0.0, 0.0, 0.73));
@@ -552,6 +555,9 @@ fn a_spinning_chip_stays_on_a_mesh_table() {
     for step in 0..120 {
         world.step();
         let z = world.center_of_mass(id).unwrap().z;
-        assert!(z > 0.75 - 1e-3, "step {step}: the chip's centre of mass is at z = {z} m, inside the table top");
+        assert!(
+            z > 0.75 - 1e-3,
+            "step {step}: the chip's centre of mass is at z = {z} m, inside the table top"
+        );
     }
 }

@@ -210,7 +210,10 @@ echo "node_rc=$?" >>'{d}/rc'
         assert!(
             markers.iter().any(|m| m["ns"] == other
                 && (m["frame"] == other || m["frame"].as_str().is_some_and(|f| f.starts_with(&pieces)))),
-            "no marker for {other}"
+            "no marker for {other}; the late subscriber got {} markers in {} s (namespaces {:?})",
+            markers.len(),
+            r["markers_last_s"],
+            markers.iter().filter_map(|m| m["ns"].as_str()).collect::<std::collections::BTreeSet<_>>()
         );
     }
 
@@ -349,8 +352,7 @@ fn node_in_a_namespace_with_remaps_parameters_sim_time_projectiles_and_reset() {
     }
     let (r, report, logs) = node_with_peer(
         "graph",
-        // Coarse cracks: a few small messages (see the file).
-        "--config tests/data/ros_coarse.yaml --localhost --ros-args -r __ns:=/lab -r __node:=breaker -r impacts:=hits \
+        "--localhost --ros-args -r __ns:=/lab -r __node:=breaker -r impacts:=hits \
          -p use_sim_time:=true -p world.window:=0.001",
         "python3 tests/ros/graph_peer.py 60",
     );
@@ -380,7 +382,15 @@ fn node_in_a_namespace_with_remaps_parameters_sim_time_projectiles_and_reset() {
     assert!(e["splits"].as_u64() > Some(0) && e["energy"].as_f64() > Some(0.0), "{e}");
     let at = e["stamp"].as_f64().unwrap();
     assert!((100.0..r["sim_at_shot"].as_f64().unwrap() + 30.0).contains(&at), "event at {at}\n{logs}");
-    assert!(r["fragments_after_shot"].as_u64() >= Some(2), "{r}");
+    // Within 0.5 s of the event, a FragmentArray with at least the tile's
+    // fragments (the one of the hit's own step, even while the node catches
+    // up with /clock after the seconds the hit took).
+    let ids = e["ids"].as_array().map_or(0, |a| a.len()) as u64;
+    assert!(ids >= 2, "{e}");
+    assert!(
+        r["fragments_after_shot"].as_u64() >= Some(ids),
+        "{ids} fragments in the event\n{r}\n{report}\n{logs}"
+    );
     // Reset: success, DELETEALL, the intact tile again, no fragments.
     assert_eq!(r["reset"][0], true, "{r}\n{logs}");
     assert_eq!(r["deleteall_after_reset"], true, "{r}");

@@ -168,7 +168,9 @@ fn a_blow_onto_a_table_leaves_no_fragment_inside_it() {
     let scene = shatter::scene::load(&default_scene(), &Config::builtin()).unwrap();
     let table = scene.link("table").unwrap();
     let top = &table.visuals[0];
-    let shatter::scene::Geometry::Box { size } = top.geometry else { panic!("the table top is a box: {top:?}") };
+    let shatter::scene::Geometry::Box { size } = top.geometry else {
+        panic!("the table top is a box: {top:?}")
+    };
     let to_top = (table.world_pose * top.origin).inverse();
     let mut inside_for = std::collections::BTreeMap::<u32, u32>::new();
     for step in 1..=120 {
@@ -216,4 +218,3 @@ fn the_spring_window_ends_when_the_cracks_stop() {
     let h = w.impact_spread(t, p, V3::new(0.0, 0.0, -0.05), 2e-4, 0.008).unwrap().unwrap();
     assert!((h.window_s - 1e-3).abs() < 1e-9, "window {} s", h.window_s);
 }
-
