@@ -638,6 +638,12 @@ impl RigidWorld {
         self.statics.get(id.0 as usize).map(String::as_str)
     }
 
+    /// The fixed colliders of the scene, in insertion order: their names
+    /// (a link of several visuals may have several).
+    pub fn statics(&self) -> impl Iterator<Item = &str> + '_ {
+        self.statics.iter().map(String::as_str)
+    }
+
     fn insert(
         &mut self,
         object: u32,

@@ -218,3 +218,29 @@ fn the_spring_window_ends_when_the_cracks_stop() {
     let h = w.impact_spread(t, p, V3::new(0.0, 0.0, -0.05), 2e-4, 0.008).unwrap().unwrap();
     assert!((h.window_s - 1e-3).abs() < 1e-9, "window {} s", h.window_s);
 }
+
+/// Static links: every URDF primitive is a collider of its own (the bundled
+/// table: a top and four legs; the floor; the ground plane), and the mesh
+/// visuals of a link are one triangle-mesh collider (the third-party arm:
+/// a DAE base, STL fingers; `<collision>` elements are not read).
+#[test]
+fn static_links_become_primitives_and_meshes() {
+    let w = bundled();
+    let names: Vec<&str> = w.rigid.statics().collect();
+    assert_eq!(names.iter().filter(|n| **n == "table").count(), 5, "{names:?}");
+    assert_eq!(names.iter().filter(|n| **n == "floor").count(), 1, "{names:?}");
+    assert_eq!(names.iter().filter(|n| **n == "ground").count(), 1, "{names:?}");
+
+    let mut cfg = Config::builtin();
+    cfg.links.insert("upper_arm_link".into(), Default::default());
+    let urdf = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests/data/acme_arm_description/urdf/acme_arm.urdf");
+    let scene = shatter::scene::load(&urdf, &cfg).unwrap();
+    let w = World::from_scene(&scene, &cfg, &WorldParams::default()).unwrap();
+    let names: Vec<&str> = w.rigid.statics().collect();
+    for finger in ["base_link", "finger_link", "finger2_link"] {
+        assert_eq!(names.iter().filter(|n| **n == finger).count(), 1, "{names:?}");
+    }
+    assert!(!names.contains(&"upper_arm_link"), "the breakable arm is a body: {names:?}");
+    assert_eq!(w.objects.len(), 1);
+}
