@@ -375,6 +375,10 @@ enum Bench {
         /// Runs per cell (median).
         #[arg(long, default_value_t = 3)]
         runs: usize,
+        /// Threads for the shell builder (1: `ShellParams.parallel` off, no
+        /// thread pool; 0: all cores).
+        #[arg(long, default_value_t = 0)]
+        threads: usize,
         /// Print JSON instead of the Markdown table.
         #[arg(long)]
         json: bool,
@@ -729,7 +733,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                 );
             }
         }
-        Command::Bench { which: Bench::Shell { eps, algorithms, models, variants, runs, json: as_json } } => {
+        Command::Bench { which: Bench::Shell { eps, algorithms, models, variants, runs, threads, json: as_json } } => {
             let cfg = g.config()?;
             let mut all = app::bench::shell_models(&cfg)?;
             if !models.is_empty() {
@@ -743,7 +747,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                     AlgorithmArg::Ccd => shatter::shell::Algorithm::Ccd,
                 })
                 .collect();
-            let cells = app::bench::shell(&all, &eps, &algs, variants, runs, tty)?;
+            let cells = app::bench::shell(&all, &eps, &algs, variants, runs, threads, tty)?;
             if as_json {
                 emitln!("{}", json(&cells)?);
             } else {

@@ -101,6 +101,10 @@ pub struct ShellCell {
     pub variant: String,
     /// Median wall time of `shell::build`, s.
     pub seconds: f64,
+    /// CPU time of the calling thread in the median run, s (from
+    /// /proc/thread-self/schedstat; NaN where unavailable). With one thread
+    /// this is the build's own time, whatever else the machine runs.
+    pub cpu_seconds: f64,
     /// Collisions detected.
     pub collisions: u64,
     /// Propagation rounds.
@@ -133,15 +137,25 @@ pub fn shell_models(config: &Config) -> Result<Vec<(String, mesh::TriMesh)>, Err
 
 /// Runs the shell benchmark: every model x epsilon x algorithm (and, for
 /// front propagation, the area-normal and fixed-step variants), `runs` runs
-/// each, median time.
+/// each, median time. `threads`: 1 builds with `parallel: false` (one core),
+/// n > 1 in a pool of n threads, 0 on the global pool (all cores).
+#[allow(clippy::too_many_arguments)]
 pub fn shell(
     models: &[(String, mesh::TriMesh)],
     eps: &[f64],
     algorithms: &[crate::shell::Algorithm],
     variants: bool,
     runs: usize,
+    threads: usize,
     progress: bool,
 ) -> Result<Vec<ShellCell>, Error> {
+    if threads > 1 {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .map_err(|e| Error::Internal(format!("bench shell: thread pool: {e}")))?;
+        return pool.install(|| shell(models, eps, algorithms, variants, runs, 0, progress));
+    }
     use crate::shell::{Algorithm, NormalWeighting, ShellParams};
     let mut plan: Vec<(usize, f64, Algorithm, &str)> = vec![];
     for m in 0..models.len() {
@@ -174,16 +188,17 @@ pub fn shell(
             algorithm: a,
             normals: if variant == "area normals" { NormalWeighting::Area } else { NormalWeighting::Angle },
             initial_steps: variant != "fixed steps",
+            parallel: threads != 1,
             ..Default::default()
         };
         let mut results = vec![];
         for _ in 0..runs.max(1) {
-            let t0 = Instant::now();
+            let (t0, c0) = (Instant::now(), thread_cpu_s());
             let s = crate::shell::build(mesh, &params)?;
-            results.push((t0.elapsed().as_secs_f64(), s.stats));
+            results.push((t0.elapsed().as_secs_f64(), thread_cpu_s() - c0, s.stats));
         }
         results.sort_by(|x, y| x.0.total_cmp(&y.0));
-        let (secs, st) = results.swap_remove(results.len() / 2);
+        let (secs, cpu, st) = results.swap_remove(results.len() / 2);
         cells.push(ShellCell {
             model: name.clone(),
             triangles: mesh.triangles.len(),
@@ -191,6 +206,7 @@ pub fn shell(
             algorithm: a.to_string(),
             variant: variant.to_string(),
             seconds: secs,
+            cpu_seconds: cpu,
             collisions: st.collisions,
             rounds: st.iterations,
             mean_depth_rel: st.mean_depth / st.thickness,
@@ -204,20 +220,29 @@ pub fn shell(
     Ok(cells)
 }
 
+/// CPU time of the calling thread, s (NaN where /proc does not say).
+fn thread_cpu_s() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<u64>().ok())
+        .map_or(f64::NAN, |ns| ns as f64 * 1e-9)
+}
+
 /// The shell benchmark as a Markdown table.
 pub fn shell_table(cells: &[ShellCell]) -> String {
     let mut s = String::from(
-        "| model | triangles | epsilon (diag) | algorithm | variant | ms | collisions | rounds | mean depth / eps | at full depth | degenerate |\n|---|---|---|---|---|---|---|---|---|---|---|\n",
+        "| model | triangles | epsilon (diag) | algorithm | variant | ms | cpu ms | collisions | rounds | mean depth / eps | at full depth | degenerate |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for c in cells {
         s.push_str(&format!(
-            "| {} | {} | {}% | {} | {} | {:.1} | {} | {} | {:.3} | {:.1}% | {} |\n",
+            "| {} | {} | {}% | {} | {} | {:.1} | {:.1} | {} | {} | {:.3} | {:.1}% | {} |\n",
             c.model,
             c.triangles,
             c.epsilon_rel * 100.0,
             c.algorithm,
             c.variant,
             c.seconds * 1e3,
+            c.cpu_seconds * 1e3,
             c.collisions,
             c.rounds,
             c.mean_depth_rel,
