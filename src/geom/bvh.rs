@@ -226,6 +226,98 @@ impl Bvh {
         }
     }
 
+    /// Calls `f(i, j)` once for every pair of items i != j whose boxes
+    /// overlap (in either order; each unordered pair once): a simultaneous
+    /// descent of the tree against itself, cheaper than one query per item.
+    pub fn self_pairs(&self, mut f: impl FnMut(u32, u32)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        let mut stack: Vec<(u32, u32)> = vec![(0, 0)];
+        while let Some((a, b)) = stack.pop() {
+            let (na, nb) = (&self.nodes[a as usize], &self.nodes[b as usize]);
+            if a == b {
+                if na.count > 0 {
+                    let s = na.start_or_right as usize;
+                    let e = s + na.count as usize;
+                    for k in s..e {
+                        for l in k + 1..e {
+                            if self.leaf_boxes[k].overlaps(&self.leaf_boxes[l]) {
+                                f(self.items[k], self.items[l]);
+                            }
+                        }
+                    }
+                } else {
+                    let (l, r) = (a + 1, na.start_or_right);
+                    stack.push((l, l));
+                    stack.push((r, r));
+                    stack.push((l, r));
+                }
+                continue;
+            }
+            if !na.bounds.overlaps(&nb.bounds) {
+                continue;
+            }
+            self.descend(a, b, self, &mut stack, &mut f);
+        }
+    }
+
+    /// Calls `f(i, j)` for every item i of `self` and j of `other` whose
+    /// boxes overlap.
+    pub fn pairs_with(&self, other: &Bvh, mut f: impl FnMut(u32, u32)) {
+        if self.nodes.is_empty() || other.nodes.is_empty() {
+            return;
+        }
+        let mut stack: Vec<(u32, u32)> = vec![(0, 0)];
+        while let Some((a, b)) = stack.pop() {
+            if self.nodes[a as usize].bounds.overlaps(&other.nodes[b as usize].bounds) {
+                self.descend(a, b, other, &mut stack, &mut f);
+            }
+        }
+    }
+
+    /// One step of a simultaneous descent of node `a` of `self` and node `b`
+    /// of `other`, whose bounds overlap: item pairs for two leaves, else the
+    /// children of the larger (or the only inner) node against the other.
+    #[inline]
+    fn descend(&self, a: u32, b: u32, other: &Bvh, stack: &mut Vec<(u32, u32)>, f: &mut impl FnMut(u32, u32)) {
+        let (na, nb) = (&self.nodes[a as usize], &other.nodes[b as usize]);
+        match (na.count > 0, nb.count > 0) {
+            (true, true) => {
+                let (sa, sb) = (na.start_or_right as usize, nb.start_or_right as usize);
+                for k in sa..sa + na.count as usize {
+                    let bk = &self.leaf_boxes[k];
+                    if !bk.overlaps(&nb.bounds) {
+                        continue;
+                    }
+                    for l in sb..sb + nb.count as usize {
+                        if bk.overlaps(&other.leaf_boxes[l]) {
+                            f(self.items[k], other.items[l]);
+                        }
+                    }
+                }
+            }
+            (false, true) => {
+                stack.push((a + 1, b));
+                stack.push((na.start_or_right, b));
+            }
+            (true, false) => {
+                stack.push((a, b + 1));
+                stack.push((a, nb.start_or_right));
+            }
+            (false, false) => {
+                let size = |x: &Aabb| (0..3).map(|k| x.max[k] - x.min[k]).sum::<f64>();
+                if size(&na.bounds) >= size(&nb.bounds) {
+                    stack.push((a + 1, b));
+                    stack.push((na.start_or_right, b));
+                } else {
+                    stack.push((a, b + 1));
+                    stack.push((a, nb.start_or_right));
+                }
+            }
+        }
+    }
+
     /// Visits every box whose bounds a ray-segment may hit: calls `f(i)` for
     /// each box overlapping the segment's bounding box, pruned by a slab test.
     pub fn query_segment(&self, a: &P3, b: &P3, mut f: impl FnMut(u32)) {
@@ -402,6 +494,30 @@ mod tests {
         }
         bvh.refit(&boxes);
         check(&bvh, &boxes);
+    }
+
+    #[test]
+    fn pair_traversals_match_brute_force() {
+        let boxes: Vec<Aabb> = (0..300).map(|i| unit_box(((i * 37) % 101) as f64 * 0.37).inflated(0.1)).collect();
+        let others: Vec<Aabb> = (0..120).map(|i| unit_box(((i * 13) % 57) as f64 * 0.61)).collect();
+        let (bvh, obvh) = (Bvh::build(&boxes), Bvh::build(&others));
+        let mut got = vec![];
+        bvh.self_pairs(|i, j| got.push((i.min(j), i.max(j))));
+        got.sort();
+        let n = boxes.len() as u32;
+        let want: Vec<(u32, u32)> = (0..n)
+            .flat_map(|i| (i + 1..n).map(move |j| (i, j)))
+            .filter(|&(i, j)| boxes[i as usize].overlaps(&boxes[j as usize]))
+            .collect();
+        assert_eq!(got, want);
+        let mut got = vec![];
+        bvh.pairs_with(&obvh, |i, j| got.push((i, j)));
+        got.sort();
+        let want: Vec<(u32, u32)> = (0..n)
+            .flat_map(|i| (0..others.len() as u32).map(move |j| (i, j)))
+            .filter(|&(i, j)| boxes[i as usize].overlaps(&others[j as usize]))
+            .collect();
+        assert_eq!(got, want);
     }
 
     #[test]

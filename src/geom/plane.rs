@@ -104,6 +104,51 @@ pub fn certainly_apart(
     na > 0 && pb.one_side(&fa[..na])
 }
 
+/// Whether two triangles sharing the edge u-w, with third corners `x` and
+/// `y`, certainly meet only in that edge: `x` and `y` are certainly strictly
+/// on opposite sides of the line u-w in a projection onto a coordinate
+/// plane. Triangles sharing an edge meet beyond it only when coplanar, and
+/// then a projection that is not degenerate keeps sides; a degenerate one
+/// makes the signs zero, which are never certain. False means "not certain".
+#[inline]
+pub fn certainly_opposite_in_plane(u: &P3, w: &P3, x: &P3, y: &P3) -> bool {
+    let e = [w.x - u.x, w.y - u.y, w.z - u.z];
+    let f = [x.x - u.x, x.y - u.y, x.z - u.z];
+    let n = [e[1] * f[2] - e[2] * f[1], e[2] * f[0] - e[0] * f[2], e[0] * f[1] - e[1] * f[0]];
+    let drop = if n[0].abs() >= n[1].abs() && n[0].abs() >= n[2].abs() {
+        0
+    } else if n[1].abs() >= n[2].abs() {
+        1
+    } else {
+        2
+    };
+    let (i, j) = ((drop + 1) % 3, (drop + 2) % 3);
+    let s = |p: &P3| orient2d_sign([u[i], u[j]], [w[i], w[j]], [p[i], p[j]]);
+    let (sx, sy) = (s(x), s(y));
+    sx != 0 && sy != 0 && sx != sy
+}
+
+/// Shewchuk's `ccwerrboundA`, with the unit roundoff taken as `f64::EPSILON`
+/// (twice his), so more cautious.
+const ERR2: f64 = (3.0 + 16.0 * f64::EPSILON) * f64::EPSILON;
+
+/// Certified sign of orient2d(a, b, c), or 0 when the floating-point value
+/// does not settle it (Shewchuk's filter).
+#[inline]
+fn orient2d_sign(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> i8 {
+    let l = (a[0] - c[0]) * (b[1] - c[1]);
+    let r = (a[1] - c[1]) * (b[0] - c[0]);
+    let det = l - r;
+    let bound = ERR2 * (l.abs() + r.abs());
+    if det > bound {
+        1
+    } else if det < -bound {
+        -1
+    } else {
+        0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -16,7 +16,7 @@
 //! floating-point plane-side filter, and only then the exact predicates.
 
 use crate::{
-    geom::{certainly_apart, triangle_pair_intersects, Aabb, Bvh, Grid, Plane, Shared, Stamps, P3},
+    geom::{certainly_apart, certainly_opposite_in_plane, triangle_pair_intersects, Aabb, Bvh, Grid, Plane, Shared, Stamps, P3, V3},
     mesh::TriMesh,
 };
 
@@ -44,6 +44,41 @@ pub(crate) struct Broad {
     /// Inner boxes of the accepted configuration (grid mode).
     accepted: Vec<Aabb>,
     cell: f64,
+    /// Candidate lists over horizon boxes ([`Broad::set_horizons`]): when
+    /// set, they replace the per-test queries of the BVHs.
+    lists: Option<Lists>,
+}
+
+/// Candidate lists of front propagation (BVH mode).
+///
+/// Every inner vertex has a horizon, an interval of depths that its accepted
+/// and tentative positions stay in until the caller renews it; an element's
+/// horizon box bounds its inner triangle over its vertices' horizons (a
+/// position is monotone in its depth, in floating point too, so the box of the
+/// six end points does). Element b is in a's inner list, and a in b's,
+/// whenever their horizon boxes overlap; b is in a's outer list when b's
+/// outer box meets a's horizon box. While the horizons hold, every inner
+/// triangle lies in its horizon box, so a pair missing from the lists has
+/// disjoint boxes and cannot meet: the lists find the same collisions as
+/// querying the BVHs, with one query per element per renewal instead of two
+/// per test.
+struct Lists {
+    /// Horizon box per element.
+    hbox: Vec<Aabb>,
+    /// BVH over `hbox`.
+    hbvh: Bvh,
+    /// Other elements whose horizon boxes meet this one's (a superset:
+    /// entries are added when a partner renews, dropped only when this
+    /// element renews).
+    inner: Vec<Vec<u32>>,
+    /// Elements whose outer box meets this one's horizon box.
+    outer: Vec<Vec<u32>>,
+    /// Whether the element's own t and t' certainly stay apart over its hull.
+    own_apart: Vec<bool>,
+    /// Hull per element (its horizon box is the hull's box).
+    hulls: Vec<Hull>,
+    /// Scratch: elements being renewed.
+    renewing: Vec<bool>,
 }
 
 impl Broad {
@@ -66,12 +101,135 @@ impl Broad {
             inner_grid: None,
             accepted: elems.inner_box.clone(),
             cell,
+            lists: None,
+        }
+    }
+
+    /// Whether [`Broad::set_horizons`] applies (BVH mode).
+    pub(crate) fn wants_horizons(&self) -> bool {
+        self.kind == BroadPhase::Bvh
+    }
+
+    /// Gives the elements of `renewed` (ascending; every element on the first
+    /// call) new horizon boxes, `hbox(e)`, and rebuilds their candidate lists.
+    /// From the first call on, tests use the lists, which the caller keeps
+    /// valid: every inner triangle tested must lie in its element's last
+    /// horizon box. Exempt (`tainted`) elements get no list and are in none.
+    pub(crate) fn set_horizons(
+        &mut self,
+        renewed: &[u32],
+        hull: impl Fn(usize) -> Hull,
+        elems: &Elements,
+        tainted: &[bool],
+    ) {
+        let ne = tainted.len();
+        let l = match &mut self.lists {
+            Some(l) => {
+                for &e in renewed {
+                    l.hulls[e as usize] = hull(e as usize);
+                    l.hbox[e as usize] = Aabb::from_points(&l.hulls[e as usize].p);
+                }
+                if renewed.len() > ne / 8 {
+                    l.hbvh.refit(&l.hbox);
+                } else {
+                    for &e in renewed {
+                        l.hbvh.update(e, l.hbox[e as usize]);
+                    }
+                }
+                l
+            }
+            None => {
+                debug_assert_eq!(renewed.len(), ne);
+                let hulls: Vec<Hull> = (0..ne).map(&hull).collect();
+                let boxes: Vec<Aabb> = hulls.iter().map(|h| Aabb::from_points(&h.p)).collect();
+                self.lists.insert(Lists {
+                    hulls,
+                    hbvh: Bvh::build(&boxes),
+                    hbox: boxes,
+                    inner: vec![Vec::new(); ne],
+                    outer: vec![Vec::new(); ne],
+                    own_apart: vec![false; ne],
+                    renewing: vec![false; ne],
+                })
+            }
+        };
+        if renewed.len() > ne / 4 {
+            // Most lists change: rebuild them all, with one descent of the
+            // horizon tree against itself and one against the outer tree.
+            for e in 0..ne {
+                l.inner[e].clear();
+                l.outer[e].clear();
+                l.own_apart[e] = !tainted[e] && elems.outer_apart(e, &l.hulls[e], e);
+            }
+            let (hulls, inner) = (&l.hulls, &mut l.inner);
+            l.hbvh.self_pairs(|a, b| {
+                let (a, b) = (a.min(b) as usize, a.max(b) as usize);
+                if !tainted[a] && !tainted[b] && !elems.inner_apart(a, &hulls[a], b, &hulls[b]) {
+                    inner[a].push(b as u32);
+                    inner[b].push(a as u32);
+                }
+            });
+            let outer = &mut l.outer;
+            l.hbvh.pairs_with(&self.outer_bvh, |a, b| {
+                let (a, b) = (a as usize, b as usize);
+                if a != b && !tainted[a] && !tainted[b] && !elems.outer_apart(a, &hulls[a], b) {
+                    outer[a].push(b as u32);
+                }
+            });
+            return;
+        }
+        for &e in renewed {
+            l.renewing[e as usize] = true;
+        }
+        for &e in renewed {
+            let e = e as usize;
+            let mut inner = std::mem::take(&mut l.inner[e]);
+            let mut outer = std::mem::take(&mut l.outer[e]);
+            inner.clear();
+            outer.clear();
+            if !tainted[e] {
+                let q = l.hbox[e];
+                let h = &l.hulls[e];
+                let hulls = &l.hulls;
+                l.hbvh.query(&q, |b| {
+                    let b = b as usize;
+                    if b != e && !tainted[b] {
+                        let hb = &hulls[b];
+                        let apart =
+                            if e < b { elems.inner_apart(e, h, b, hb) } else { elems.inner_apart(b, hb, e, h) };
+                        if !apart {
+                            inner.push(b as u32);
+                        }
+                    }
+                });
+                for &b in &inner {
+                    let other = &mut l.inner[b as usize];
+                    if !l.renewing[b as usize] && !other.contains(&(e as u32)) {
+                        other.push(e as u32);
+                    }
+                }
+                l.own_apart[e] = elems.outer_apart(e, h, e);
+                self.outer_bvh.query(&q, |b| {
+                    let b = b as usize;
+                    if b != e && !tainted[b] {
+                        let apart = elems.outer_apart(e, h, b);
+                        if !apart {
+                            outer.push(b as u32);
+                        }
+                    }
+                });
+            }
+            l.inner[e] = inner;
+            l.outer[e] = outer;
+        }
+        for &e in renewed {
+            l.renewing[e as usize] = false;
         }
     }
 
     /// After the inner triangles of `changed` elements moved.
     pub(crate) fn moved(&mut self, changed: &[u32], elems: &Elements) {
-        if self.kind != BroadPhase::Bvh {
+        if self.kind != BroadPhase::Bvh || self.lists.is_some() {
             return;
         }
         if changed.len() > elems.len() / 8 {
@@ -112,6 +270,13 @@ impl Broad {
         }
     }
 
+    /// Whether element `e`'s own t and t' are certainly apart until its
+    /// horizon is renewed (then [`Elements::own`] need not run).
+    #[inline]
+    pub(crate) fn own_apart(&self, e: usize) -> bool {
+        self.lists.as_ref().is_some_and(|l| l.own_apart[e])
+    }
+
     /// Calls `f(b)` for every other element whose inner triangle's box may
     /// meet `e`'s inner triangle's box (callers test the boxes again).
     #[inline]
@@ -120,8 +285,11 @@ impl Broad {
         e: usize,
         elems: &Elements,
         stamps: &mut Stamps,
-        f: impl FnMut(usize),
+        mut f: impl FnMut(usize),
     ) {
+        if let Some(l) = &self.lists {
+            return l.inner[e].iter().for_each(|&b| f(b as usize));
+        }
         let grid = self.inner_grid.as_ref().filter(|_| self.kind == BroadPhase::Grid);
         near(grid, &self.inner_bvh, &elems.inner_box[e], e, stamps, f);
     }
@@ -134,9 +302,88 @@ impl Broad {
         e: usize,
         elems: &Elements,
         stamps: &mut Stamps,
-        f: impl FnMut(usize),
+        mut f: impl FnMut(usize),
     ) {
+        if let Some(l) = &self.lists {
+            return l.outer[e].iter().for_each(|&b| f(b as usize));
+        }
         near(self.outer_grid.as_ref(), &self.outer_bvh, &elems.inner_box[e], e, stamps, f);
+    }
+}
+
+/// Where an element's inner triangle can be until its horizon is renewed:
+/// each vertex anywhere on the segment between two of the points `p` (vertex
+/// k: `p[2k]` and `p[2k + 1]`), so the triangle lies in their convex hull.
+/// `ids[j]` is the outer vertex that point j is exactly (at depth 0), or
+/// `u32::MAX`.
+#[derive(Debug, Clone)]
+pub(crate) struct Hull {
+    /// End points, m.
+    p: [P3; 6],
+    /// Outer vertex id of a point at depth 0, else `u32::MAX`.
+    ids: [u32; 6],
+    /// Sum of the points, m.
+    sum: V3,
+    /// Largest absolute coordinate, m.
+    scale: f64,
+}
+
+impl Hull {
+    /// The hull of the points `p` (with their `ids`, as in [`Hull`]).
+    pub(crate) fn new(p: [P3; 6], ids: [u32; 6]) -> Hull {
+        let sum = p.iter().fold(V3::zeros(), |s, q| s + q.coords);
+        let scale = p.iter().fold(0.0f64, |m, q| m.max(q.x.abs()).max(q.y.abs()).max(q.z.abs()));
+        Hull { p, ids, sum, scale }
+    }
+}
+
+/// The separating-plane test of [`Elements::inner_apart`], on two sets of
+/// points in groups of `per` per triangle corner (the hull's segment ends, or
+/// the corners themselves), with their sums. `shared`: the corners of a and
+/// b that are the same vertex (the same points in both). The plane's normal
+/// is the difference of the centroids of the points not shared, without its
+/// component along `along` (if not zero). Every point of a must be at least
+/// the margin on one side, every point of b on the other, except the shared
+/// points, which must lie within a quarter of the margin of the plane
+/// through the first of them. Rigorous for the exact triangles spanned by
+/// one point of each group: the margin (1e-9 of `scale`, the largest
+/// absolute coordinate) is far above the rounding of these dot products.
+#[allow(clippy::too_many_arguments)]
+#[inline]
+fn lateral_apart(
+    pa: &[P3],
+    sum_a: V3,
+    pb: &[P3],
+    sum_b: V3,
+    per: usize,
+    shared: Option<(usize, usize)>,
+    along: V3,
+    scale: f64,
+) -> bool {
+    let margin = 1e-9 * scale;
+    let n = pa.len() as f64;
+    let centroid = |p: &[P3], sum: V3, skip: Option<usize>| match skip {
+        Some(i) => (sum - p[per * i..per * (i + 1)].iter().fold(V3::zeros(), |s, q| s + q.coords)) / (n - per as f64),
+        None => sum / n,
+    };
+    let mut d = centroid(pb, sum_b, shared.map(|s| s.1)) - centroid(pa, sum_a, shared.map(|s| s.0));
+    if let Some(u) = along.try_normalize(1e-300) {
+        d -= u * d.dot(&u);
+    }
+    let Some(m) = d.try_normalize(1e-300) else { return false };
+    match shared {
+        Some((i, j)) => {
+            let o = pa[per * i];
+            let side = |p: &P3| m.dot(&(p - o));
+            pa[per * i..per * (i + 1)].iter().all(|p| side(p).abs() <= 0.25 * margin)
+                && pa.iter().enumerate().all(|(k, p)| k / per == i || side(p) < -margin)
+                && pb.iter().enumerate().all(|(k, p)| k / per == j || side(p) > margin)
+        }
+        None => {
+            let amax = pa.iter().fold(f64::NEG_INFINITY, |x, p| x.max(m.dot(&p.coords)));
+            let bmin = pb.iter().fold(f64::INFINITY, |x, p| x.min(m.dot(&p.coords)));
+            amax + margin < bmin
+        }
     }
 }
 
@@ -228,7 +475,7 @@ pub(crate) fn test_element(
 ) -> ElementHits {
     let mut c = Counters::default();
     let mut others = Vec::new();
-    let mut any = elems.own(a, &mut c);
+    let mut any = !broad.own_apart(a) && elems.own(a, &mut c);
     if !(any && stop_at_first) {
         broad.inner_near_inner(a, elems, stamps, |b| {
             if (stop_at_first && any) || tainted[b] || changed.is_some_and(|ch| ch[b] && b < a) {
@@ -264,10 +511,50 @@ pub(crate) struct Elements {
     outer_ids: Vec<[u32; 3]>,
     outer_box: Vec<Aabb>,
     outer_plane: Vec<Plane>,
+    /// Unit normal of each outer triangle (zero if degenerate).
+    outer_normal: Vec<V3>,
     inner: Vec<[P3; 3]>,
     inner_ids: Vec<[u32; 3]>,
     inner_box: Vec<Aabb>,
     inner_plane: Vec<Plane>,
+    /// The boxes again, rounded outwards to f32 and packed: a compact first
+    /// rejection of candidate pairs (a pair whose f32 boxes are apart has
+    /// its f64 boxes apart).
+    outer_box32: Vec<Box32>,
+    inner_box32: Vec<Box32>,
+}
+
+/// A box in f32, [min x, min y, min z, max x, max y, max z], containing the
+/// f64 box it was made from.
+#[derive(Debug, Clone, Copy)]
+struct Box32([f32; 6]);
+
+impl Box32 {
+    fn of(b: &Aabb) -> Box32 {
+        let down = |x: f64| {
+            let f = x as f32;
+            if f as f64 > x {
+                f.next_down()
+            } else {
+                f
+            }
+        };
+        let up = |x: f64| {
+            let f = x as f32;
+            if (f as f64) < x {
+                f.next_up()
+            } else {
+                f
+            }
+        };
+        Box32([down(b.min[0]), down(b.min[1]), down(b.min[2]), up(b.max[0]), up(b.max[1]), up(b.max[2])])
+    }
+
+    #[inline]
+    fn overlaps(&self, o: &Box32) -> bool {
+        let (a, b) = (&self.0, &o.0);
+        (a[0] <= b[3]) & (b[0] <= a[3]) & (a[1] <= b[4]) & (b[1] <= a[4]) & (a[2] <= b[5]) & (b[2] <= a[5])
+    }
 }
 
 /// One triangle of an element, as the narrow phase sees it.
@@ -283,16 +570,24 @@ impl Elements {
     pub(crate) fn new(mesh: &TriMesh, inner: &[P3], depth: &[f64]) -> Elements {
         let ne = mesh.triangles.len();
         let outer: Vec<[P3; 3]> = (0..ne).map(|e| mesh.corners(e)).collect();
-        let outer_box = outer.iter().map(Aabb::from_points).collect();
+        let outer_box: Vec<Aabb> = outer.iter().map(Aabb::from_points).collect();
+        let outer_box32 = outer_box.iter().map(Box32::of).collect();
         let outer_plane = outer.iter().map(Plane::of).collect();
+        let outer_normal = outer
+            .iter()
+            .map(|t| (t[1] - t[0]).cross(&(t[2] - t[0])).try_normalize(1e-300).unwrap_or_else(V3::zeros))
+            .collect();
         let mut me = Elements {
             outer,
             outer_ids: mesh.triangles.clone(),
             outer_box,
             outer_plane,
+            outer_normal,
             inner: vec![[P3::origin(); 3]; ne],
             inner_ids: vec![[0; 3]; ne],
             inner_box: vec![Aabb::EMPTY; ne],
+            outer_box32,
+            inner_box32: vec![Box32([0.0; 6]); ne],
             inner_plane: Vec::with_capacity(ne),
         };
         me.inner_plane.resize(ne, Plane::of(&[P3::origin(); 3]));
@@ -311,6 +606,7 @@ impl Elements {
         self.inner[e] = t.map(|v| inner[v as usize]);
         self.inner_ids[e] = t.map(|v| if depth[v as usize] == 0.0 { v } else { n + v });
         self.inner_box[e] = Aabb::from_points(&self.inner[e]);
+        self.inner_box32[e] = Box32::of(&self.inner_box[e]);
         self.inner_plane[e] = Plane::of(&self.inner[e]);
     }
 
@@ -358,8 +654,74 @@ impl Elements {
         if certainly_apart(x.p, x.plane, mx, y.p, y.plane, my) {
             return false;
         }
+        // Filters for what the plane sides leave (saddles, flat regions):
+        // certain answers only, the exact test decides the rest.
+        let sum = |t: &[P3; 3]| t[0].coords + t[1].coords + t[2].coords;
+        let scale = |t: &[P3; 3]| t.iter().fold(0.0f64, |m, q| m.max(q.x.abs()).max(q.y.abs()).max(q.z.abs()));
+        let lateral = |sh| {
+            lateral_apart(x.p, sum(x.p), y.p, sum(y.p), 1, sh, V3::zeros(), scale(x.p).max(scale(y.p)))
+        };
+        match shared {
+            Shared::None if lateral(None) => return false,
+            Shared::Vertex(i, j) if lateral(Some((i, j))) => return false,
+            Shared::Edge(e, f) if certainly_opposite_in_plane(&x.p[e[0]], &x.p[e[1]], &x.p[3 - e[0] - e[1]], &y.p[3 - f[0] - f[1]]) => {
+                return false
+            }
+            _ => {}
+        }
         c.exact_tests += 1;
         triangle_pair_intersects(x.p, y.p, shared)
+    }
+
+    /// Whether element `a`'s inner triangle, anywhere in `hull`, certainly
+    /// meets outer triangle `b` at most in the features they share (so the
+    /// pair never collides while the hull holds). Sufficient conditions,
+    /// from certified plane sides: every hull point is strictly on the inner
+    /// side of b's plane, or is a vertex of b at depth 0; or every hull point
+    /// is strictly on the inner side of a's outer plane, or is a's own vertex
+    /// at depth 0 (on it), and every vertex of b is strictly on the outer
+    /// side, or is a vertex of a (on it). Either way the triangles meet only
+    /// in points on the plane, which are vertices (or the edge) that the two
+    /// triangles share as ids whenever they are there.
+    pub(crate) fn outer_apart(&self, a: usize, hull: &Hull, b: usize) -> bool {
+        let (pb, ib) = (&self.outer_plane[b], &self.outer_ids[b]);
+        if (0..6).all(|k| (hull.ids[k] != u32::MAX && ib.contains(&hull.ids[k])) || pb.side(&hull.p[k]) == -1) {
+            return true;
+        }
+        let (pa, ia) = (&self.outer_plane[a], &self.outer_ids[a]);
+        (0..6).all(|k| hull.ids[k] != u32::MAX || pa.side(&hull.p[k]) == -1)
+            && (0..3).all(|j| ia.contains(&ib[j]) || pa.side(&self.outer[b][j]) == 1)
+    }
+
+    /// Whether the inner triangles of elements `a` and `b` (a != b), anywhere
+    /// in their hulls, certainly meet at most in a vertex they share: a plane
+    /// has every point of one hull at least a margin on one side and every
+    /// point of the other on the other side, except the points of a shared
+    /// outer vertex, which lie within a quarter of the margin of it (so
+    /// each configuration has a parallel plane through that vertex's inner
+    /// position that separates the rest strictly). Pairs sharing an edge or
+    /// more are never certified. The margin, 1e-9 of the largest coordinate,
+    /// is far above the rounding of these dot products, which decide nothing
+    /// else: a pair left uncertified is tested exactly.
+    pub(crate) fn inner_apart(&self, a: usize, ha: &Hull, b: usize, hb: &Hull) -> bool {
+        let (ia, ib) = (&self.outer_ids[a], &self.outer_ids[b]);
+        let sh = Shared::of(ia, ib);
+        let shared = match sh {
+            Shared::None => None,
+            Shared::Vertex(i, j) => Some((i, j)),
+            Shared::Edge(..) => None,
+            Shared::All => return false,
+        };
+        if !matches!(sh, Shared::Edge(..)) {
+            // Lateral: without the component along the shared vertex's path,
+            // or along the mean of the two face normals.
+            let along = match shared {
+                Some((i, _)) => ha.p[2 * i] - ha.p[2 * i + 1],
+                None => self.outer_normal[a] + self.outer_normal[b],
+            };
+            return lateral_apart(&ha.p, ha.sum, &hb.p, hb.sum, 2, shared, along, ha.scale.max(hb.scale));
+        }
+        false
     }
 
     /// Whether the outer triangles share a vertex (for the statistics).
@@ -371,6 +733,9 @@ impl Elements {
     /// Whether the inner triangles of `a` and `b` meet.
     #[inline]
     pub(crate) fn inner_inner(&self, a: usize, b: usize, c: &mut Counters) -> bool {
+        if !self.inner_box32[a].overlaps(&self.inner_box32[b]) {
+            return false;
+        }
         let hit = Self::pair(&self.inner_tri(a), &self.inner_tri(b), c);
         if hit {
             c.collisions += 1;
@@ -382,6 +747,9 @@ impl Elements {
     /// Whether the inner triangle of `a` meets the outer triangle of `b` (a != b).
     #[inline]
     pub(crate) fn inner_outer(&self, a: usize, b: usize, c: &mut Counters) -> bool {
+        if !self.inner_box32[a].overlaps(&self.outer_box32[b]) {
+            return false;
+        }
         let hit = Self::pair(&self.inner_tri(a), &self.outer_tri(b), c);
         if hit {
             c.collisions += 1;

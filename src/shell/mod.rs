@@ -474,6 +474,89 @@ impl Scratch {
     }
 }
 
+/// Steps ahead that a renewed horizon covers: larger means fewer renewals
+/// but longer candidate lists.
+const HORIZON_STEPS: f64 = 3.0;
+
+/// Depth horizons of front propagation (see `collide::Broad::set_horizons`):
+/// vertex v's accepted and tentative depths stay in `[lo[v], hi[v]]` until
+/// renewed.
+struct Horizon {
+    lo: Vec<f64>,
+    hi: Vec<f64>,
+    /// Scratch: elements to renew.
+    mark: Vec<bool>,
+    list: Vec<u32>,
+    started: bool,
+}
+
+impl Horizon {
+    fn new(nv: usize) -> Horizon {
+        Horizon { lo: vec![0.0; nv], hi: vec![0.0; nv], mark: vec![], list: vec![], started: false }
+    }
+
+    /// At the start of a round (the vertices `moving` at their tentative
+    /// depths `tdepth`): renews the horizon of every vertex whose tentative
+    /// depth leaves it (every vertex in the first round) to
+    /// [depth, depth + HORIZON_STEPS step] (at most the target), and the
+    /// candidate lists of the elements around them.
+    fn renew(&mut self, run: &mut Run<'_>, moving: &[usize], step: &[f64], tdepth: &[f64]) {
+        let ne = run.mesh.triangles.len();
+        let nv = run.mesh.positions.len();
+        let set = |v: usize, me: &mut Horizon| {
+            me.lo[v] = run.depth[v];
+            me.hi[v] = if run.active(v) {
+                (run.depth[v] + HORIZON_STEPS * step[v]).min(run.target[v])
+            } else {
+                run.depth[v]
+            };
+        };
+        if !self.started {
+            self.started = true;
+            self.mark = vec![false; ne];
+            for v in 0..nv {
+                set(v, self);
+            }
+            self.list = (0..ne as u32).collect();
+        } else {
+            for &v in moving {
+                if tdepth[v] > self.hi[v] {
+                    set(v, self);
+                    for &e in run.incidence.of(v) {
+                        if !self.mark[e as usize] {
+                            self.mark[e as usize] = true;
+                            self.list.push(e);
+                        }
+                    }
+                }
+            }
+            if self.list.is_empty() {
+                return;
+            }
+            self.list.sort_unstable();
+            for &e in &self.list {
+                self.mark[e as usize] = false;
+            }
+        }
+        let (lo, hi, mesh, normals) = (&self.lo, &self.hi, run.mesh, run.normals);
+        // The same expression as `Run::position`.
+        let hull = |e: usize| {
+            let (mut p, mut ids) = ([P3::origin(); 6], [u32::MAX; 6]);
+            for (k, &v) in mesh.triangles[e].iter().enumerate() {
+                for (j, d) in [lo[v as usize], hi[v as usize]].into_iter().enumerate() {
+                    p[2 * k + j] = mesh.positions[v as usize] - normals[v as usize] * d;
+                    if d == 0.0 {
+                        ids[2 * k + j] = v;
+                    }
+                }
+            }
+            collide::Hull::new(p, ids)
+        };
+        run.broad.set_horizons(&self.list, hull, &run.elems, run.tainted);
+        self.list.clear();
+    }
+}
+
 /// The mutable state of one propagation run.
 struct Run<'a> {
     mesh: &'a TriMesh,
@@ -576,10 +659,14 @@ impl Run<'_> {
     /// Front propagation: move every active vertex by its step, then settle.
     fn front(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
         let mut sc = Scratch::new(self);
+        let mut horizon = Horizon::new(self.mesh.positions.len());
         while let Some(moving) = self.next_round(max_rounds, progress) {
             for &v in &moving {
                 sc.tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
                 sc.tinner[v] = self.position(v, sc.tdepth[v]);
+            }
+            if self.broad.wants_horizons() {
+                horizon.renew(self, &moving, step, &sc.tdepth);
             }
             let reverted = self.settle(&moving, &mut sc);
             for (&v, &r) in moving.iter().zip(&reverted) {
