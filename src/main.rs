@@ -733,7 +733,9 @@ fn run(cli: Cli) -> Result<(), Error> {
                 );
             }
         }
-        Command::Bench { which: Bench::Shell { eps, algorithms, models, variants, runs, threads, json: as_json } } => {
+        Command::Bench {
+            which: Bench::Shell { eps, algorithms, models, variants, runs, threads, json: as_json },
+        } => {
             let cfg = g.config()?;
             let mut all = app::bench::shell_models(&cfg)?;
             if !models.is_empty() {

@@ -57,6 +57,29 @@ impl Plane {
         }
     }
 
+    /// As [`Plane::side`], but the answer must also hold for every point
+    /// within a few ulps of `p` (its coordinates' rounding, 1e-12 of the
+    /// largest, a wide allowance): for points that stand for the computed
+    /// ones near them, such as the ends of a segment whose inner points are
+    /// computed separately.
+    #[inline]
+    pub fn side_robust(&self, p: &P3) -> i8 {
+        let q = [p.x - self.p0[0], p.y - self.p0[1], p.z - self.p0[2]];
+        let det = q[0] * self.n[0] + q[1] * self.n[1] + q[2] * self.n[2];
+        let big =
+            [p.x, p.y, p.z, self.p0[0], self.p0[1], self.p0[2]].iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let slack = 1e-12 * big * (self.n[0].abs() + self.n[1].abs() + self.n[2].abs());
+        let bound =
+            ERR * (q[0].abs() * self.perm[0] + q[1].abs() * self.perm[1] + q[2].abs() * self.perm[2]) + slack;
+        if det > bound {
+            1
+        } else if det < -bound {
+            -1
+        } else {
+            0
+        }
+    }
+
     /// Whether all `points` are certainly strictly on one side.
     #[inline]
     pub fn one_side(&self, points: &[P3]) -> bool {
@@ -182,5 +205,37 @@ mod tests {
             }
         }
         assert!(answered > 1000);
+    }
+
+    #[test]
+    fn opposite_in_plane_only_when_the_shared_edge_separates() {
+        let mut x = 3u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % 9) as f64 - 4.0
+        };
+        let (mut yes, mut no) = (0, 0);
+        for _ in 0..20000 {
+            let (u, w, a) =
+                (P3::new(rnd(), rnd(), rnd()), P3::new(rnd(), rnd(), rnd()), P3::new(rnd(), rnd(), rnd()));
+            // b in the plane of u, w, a (grid points: exact), or not.
+            let b = if rnd() > 0.0 {
+                u + (w - u) * rnd() + (a - u) * rnd()
+            } else {
+                P3::new(rnd(), rnd(), rnd())
+            };
+            if certainly_opposite_in_plane(&u, &w, &a, &b) {
+                yes += 1;
+                let t1 = [u, w, a];
+                let t2 = [w, u, b];
+                let shared = crate::geom::Shared::Edge([0, 1], [1, 0]);
+                assert!(!crate::geom::triangle_pair_intersects(&t1, &t2, shared), "{u:?} {w:?} {a:?} {b:?}");
+            } else {
+                no += 1;
+            }
+        }
+        assert!(yes > 1000 && no > 1000, "{yes} {no}");
     }
 }

@@ -16,7 +16,10 @@
 //! floating-point plane-side filter, and only then the exact predicates.
 
 use crate::{
-    geom::{certainly_apart, certainly_opposite_in_plane, triangle_pair_intersects, Aabb, Bvh, Grid, Plane, Shared, Stamps, P3, V3},
+    geom::{
+        certainly_apart, certainly_opposite_in_plane, triangle_pair_intersects, Aabb, Bvh, Grid, Plane,
+        Shared, Stamps, P3, V3,
+    },
     mesh::TriMesh,
 };
 
@@ -195,8 +198,11 @@ impl Broad {
                     let b = b as usize;
                     if b != e && !tainted[b] {
                         let hb = &hulls[b];
-                        let apart =
-                            if e < b { elems.inner_apart(e, h, b, hb) } else { elems.inner_apart(b, hb, e, h) };
+                        let apart = if e < b {
+                            elems.inner_apart(e, h, b, hb)
+                        } else {
+                            elems.inner_apart(b, hb, e, h)
+                        };
                         if !apart {
                             inner.push(b as u32);
                         }
@@ -363,7 +369,9 @@ fn lateral_apart(
     let margin = 1e-9 * scale;
     let n = pa.len() as f64;
     let centroid = |p: &[P3], sum: V3, skip: Option<usize>| match skip {
-        Some(i) => (sum - p[per * i..per * (i + 1)].iter().fold(V3::zeros(), |s, q| s + q.coords)) / (n - per as f64),
+        Some(i) => {
+            (sum - p[per * i..per * (i + 1)].iter().fold(V3::zeros(), |s, q| s + q.coords)) / (n - per as f64)
+        }
         None => sum / n,
     };
     let mut d = centroid(pb, sum_b, shared.map(|s| s.1)) - centroid(pa, sum_a, shared.map(|s| s.0));
@@ -412,15 +420,13 @@ fn near(
 /// (exactly, beyond shared features).
 pub(crate) fn input_intersections(elems: &Elements, broad: &Broad) -> Vec<bool> {
     let mut tainted = vec![false; elems.len()];
-    for a in 0..elems.len() {
-        broad.outer_bvh.query(&elems.outer_box[a], |b| {
-            let b = b as usize;
-            if b > a && elems.outer_pair(a, b) {
-                tainted[a] = true;
-                tainted[b] = true;
-            }
-        });
-    }
+    broad.outer_bvh.self_pairs(|a, b| {
+        let (a, b) = (a as usize, b as usize);
+        if elems.outer_pair(a.min(b), a.max(b)) {
+            tainted[a] = true;
+            tainted[b] = true;
+        }
+    });
     tainted
 }
 
@@ -507,25 +513,18 @@ pub(crate) fn test_element(
 /// refreshed only for the elements whose vertices moved.
 #[derive(Debug, Clone)]
 pub(crate) struct Elements {
-    outer: Vec<[P3; 3]>,
-    outer_ids: Vec<[u32; 3]>,
+    outer: Vec<Tri>,
+    inner: Vec<Tri>,
+    /// The boxes again, for the broad phase's structures.
     outer_box: Vec<Aabb>,
-    outer_plane: Vec<Plane>,
+    inner_box: Vec<Aabb>,
     /// Unit normal of each outer triangle (zero if degenerate).
     outer_normal: Vec<V3>,
-    inner: Vec<[P3; 3]>,
-    inner_ids: Vec<[u32; 3]>,
-    inner_box: Vec<Aabb>,
-    inner_plane: Vec<Plane>,
-    /// The boxes again, rounded outwards to f32 and packed: a compact first
-    /// rejection of candidate pairs (a pair whose f32 boxes are apart has
-    /// its f64 boxes apart).
-    outer_box32: Vec<Box32>,
-    inner_box32: Vec<Box32>,
 }
 
 /// A box in f32, [min x, min y, min z, max x, max y, max z], containing the
-/// f64 box it was made from.
+/// f64 box it was made from: a compact first rejection of candidate pairs (a
+/// pair whose f32 boxes are apart has its f64 boxes apart).
 #[derive(Debug, Clone, Copy)]
 struct Box32([f32; 6]);
 
@@ -557,40 +556,44 @@ impl Box32 {
     }
 }
 
-/// One triangle of an element, as the narrow phase sees it.
-struct Tri<'a> {
-    p: &'a [P3; 3],
-    ids: &'a [u32; 3],
-    bx: &'a Aabb,
-    plane: &'a Plane,
+/// One triangle of an element, as the narrow phase sees it: one record, in
+/// the order the tests read it, so that a candidate pair touches few cache
+/// lines.
+#[derive(Debug, Clone, Copy)]
+struct Tri {
+    b32: Box32,
+    ids: [u32; 3],
+    bx: Aabb,
+    p: [P3; 3],
+    plane: Plane,
+}
+
+impl Tri {
+    fn new(p: [P3; 3], ids: [u32; 3]) -> Tri {
+        let bx = Aabb::from_points(&p);
+        Tri { b32: Box32::of(&bx), ids, bx, p, plane: Plane::of(&p) }
+    }
 }
 
 impl Elements {
     /// All elements at the configuration (`inner`, `depth`).
     pub(crate) fn new(mesh: &TriMesh, inner: &[P3], depth: &[f64]) -> Elements {
         let ne = mesh.triangles.len();
-        let outer: Vec<[P3; 3]> = (0..ne).map(|e| mesh.corners(e)).collect();
-        let outer_box: Vec<Aabb> = outer.iter().map(Aabb::from_points).collect();
-        let outer_box32 = outer_box.iter().map(Box32::of).collect();
-        let outer_plane = outer.iter().map(Plane::of).collect();
+        let outer: Vec<Tri> = (0..ne).map(|e| Tri::new(mesh.corners(e), mesh.triangles[e])).collect();
+        let outer_box = outer.iter().map(|t| t.bx).collect();
         let outer_normal = outer
             .iter()
-            .map(|t| (t[1] - t[0]).cross(&(t[2] - t[0])).try_normalize(1e-300).unwrap_or_else(V3::zeros))
+            .map(|t| {
+                (t.p[1] - t.p[0]).cross(&(t.p[2] - t.p[0])).try_normalize(1e-300).unwrap_or_else(V3::zeros)
+            })
             .collect();
         let mut me = Elements {
+            inner: outer.clone(),
             outer,
-            outer_ids: mesh.triangles.clone(),
             outer_box,
-            outer_plane,
-            outer_normal,
-            inner: vec![[P3::origin(); 3]; ne],
-            inner_ids: vec![[0; 3]; ne],
             inner_box: vec![Aabb::EMPTY; ne],
-            outer_box32,
-            inner_box32: vec![Box32([0.0; 6]); ne],
-            inner_plane: Vec::with_capacity(ne),
+            outer_normal,
         };
-        me.inner_plane.resize(ne, Plane::of(&[P3::origin(); 3]));
         for e in 0..ne {
             me.refresh(mesh, e, inner, depth);
         }
@@ -603,11 +606,11 @@ impl Elements {
     pub(crate) fn refresh(&mut self, mesh: &TriMesh, e: usize, inner: &[P3], depth: &[f64]) {
         let n = mesh.positions.len() as u32;
         let t = mesh.triangles[e];
-        self.inner[e] = t.map(|v| inner[v as usize]);
-        self.inner_ids[e] = t.map(|v| if depth[v as usize] == 0.0 { v } else { n + v });
-        self.inner_box[e] = Aabb::from_points(&self.inner[e]);
-        self.inner_box32[e] = Box32::of(&self.inner_box[e]);
-        self.inner_plane[e] = Plane::of(&self.inner[e]);
+        self.inner[e] = Tri::new(
+            t.map(|v| inner[v as usize]),
+            t.map(|v| if depth[v as usize] == 0.0 { v } else { n + v }),
+        );
+        self.inner_box[e] = self.inner[e].bx;
     }
 
     /// Number of elements.
@@ -617,60 +620,48 @@ impl Elements {
 
     /// Whether the outer triangles of `a` and `b` intersect (the input's own).
     pub(crate) fn outer_pair(&self, a: usize, b: usize) -> bool {
-        Self::pair(&self.outer_tri(a), &self.outer_tri(b), &mut Counters::default())
+        Self::pair(&self.outer[a], &self.outer[b], &mut Counters::default())
     }
 
     #[inline]
-    fn outer_tri(&self, e: usize) -> Tri<'_> {
-        Tri {
-            p: &self.outer[e],
-            ids: &self.outer_ids[e],
-            bx: &self.outer_box[e],
-            plane: &self.outer_plane[e],
-        }
-    }
-
-    #[inline]
-    fn inner_tri(&self, e: usize) -> Tri<'_> {
-        Tri {
-            p: &self.inner[e],
-            ids: &self.inner_ids[e],
-            bx: &self.inner_box[e],
-            plane: &self.inner_plane[e],
-        }
-    }
-
-    #[inline]
-    fn pair(x: &Tri<'_>, y: &Tri<'_>, c: &mut Counters) -> bool {
-        if !x.bx.overlaps(y.bx) {
+    fn pair(x: &Tri, y: &Tri, c: &mut Counters) -> bool {
+        if !x.b32.overlaps(&y.b32) || !x.bx.overlaps(&y.bx) {
             return false;
         }
-        let shared = Shared::of(x.ids, y.ids);
+        let shared = Shared::of(&x.ids, &y.ids);
         if shared == Shared::All {
             return false; // an element at depth 0 everywhere: t' is t
         }
         let mx = x.ids.map(|i| y.ids.contains(&i));
         let my = y.ids.map(|i| x.ids.contains(&i));
-        if certainly_apart(x.p, x.plane, mx, y.p, y.plane, my) {
+        if certainly_apart(&x.p, &x.plane, mx, &y.p, &y.plane, my) {
             return false;
         }
         // Filters for what the plane sides leave (saddles, flat regions):
         // certain answers only, the exact test decides the rest.
         let sum = |t: &[P3; 3]| t[0].coords + t[1].coords + t[2].coords;
-        let scale = |t: &[P3; 3]| t.iter().fold(0.0f64, |m, q| m.max(q.x.abs()).max(q.y.abs()).max(q.z.abs()));
+        let scale =
+            |t: &[P3; 3]| t.iter().fold(0.0f64, |m, q| m.max(q.x.abs()).max(q.y.abs()).max(q.z.abs()));
         let lateral = |sh| {
-            lateral_apart(x.p, sum(x.p), y.p, sum(y.p), 1, sh, V3::zeros(), scale(x.p).max(scale(y.p)))
+            lateral_apart(&x.p, sum(&x.p), &y.p, sum(&y.p), 1, sh, V3::zeros(), scale(&x.p).max(scale(&y.p)))
         };
         match shared {
             Shared::None if lateral(None) => return false,
             Shared::Vertex(i, j) if lateral(Some((i, j))) => return false,
-            Shared::Edge(e, f) if certainly_opposite_in_plane(&x.p[e[0]], &x.p[e[1]], &x.p[3 - e[0] - e[1]], &y.p[3 - f[0] - f[1]]) => {
+            Shared::Edge(e, f)
+                if certainly_opposite_in_plane(
+                    &x.p[e[0]],
+                    &x.p[e[1]],
+                    &x.p[3 - e[0] - e[1]],
+                    &y.p[3 - f[0] - f[1]],
+                ) =>
+            {
                 return false
             }
             _ => {}
         }
         c.exact_tests += 1;
-        triangle_pair_intersects(x.p, y.p, shared)
+        triangle_pair_intersects(&x.p, &y.p, shared)
     }
 
     /// Whether element `a`'s inner triangle, anywhere in `hull`, certainly
@@ -684,13 +675,15 @@ impl Elements {
     /// in points on the plane, which are vertices (or the edge) that the two
     /// triangles share as ids whenever they are there.
     pub(crate) fn outer_apart(&self, a: usize, hull: &Hull, b: usize) -> bool {
-        let (pb, ib) = (&self.outer_plane[b], &self.outer_ids[b]);
-        if (0..6).all(|k| (hull.ids[k] != u32::MAX && ib.contains(&hull.ids[k])) || pb.side(&hull.p[k]) == -1) {
+        let (pb, ib) = (&self.outer[b].plane, &self.outer[b].ids);
+        if (0..6).all(|k| {
+            (hull.ids[k] != u32::MAX && ib.contains(&hull.ids[k])) || pb.side_robust(&hull.p[k]) == -1
+        }) {
             return true;
         }
-        let (pa, ia) = (&self.outer_plane[a], &self.outer_ids[a]);
-        (0..6).all(|k| hull.ids[k] != u32::MAX || pa.side(&hull.p[k]) == -1)
-            && (0..3).all(|j| ia.contains(&ib[j]) || pa.side(&self.outer[b][j]) == 1)
+        let (pa, ia) = (&self.outer[a].plane, &self.outer[a].ids);
+        (0..6).all(|k| hull.ids[k] != u32::MAX || pa.side_robust(&hull.p[k]) == -1)
+            && (0..3).all(|j| ia.contains(&ib[j]) || pa.side(&self.outer[b].p[j]) == 1)
     }
 
     /// Whether the inner triangles of elements `a` and `b` (a != b), anywhere
@@ -704,7 +697,7 @@ impl Elements {
     /// is far above the rounding of these dot products, which decide nothing
     /// else: a pair left uncertified is tested exactly.
     pub(crate) fn inner_apart(&self, a: usize, ha: &Hull, b: usize, hb: &Hull) -> bool {
-        let (ia, ib) = (&self.outer_ids[a], &self.outer_ids[b]);
+        let (ia, ib) = (&self.outer[a].ids, &self.outer[b].ids);
         let sh = Shared::of(ia, ib);
         let shared = match sh {
             Shared::None => None,
@@ -727,16 +720,13 @@ impl Elements {
     /// Whether the outer triangles share a vertex (for the statistics).
     #[inline]
     fn adjacent(&self, a: usize, b: usize) -> usize {
-        (Shared::of(&self.outer_ids[a], &self.outer_ids[b]) != Shared::None) as usize
+        (Shared::of(&self.outer[a].ids, &self.outer[b].ids) != Shared::None) as usize
     }
 
     /// Whether the inner triangles of `a` and `b` meet.
     #[inline]
     pub(crate) fn inner_inner(&self, a: usize, b: usize, c: &mut Counters) -> bool {
-        if !self.inner_box32[a].overlaps(&self.inner_box32[b]) {
-            return false;
-        }
-        let hit = Self::pair(&self.inner_tri(a), &self.inner_tri(b), c);
+        let hit = Self::pair(&self.inner[a], &self.inner[b], c);
         if hit {
             c.collisions += 1;
             c.kinds[1 - self.adjacent(a, b)] += 1;
@@ -747,10 +737,7 @@ impl Elements {
     /// Whether the inner triangle of `a` meets the outer triangle of `b` (a != b).
     #[inline]
     pub(crate) fn inner_outer(&self, a: usize, b: usize, c: &mut Counters) -> bool {
-        if !self.inner_box32[a].overlaps(&self.outer_box32[b]) {
-            return false;
-        }
-        let hit = Self::pair(&self.inner_tri(a), &self.outer_tri(b), c);
+        let hit = Self::pair(&self.inner[a], &self.outer[b], c);
         if hit {
             c.collisions += 1;
             c.kinds[3 - self.adjacent(a, b)] += 1;
@@ -761,11 +748,163 @@ impl Elements {
     /// Whether element `a`'s own t and t' meet (a degenerate element).
     #[inline]
     pub(crate) fn own(&self, a: usize, c: &mut Counters) -> bool {
-        let hit = Self::pair(&self.outer_tri(a), &self.inner_tri(a), c);
+        let hit = Self::pair(&self.outer[a], &self.inner[a], c);
         if hit {
             c.collisions += 1;
             c.kinds[4] += 1;
         }
         hit
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::triangle_pair_intersects;
+
+    struct Rng(u64);
+
+    impl Rng {
+        /// Uniform in [-1, 1), on a coarse grid now and then (exact ties).
+        fn next(&mut self) -> f64 {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            let u = (self.0 >> 11) as f64 / (1u64 << 53) as f64;
+            if self.0.is_multiple_of(4) {
+                (u * 8.0).floor() / 4.0 - 1.0
+            } else {
+                2.0 * u - 1.0
+            }
+        }
+
+        fn point(&mut self) -> P3 {
+            P3::new(self.next(), self.next(), self.next())
+        }
+    }
+
+    /// The hull of three vertices at `p`, moving along `n` from depth `lo`
+    /// to `hi`, as `Run` computes inner positions.
+    fn hull(p: &[P3; 3], n: &[V3; 3], lo: [f64; 3], hi: [f64; 3]) -> Hull {
+        let mut q = [P3::origin(); 6];
+        for k in 0..3 {
+            q[2 * k] = p[k] - n[k] * lo[k];
+            q[2 * k + 1] = p[k] - n[k] * hi[k];
+        }
+        Hull::new(q, [u32::MAX; 6])
+    }
+
+    /// Whenever the hull certificates say "apart", no configuration in the
+    /// hulls (sampled, with the corners of the depth box) collides exactly.
+    #[test]
+    fn certified_pairs_never_collide_inside_their_hulls() {
+        let mut r = Rng(0x9e3779b97f4a7c15);
+        let (mut inner_cert, mut outer_cert) = (0, 0);
+        for case in 0..4000 {
+            // Two triangles, sharing vertex 0 in half of the cases.
+            let a = [r.point(), r.point(), r.point()];
+            let mut b = [r.point() * 0.5 + V3::new(0.8, 0.0, 0.0), r.point(), r.point()];
+            let share = case % 2 == 0;
+            if share {
+                b[0] = a[0];
+            }
+            let na = [0, 1, 2].map(|_| r.point().coords.normalize());
+            let mut nb = [0, 1, 2].map(|_| r.point().coords.normalize());
+            if share {
+                nb[0] = na[0];
+            }
+            let d = |r: &mut Rng| 0.3 * r.next().abs();
+            let (lo_a, lo_b) = ([d(&mut r), d(&mut r), d(&mut r)], [d(&mut r), d(&mut r), d(&mut r)]);
+            let (mut hi_a, mut hi_b) = (lo_a.map(|x| x + 0.1), lo_b.map(|x| x + 0.1));
+            let mut lo_b = lo_b;
+            if share {
+                lo_b[0] = lo_a[0];
+                hi_b[0] = hi_a[0];
+            }
+            hi_a[1] += 0.05;
+            let tri = |p: &[P3; 3], ids| Tri::new(*p, ids);
+            let mesh = TriMesh {
+                positions: vec![a[0], a[1], a[2], b[0], b[1], b[2]],
+                triangles: vec![[0, 1, 2], if share { [0, 4, 5] } else { [3, 4, 5] }],
+                colors: vec![],
+            };
+            let elems = Elements::new(&mesh, &mesh.positions, &[0.0; 6]);
+            let (ha, hb) = (hull(&a, &na, lo_a, hi_a), hull(&b, &nb, lo_b, hi_b));
+            let ids_b = mesh.triangles[1];
+            let inner = elems.inner_apart(0, &ha, 1, &hb);
+            let outer = elems.outer_apart(0, &ha, 1);
+            inner_cert += inner as usize;
+            outer_cert += outer as usize;
+            if !(inner || outer) {
+                continue;
+            }
+            for s in 0..40 {
+                let t = |k: usize, lo: f64, hi: f64| {
+                    let f =
+                        if s < 8 { ((s >> k) & 1) as f64 } else { (((s * 7 + k * 13) % 11) as f64) / 10.0 };
+                    lo + f * (hi - lo)
+                };
+                let at = |p: &[P3; 3], n: &[V3; 3], lo: &[f64; 3], hi: &[f64; 3], off: usize| {
+                    [0, 1, 2].map(|k| p[k] - n[k] * t(k + off, lo[k], hi[k]))
+                };
+                let ia = at(&a, &na, &lo_a, &hi_a, 0);
+                let mut ib = at(&b, &nb, &lo_b, &hi_b, 3);
+                if share {
+                    ib[0] = ia[0];
+                }
+                let (ta, tb) = (tri(&ia, [10, 11, 12]), tri(&ib, ids_b.map(|v| v + 10)));
+                if inner {
+                    assert!(
+                        !triangle_pair_intersects(&ta.p, &tb.p, Shared::of(&ta.ids, &tb.ids)),
+                        "case {case}: inner pair certified apart collides"
+                    );
+                }
+                if outer {
+                    assert!(
+                        !triangle_pair_intersects(&ia, &b, Shared::None),
+                        "case {case}: inner-outer pair certified apart collides"
+                    );
+                }
+            }
+        }
+        // The certificates must also say "apart" often, or they test nothing.
+        assert!(inner_cert > 200 && outer_cert > 200, "{inner_cert} {outer_cert}");
+    }
+
+    /// The filters in `pair` only ever answer where the exact test agrees.
+    #[test]
+    fn pair_filters_agree_with_the_exact_test() {
+        let mut r = Rng(12345);
+        let mut hits = 0;
+        for case in 0..20000 {
+            let a = [r.point(), r.point(), r.point()];
+            let mut b = [r.point(), r.point(), r.point()];
+            let mut ids_b = [3, 4, 5];
+            match case % 3 {
+                0 => {}
+                1 => {
+                    b[0] = a[0];
+                    ids_b[0] = 0;
+                }
+                _ => {
+                    // Shared edge, often coplanar (flat regions).
+                    b[0] = a[1];
+                    b[1] = a[0];
+                    ids_b = [1, 0, 5];
+                    if case % 2 == 0 {
+                        let w = r.next();
+                        b[2] = P3::from(a[0].coords * w + a[1].coords * (1.0 - w) - (a[2] - a[0]) * r.next());
+                    }
+                }
+            }
+            if (0..3).any(|k| ids_b[k] >= 3 && a.contains(&b[k])) {
+                continue; // not the sharing the ids say
+            }
+            let (x, y) = (Tri::new(a, [0, 1, 2]), Tri::new(b, ids_b));
+            let exact = triangle_pair_intersects(&a, &b, Shared::of(&x.ids, &y.ids));
+            hits += exact as usize;
+            assert_eq!(Elements::pair(&x, &y, &mut Counters::default()), exact, "case {case}");
+        }
+        assert!(hits > 1000, "{hits}");
     }
 }
