@@ -355,81 +355,6 @@ impl Bvh {
     }
 }
 
-impl Bvh {
-    /// As [`Bvh::query_segment`], nearer boxes first, for a search of the
-    /// first hit: `f(i)` returns the fraction of the segment still of
-    /// interest (1 at first; a hit at fraction t lets it return a bit more
-    /// than t), and boxes the segment enters only beyond it are skipped.
-    pub fn query_segment_nearest(&self, a: &P3, b: &P3, mut f: impl FnMut(u32) -> f64) {
-        if self.nodes.is_empty() {
-            return;
-        }
-        let d = b - a;
-        let inv = [1.0 / d.x, 1.0 / d.y, 1.0 / d.z];
-        let mut tmax = 1.0f64;
-        let mut stack: Vec<(u32, f64)> = Vec::with_capacity(64);
-        if let Some(t) = slab_entry(&self.nodes[0].bounds, a, &inv, tmax) {
-            stack.push((0, t));
-        }
-        while let Some((n, t)) = stack.pop() {
-            if t > tmax * (1.0 + 1e-12) + 1e-300 {
-                continue;
-            }
-            let node = &self.nodes[n as usize];
-            if node.count > 0 {
-                let s = node.start_or_right as usize;
-                for k in s..s + node.count as usize {
-                    if slab_entry(&self.leaf_boxes[k], a, &inv, tmax).is_some() {
-                        tmax = tmax.min(f(self.items[k]));
-                    }
-                }
-            } else {
-                let (l, r) = (n + 1, node.start_or_right);
-                let tl = slab_entry(&self.nodes[l as usize].bounds, a, &inv, tmax);
-                let tr = slab_entry(&self.nodes[r as usize].bounds, a, &inv, tmax);
-                match (tl, tr) {
-                    (Some(x), Some(y)) if x <= y => {
-                        stack.push((r, y));
-                        stack.push((l, x));
-                    }
-                    (Some(x), Some(y)) => {
-                        stack.push((l, x));
-                        stack.push((r, y));
-                    }
-                    (Some(x), None) => stack.push((l, x)),
-                    (None, Some(y)) => stack.push((r, y)),
-                    (None, None) => {}
-                }
-            }
-        }
-    }
-}
-
-/// Where the segment `a + t d`, t in [0, tmax], enters the box (conservative,
-/// as [`slab_hit`]), if it meets it.
-fn slab_entry(b: &Aabb, a: &P3, inv: &[f64; 3], tmax: f64) -> Option<f64> {
-    let mut t0 = 0.0f64;
-    let mut t1 = tmax;
-    for k in 0..3 {
-        let (mut lo, mut hi) = ((b.min[k] - a[k]) * inv[k], (b.max[k] - a[k]) * inv[k]);
-        if lo > hi {
-            std::mem::swap(&mut lo, &mut hi);
-        }
-        if lo.is_nan() || hi.is_nan() {
-            if a[k] < b.min[k] || a[k] > b.max[k] {
-                return None;
-            }
-            continue;
-        }
-        t0 = t0.max(lo);
-        t1 = t1.min(hi);
-        if t0 > t1 * (1.0 + 1e-12) + 1e-300 {
-            return None;
-        }
-    }
-    Some(t0)
-}
-
 /// A traversal stack on the call stack; spills to the heap only for trees
 /// deeper than any median-split tree of fewer than 2^60 boxes.
 struct Stack {
@@ -601,22 +526,6 @@ mod tests {
             .filter(|&(i, j)| boxes[i as usize].overlaps(&others[j as usize]))
             .collect();
         assert_eq!(got, want);
-    }
-
-    #[test]
-    fn nearest_segment_query_finds_the_first_hit() {
-        let boxes: Vec<Aabb> = (0..50).map(|i| unit_box(((i * 17) % 50) as f64 * 2.0)).collect();
-        let bvh = Bvh::build(&boxes);
-        let (a, b) = (P3::new(30.5, 0.5, 0.5), P3::new(-1.0, 0.5, 0.5));
-        let mut best = f64::INFINITY;
-        bvh.query_segment_nearest(&a, &b, |i| {
-            let t = (30.5 - (boxes[i as usize].max[0])).max(0.0) / 31.5;
-            best = best.min(t);
-            best
-        });
-        let mut want = f64::INFINITY;
-        bvh.query_segment(&a, &b, |i| want = want.min((30.5 - boxes[i as usize].max[0]).max(0.0) / 31.5));
-        assert_eq!(best, want);
     }
 
     #[test]

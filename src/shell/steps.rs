@@ -67,19 +67,12 @@ pub(crate) fn first_hits(
     let cast = |v: &P3, d: &V3, len: f64, fan: &[u32]| {
         let end = v + d * len;
         let mut best = f64::INFINITY;
-        // Nearer boxes first; a box entered only beyond the best hit so far
-        // (plus a millionth of the segment, far above the barycentric slack)
-        // holds no nearer one.
-        bvh.query_segment_nearest(v, &end, |t| {
-            if !fan.contains(&t) {
-                if let Some(h) = ray_triangle(v, d, best.min(len), &mesh.corners(t as usize)) {
-                    best = best.min(h);
-                }
+        bvh.query_segment(v, &end, |t| {
+            if fan.contains(&t) {
+                return;
             }
-            if best.is_finite() {
-                best / len + 1e-6
-            } else {
-                1.0
+            if let Some(h) = ray_triangle(v, d, best.min(len), &mesh.corners(t as usize)) {
+                best = best.min(h);
             }
         });
         best
