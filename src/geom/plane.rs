@@ -57,6 +57,29 @@ impl Plane {
         }
     }
 
+    /// As [`Plane::side`], but the answer must also hold for every point
+    /// within a few ulps of `p` (its coordinates' rounding, 1e-12 of the
+    /// largest, a wide allowance): for points that stand for the computed
+    /// ones near them, such as the ends of a segment whose inner points are
+    /// computed separately.
+    #[inline]
+    pub fn side_robust(&self, p: &P3) -> i8 {
+        let q = [p.x - self.p0[0], p.y - self.p0[1], p.z - self.p0[2]];
+        let det = q[0] * self.n[0] + q[1] * self.n[1] + q[2] * self.n[2];
+        let big =
+            [p.x, p.y, p.z, self.p0[0], self.p0[1], self.p0[2]].iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        let slack = 1e-12 * big * (self.n[0].abs() + self.n[1].abs() + self.n[2].abs());
+        let bound =
+            ERR * (q[0].abs() * self.perm[0] + q[1].abs() * self.perm[1] + q[2].abs() * self.perm[2]) + slack;
+        if det > bound {
+            1
+        } else if det < -bound {
+            -1
+        } else {
+            0
+        }
+    }
+
     /// Whether all `points` are certainly strictly on one side.
     #[inline]
     pub fn one_side(&self, points: &[P3]) -> bool {
@@ -104,6 +127,51 @@ pub fn certainly_apart(
     na > 0 && pb.one_side(&fa[..na])
 }
 
+/// Whether two triangles sharing the edge u-w, with third corners `x` and
+/// `y`, certainly meet only in that edge: `x` and `y` are certainly strictly
+/// on opposite sides of the line u-w in a projection onto a coordinate
+/// plane. Triangles sharing an edge meet beyond it only when coplanar, and
+/// then a projection that is not degenerate keeps sides; a degenerate one
+/// makes the signs zero, which are never certain. False means "not certain".
+#[inline]
+pub fn certainly_opposite_in_plane(u: &P3, w: &P3, x: &P3, y: &P3) -> bool {
+    let e = [w.x - u.x, w.y - u.y, w.z - u.z];
+    let f = [x.x - u.x, x.y - u.y, x.z - u.z];
+    let n = [e[1] * f[2] - e[2] * f[1], e[2] * f[0] - e[0] * f[2], e[0] * f[1] - e[1] * f[0]];
+    let drop = if n[0].abs() >= n[1].abs() && n[0].abs() >= n[2].abs() {
+        0
+    } else if n[1].abs() >= n[2].abs() {
+        1
+    } else {
+        2
+    };
+    let (i, j) = ((drop + 1) % 3, (drop + 2) % 3);
+    let s = |p: &P3| orient2d_sign([u[i], u[j]], [w[i], w[j]], [p[i], p[j]]);
+    let (sx, sy) = (s(x), s(y));
+    sx != 0 && sy != 0 && sx != sy
+}
+
+/// Shewchuk's `ccwerrboundA`, with the unit roundoff taken as `f64::EPSILON`
+/// (twice his), so more cautious.
+const ERR2: f64 = (3.0 + 16.0 * f64::EPSILON) * f64::EPSILON;
+
+/// Certified sign of orient2d(a, b, c), or 0 when the floating-point value
+/// does not settle it (Shewchuk's filter).
+#[inline]
+fn orient2d_sign(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> i8 {
+    let l = (a[0] - c[0]) * (b[1] - c[1]);
+    let r = (a[1] - c[1]) * (b[0] - c[0]);
+    let det = l - r;
+    let bound = ERR2 * (l.abs() + r.abs());
+    if det > bound {
+        1
+    } else if det < -bound {
+        -1
+    } else {
+        0
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,5 +205,37 @@ mod tests {
             }
         }
         assert!(answered > 1000);
+    }
+
+    #[test]
+    fn opposite_in_plane_only_when_the_shared_edge_separates() {
+        let mut x = 3u64;
+        let mut rnd = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x % 9) as f64 - 4.0
+        };
+        let (mut yes, mut no) = (0, 0);
+        for _ in 0..20000 {
+            let (u, w, a) =
+                (P3::new(rnd(), rnd(), rnd()), P3::new(rnd(), rnd(), rnd()), P3::new(rnd(), rnd(), rnd()));
+            // b in the plane of u, w, a (grid points: exact), or not.
+            let b = if rnd() > 0.0 {
+                u + (w - u) * rnd() + (a - u) * rnd()
+            } else {
+                P3::new(rnd(), rnd(), rnd())
+            };
+            if certainly_opposite_in_plane(&u, &w, &a, &b) {
+                yes += 1;
+                let t1 = [u, w, a];
+                let t2 = [w, u, b];
+                let shared = crate::geom::Shared::Edge([0, 1], [1, 0]);
+                assert!(!crate::geom::triangle_pair_intersects(&t1, &t2, shared), "{u:?} {w:?} {a:?} {b:?}");
+            } else {
+                no += 1;
+            }
+        }
+        assert!(yes > 1000 && no > 1000, "{yes} {no}");
     }
 }
