@@ -291,6 +291,10 @@ pub struct Marker {
 impl Marker {
     /// Marker type: a sphere (`scale` = diameters, m).
     pub const SPHERE: i32 = 2;
+    /// `type`: a box (scale: edge lengths, m).
+    pub const CUBE: i32 = 1;
+    /// `type`: a cylinder along z (scale: diameters and length, m).
+    pub const CYLINDER: i32 = 3;
     /// Marker type: a list of triangles, three points each.
     pub const TRIANGLE_LIST: i32 = 11;
     /// Action: add or modify.

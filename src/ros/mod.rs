@@ -19,15 +19,15 @@
 //! (shatter/FragmentArray), `/fracture_events` (shatter/FractureEvent),
 //! `/tf` (tf2_msgs/TFMessage), `/tf_static` (tf2_msgs/TFMessage, transient
 //! local), `/markers` (visualization_msgs/MarkerArray, transient local,
-//! keep-last [`MARKER_HISTORY`]). Every QoS is set explicitly: ros2-client's
+//! keep-last [`SessionParams::marker_history`]). Every QoS is set explicitly: ros2-client's
 //! defaults (keep-last 1, best-effort readers) match neither RViz nor rclpy.
 
 use std::{
     net::{IpAddr, Ipv4Addr},
     path::PathBuf,
     sync::{
-        atomic::{AtomicBool, AtomicU64, Ordering},
-        mpsc::{self, Receiver, SyncSender, TrySendError},
+        atomic::{AtomicBool, AtomicU64, AtomicUsize, Ordering},
+        mpsc::{self, Receiver, SyncSender},
         Arc,
     },
     thread,
@@ -56,6 +56,8 @@ pub struct Counters {
     pub undecodable: AtomicU64,
     /// Outgoing messages dropped because the publishing queue was full.
     pub dropped: AtomicU64,
+    /// Marker messages not sent because a later snapshot redrew the scene.
+    pub superseded: AtomicU64,
     /// Messages published.
     pub published: AtomicU64,
     /// Publications that failed (e.g. a slow reliable reader).
@@ -69,12 +71,11 @@ impl Counters {
     }
 }
 
-/// History depth of `/markers` (reliable, transient local), messages: marker
-/// messages carry changes (an object's DELETEs and ADDs, in chunks of at
-/// most [`crate::session::MAX_MARKER_BYTES`]), so a late subscriber needs all of them
-/// since startup; 100 holds the bundled scene's startup markers and a few
-/// fractures.
-pub const MARKER_HISTORY: usize = 100;
+/// Most bytes of marker messages waiting for the marker thread (at
+/// [`MARKER_BYTES_PER_S`], 2 s of geometry). A step whose markers do not fit
+/// sends none, and the session sends a snapshot at its next step instead
+/// ([`Session::resync_markers`]); an empty queue takes any batch.
+pub const MAX_QUEUED_MARKER_BYTES: usize = 32_000_000;
 
 /// Errors of the ROS transport.
 #[derive(Debug, thiserror::Error)]
@@ -153,8 +154,11 @@ pub struct NodeReport {
     pub stats: Stats,
     /// Input samples that could not be decoded or found the input queue full.
     pub undecodable: u64,
-    /// Outgoing messages dropped (publishing queue full).
+    /// Outgoing messages dropped (publishing queue full; lost markers are
+    /// redrawn by a snapshot).
     pub dropped: u64,
+    /// Marker messages skipped because a later snapshot redrew the scene.
+    pub superseded: u64,
     /// Messages published.
     pub published: u64,
     /// Failed publications.
@@ -277,38 +281,62 @@ pub const MARKER_BYTES_PER_S: f64 = 16e6;
 
 /// The simulation thread's side of the two publishing queues: small state
 /// messages (fragments, /tf, events, /clock, diagnostics) and geometry
-/// (markers, paced), so that a burst of geometry never delays state.
+/// (one step's marker messages as a batch, paced, bounded in bytes), so
+/// that a burst of geometry never delays state.
 #[derive(Clone)]
 struct Outbox {
     state: SyncSender<Outgoing>,
-    geometry: SyncSender<Outgoing>,
+    geometry: SyncSender<Vec<msgs::MarkerArray>>,
+    /// Bytes of the batches in `geometry` (the marker thread subtracts
+    /// what it took).
+    queued: Arc<AtomicUsize>,
 }
 
 impl Outbox {
-    fn queue(&self, m: &Outgoing) -> &SyncSender<Outgoing> {
-        if matches!(m, Outgoing::Markers(_)) {
-            &self.geometry
-        } else {
-            &self.state
-        }
-    }
-
-    /// Hands `m` over without blocking; counts a drop if its queue is full.
-    fn send(&self, m: Outgoing, counters: &Counters) {
-        match self.queue(&m).try_send(m) {
-            Ok(()) => {}
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                Counters::inc(&counters.dropped)
-            }
-        }
-    }
-
-    /// Hands `m` over, waiting for room (lossless); counts a drop only if
-    /// the publishing thread is gone.
-    fn send_wait(&self, m: Outgoing, counters: &Counters) {
-        if self.queue(&m).send(m).is_err() {
+    /// Hands a state message over without blocking (`wait`: waiting for
+    /// room, lossless); counts a drop if it could not.
+    fn send(&self, m: Outgoing, counters: &Counters, wait: bool) {
+        let r =
+            if wait { self.state.send(m).map_err(|_| ()) } else { self.state.try_send(m).map_err(|_| ()) };
+        if r.is_err() {
             Counters::inc(&counters.dropped);
         }
+    }
+
+    /// Hands one step's marker messages over, all or none, within
+    /// [`MAX_QUEUED_MARKER_BYTES`] (`wait`: waiting for room). Returns
+    /// whether they were queued; counts their messages as dropped if not.
+    fn send_markers(&self, batch: Vec<msgs::MarkerArray>, counters: &Counters, wait: bool) -> bool {
+        if batch.is_empty() {
+            return true;
+        }
+        let bytes: usize = batch.iter().map(crate::session::marker_array_bytes).sum();
+        let n = batch.len() as u64;
+        let fits = || {
+            let q = self.queued.load(Ordering::Acquire);
+            q == 0 || q + bytes <= MAX_QUEUED_MARKER_BYTES
+        };
+        if wait {
+            while !fits() {
+                thread::sleep(Duration::from_millis(1));
+            }
+        }
+        let ok = fits() && {
+            self.queued.fetch_add(bytes, Ordering::AcqRel);
+            let r = if wait {
+                self.geometry.send(batch).map_err(|_| ())
+            } else {
+                self.geometry.try_send(batch).map_err(|_| ())
+            };
+            if r.is_err() {
+                self.queued.fetch_sub(bytes, Ordering::AcqRel);
+            }
+            r.is_ok()
+        };
+        if !ok {
+            counters.dropped.fetch_add(n, Ordering::Relaxed);
+        }
+        ok
     }
 }
 
@@ -356,27 +384,44 @@ fn publish_loop(p: Publishers, rx: Receiver<Outgoing>, counters: Arc<Counters>) 
     }
 }
 
-/// The geometry publishing thread: markers, in order, at most
-/// [`MARKER_BYTES_PER_S`].
+/// The geometry publishing thread: marker batches, in order, at most
+/// [`MARKER_BYTES_PER_S`]. Batches waiting behind a later snapshot are
+/// skipped: the snapshot redraws the whole scene.
 fn marker_loop(
     p: ros2_client::Publisher<msgs::MarkerArray>,
-    rx: Receiver<Outgoing>,
+    rx: Receiver<Vec<msgs::MarkerArray>>,
+    queued: Arc<AtomicUsize>,
     counters: Arc<Counters>,
 ) {
     let mut warned = None::<Instant>;
     let mut next = Instant::now();
-    for m in rx {
-        let Outgoing::Markers(m) = m else {
-            tally(Err("a state message on the marker queue".into()), &counters, &mut warned);
-            continue;
-        };
-        let now = Instant::now();
-        if next > now {
-            thread::sleep(next - now);
+    let mut pending = std::collections::VecDeque::new();
+    loop {
+        if pending.is_empty() {
+            match rx.recv() {
+                Ok(b) => pending.push_back(b),
+                Err(_) => break,
+            }
         }
-        let bytes = crate::session::marker_array_bytes(&m);
-        tally(p.publish(m).map_err(|e| e.to_string()), &counters, &mut warned);
-        next = Instant::now().max(next) + Duration::from_secs_f64(bytes as f64 / MARKER_BYTES_PER_S);
+        pending.extend(rx.try_iter());
+        if let Some(last) = pending.iter().rposition(|b| b.first().is_some_and(crate::session::is_snapshot)) {
+            for old in pending.drain(..last) {
+                let bytes: usize = old.iter().map(crate::session::marker_array_bytes).sum();
+                queued.fetch_sub(bytes, Ordering::AcqRel);
+                counters.superseded.fetch_add(old.len() as u64, Ordering::Relaxed);
+            }
+        }
+        let Some(batch) = pending.pop_front() else { continue };
+        for m in batch {
+            let now = Instant::now();
+            if next > now {
+                thread::sleep(next - now);
+            }
+            let bytes = crate::session::marker_array_bytes(&m);
+            tally(p.publish(m).map_err(|e| e.to_string()), &counters, &mut warned);
+            queued.fetch_sub(bytes, Ordering::AcqRel);
+            next = Instant::now().max(next) + Duration::from_secs_f64(bytes as f64 / MARKER_BYTES_PER_S);
+        }
     }
 }
 
@@ -432,28 +477,35 @@ fn build_session(setup: &SimSetup) -> Result<Session, Error> {
     Ok(s)
 }
 
-/// Publishes a new session's latched state, replacing the old markers.
-fn announce(session: &mut Session, out: &Outbox, counters: &Counters, rec: &mut Option<Rec>, replace: bool) {
-    let mut msgs = vec![];
-    if replace {
-        msgs.push(Outgoing::Markers(msgs::MarkerArray {
-            markers: vec![msgs::Marker {
-                header: msgs::Header { stamp: session.stamp(), frame_id: session.params.frame.clone() },
-                action: msgs::Marker::DELETEALL,
-                ..Default::default()
-            }],
-        }));
-    }
-    msgs.extend(session.start());
-    // Startup state is what late subscribers need (transient local): wait
-    // for queue space rather than drop it.
-    let t_ns = session.stamp().nanos();
+/// Hands one step's messages to the publishing threads: state messages
+/// one by one, markers as one batch (all or none). `wait`: lossless,
+/// waiting for room. If the markers were dropped, the session sends a
+/// snapshot at its next step.
+fn dispatch(session: &mut Session, msgs: Vec<Outgoing>, out: &Outbox, counters: &Counters, wait: bool) {
+    let mut batch = vec![];
     for m in msgs {
-        if let Some(r) = rec.as_mut() {
-            r.outgoing(&m, t_ns);
+        match m {
+            Outgoing::Markers(m) => batch.push(m),
+            m => out.send(m, counters, wait),
         }
-        out.send_wait(m, counters);
     }
+    if !out.send_markers(batch, counters, wait) {
+        session.resync_markers();
+    }
+}
+
+/// Publishes a new session's latched state (its first marker message
+/// clears what an earlier scene drew), waiting for queue space: it is what
+/// late subscribers need.
+fn announce(session: &mut Session, out: &Outbox, counters: &Counters, rec: &mut Option<Rec>) {
+    let msgs = session.start();
+    let t_ns = session.stamp().nanos();
+    if let Some(r) = rec.as_mut() {
+        for m in &msgs {
+            r.outgoing(m, t_ns);
+        }
+    }
+    dispatch(session, msgs, out, counters, true);
 }
 
 /// The `shatter: transport` diagnostic status: what the node's DDS side
@@ -465,6 +517,7 @@ fn transport_status(c: &Counters, rec: Option<&Rec>) -> msgs::DiagnosticStatus {
     let mut values = vec![
         kv("undecodable_or_queue_full_inputs", ld(&c.undecodable).to_string()),
         kv("dropped_outgoing", ld(&c.dropped).to_string()),
+        kv("superseded_markers", ld(&c.superseded).to_string()),
         kv("published", ld(&c.published).to_string()),
         kv("publish_errors", ld(&c.publish_errors).to_string()),
     ];
@@ -530,7 +583,7 @@ fn sim_loop_inner(
     // stamps are clock times).
     let mut announced = false;
     if !matches!(setup.pace, Pace::SimTime(_)) {
-        announce(&mut session, &out, &counters, rec, false);
+        announce(&mut session, &out, &counters, rec);
         announced = true;
     }
     let mut totals = Stats::default();
@@ -552,7 +605,7 @@ fn sim_loop_inner(
                 Control::Reset(reply) => {
                     let r = build_session(setup).map(|mut s| {
                         add_stats(&mut totals, session.stats());
-                        announce(&mut s, &out, &counters, rec, true);
+                        announce(&mut s, &out, &counters, rec);
                         session = s;
                         clock0 = None;
                         format!("scene '{}' restored", setup.scene.name)
@@ -564,7 +617,7 @@ fn sim_loop_inner(
                     match build_session(setup) {
                         Ok(mut s) => {
                             add_stats(&mut totals, session.stats());
-                            announce(&mut s, &out, &counters, rec, true);
+                            announce(&mut s, &out, &counters, rec);
                             session = s;
                             clock0 = None;
                         }
@@ -588,7 +641,7 @@ fn sim_loop_inner(
                 now
             });
             if !announced {
-                announce(&mut session, &out, &counters, rec, false);
+                announce(&mut session, &out, &counters, rec);
                 announced = true;
             }
             if ((now - c0.min(now)) as f64) * 1e-9 < session.time() + session.step_length() - 1e-9 {
@@ -634,6 +687,7 @@ fn sim_loop_inner(
             }
             _ => false,
         };
+        let mut msgs = Vec::with_capacity(res.out.len());
         for mut m in res.out {
             if let Outgoing::Diagnostics(d) = &mut m {
                 d.status.push(transport_status(&counters, rec.as_ref()));
@@ -649,13 +703,10 @@ fn sim_loop_inner(
             if let Some(r) = rec.as_mut() {
                 r.outgoing(&m, m.log_time_ns(t_out));
             }
-            if let Pace::Fast = setup.pace {
-                // Free-running: the publisher paces the simulation (lossless).
-                out.send_wait(m, &counters);
-            } else {
-                out.send(m, &counters);
-            }
+            msgs.push(m);
         }
+        // Free-running, the publishers pace the simulation (lossless).
+        dispatch(&mut session, msgs, &out, &counters, matches!(setup.pace, Pace::Fast));
         if let Pace::RealTime = setup.pace {
             let period = session.step_length();
             next += Duration::from_secs_f64(period);
@@ -680,7 +731,7 @@ fn sim_loop_inner(
             if let Some(r) = rec.as_mut() {
                 r.outgoing(&m, t_ns);
             }
-            out.send_wait(m, &counters);
+            out.send(m, &counters, true);
         }
     }
     add_stats(&mut totals, session.stats());
@@ -802,6 +853,15 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
                 return Ok(());
             }
             let mut cur = ashared.lock().map_err(|e| e.to_string())?;
+            if params::READ_ONLY.contains(&name) {
+                // Declaring it (at node creation) sets the value it has.
+                let same = params::flatten(&cur).iter().any(|(k, v)| k == name && v == value);
+                return if same {
+                    Ok(())
+                } else {
+                    Err(format!("'{name}' is read-only: set it at start (--params-file, -p)"))
+                };
+            }
             let next = params::apply(&cur, name, value)?;
             *cur = next.clone();
             if params::NEED_RESET.iter().any(|p| name.starts_with(p)) {
@@ -824,7 +884,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         &resolve("markers")?,
         "visualization_msgs",
         "MarkerArray",
-        qos(Durability::TransientLocal, MARKER_HISTORY),
+        qos(Durability::TransientLocal, session_params.marker_history),
     )?;
     let pubs = Publishers {
         fragments: publisher(
@@ -909,8 +969,9 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
 
     let counters = Arc::new(Counters::default());
     let (state_tx, state_rx) = mpsc::sync_channel::<Outgoing>(opts.queue.max(1));
-    let (geometry_tx, geometry_rx) = mpsc::sync_channel::<Outgoing>(opts.queue.max(1));
-    let out_tx = Outbox { state: state_tx, geometry: geometry_tx };
+    let (geometry_tx, geometry_rx) = mpsc::sync_channel::<Vec<msgs::MarkerArray>>(opts.queue.max(1));
+    let queued = Arc::new(AtomicUsize::new(0));
+    let out_tx = Outbox { state: state_tx, geometry: geometry_tx, queued: queued.clone() };
     let (in_tx, in_rx) = mpsc::sync_channel::<Input>(256);
     let pc = counters.clone();
     let publisher_thread = thread::Builder::new()
@@ -920,7 +981,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let mc = counters.clone();
     let marker_thread = thread::Builder::new()
         .name("shatter-markers".into())
-        .spawn(move || marker_loop(markers, geometry_rx, mc))
+        .spawn(move || marker_loop(markers, geometry_rx, queued, mc))
         .map_err(|e| RosError::Thread(e.to_string()))?;
     let clock_ns = Arc::new(AtomicU64::new(0));
     let pace = if fast {
@@ -1088,6 +1149,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         stats,
         undecodable: ld(&c.undecodable),
         dropped: ld(&c.dropped),
+        superseded: ld(&c.superseded),
         published: ld(&c.published),
         publish_errors: ld(&c.publish_errors),
         stopped_by: match &sim_result {

@@ -6,13 +6,18 @@
 //!
 //! Setting one at run time validates the whole parameter set; most take
 //! effect at the next step or hit; `step`, `world.rigid.*`, `world.setup.*`
-//! and `scene` take effect at the next `~/reset`.
+//! and `scene` take effect at the next `~/reset`; [`READ_ONLY`] ones are
+//! set at start only.
 
 use ros2_client::ParameterValue;
 use serde_json::Value as Json;
 
 use super::args::Value;
 use crate::session::SessionParams;
+
+/// Parameters fixed at start: `marker_history` is the QoS depth of
+/// `markers`, which a running publisher cannot change.
+pub const READ_ONLY: [&str; 1] = ["marker_history"];
 
 /// Parameters whose change needs a `~/reset` to take effect (prefixes).
 pub const NEED_RESET: [&str; 4] = ["step", "world.rigid.", "world.setup.", "scene"];

@@ -24,22 +24,19 @@ use serde::{Deserialize, Serialize};
 use crate::{
     config::Config,
     geom::{P3, V3},
-    mesh::TriMesh,
     msgs::{self, ColorRGBA, Header, Marker, MarkerArray, Time},
     scene::Scene,
     world::{Hit, World, WorldParams},
     Error,
 };
 
+mod markers;
+
+use markers::{header, MarkerLog, Plan};
+pub use markers::{is_snapshot, marker_array_bytes, pack_markers, MAX_MARKER_BYTES};
+
 /// The default fixed frame every pose is expressed in ([`SessionParams::frame`]).
 pub const WORLD: &str = "world";
-
-/// Largest serialized size of one MarkerArray message, bytes. A sample that
-/// large arrives only after seconds of fragment repair at a Fast DDS reader
-/// on Linux defaults (its socket receive buffer, about 208 KiB, holds three
-/// 64 KiB datagrams); 128 kB samples arrive at once. Measured in
-/// tests/it/ros.rs.
-pub const MAX_MARKER_BYTES: usize = 128_000;
 
 /// Marker namespace of projectiles.
 pub const PROJECTILES: &str = "projectiles";
@@ -109,6 +106,11 @@ pub struct SessionParams {
     /// The fixed frame: parent of every /tf frame and the frame of every
     /// pose; inputs must be in it (or say no frame).
     pub frame: String,
+    /// History depth of `markers` (reliable, transient local), messages:
+    /// the last this many messages always draw the whole scene (see
+    /// [`markers`](self#markers)); a late subscriber with at least this
+    /// depth gets all of it. Set at start (read-only as a ROS parameter).
+    pub marker_history: usize,
 }
 
 impl Default for SessionParams {
@@ -124,6 +126,7 @@ impl Default for SessionParams {
             epoch: 0.0,
             clock: false,
             frame: WORLD.into(),
+            marker_history: 100,
         }
     }
 }
@@ -171,6 +174,9 @@ impl SessionParams {
         }
         if !(0.0..=1.0).contains(&w.rehit_fraction) {
             return Err(format!("world.rehit_fraction = {}: must be in [0, 1]", w.rehit_fraction));
+        }
+        if self.marker_history < 2 {
+            return Err(format!("marker_history = {}: must be at least 2 messages", self.marker_history));
         }
         if !self.epoch.is_finite() {
             return Err(format!("epoch = {}: must be finite", self.epoch));
@@ -327,8 +333,15 @@ pub struct Stats {
     pub fractures: u64,
     /// Session steps.
     pub steps: u64,
-    /// Marker messages over [`MAX_MARKER_BYTES`] that could not be split (not sent).
+    /// Single markers over [`MAX_MARKER_BYTES`] (sent anyway, each alone
+    /// in its message).
     pub oversized: u64,
+    /// Marker snapshots sent (the first, and each one that kept the scene
+    /// within [`SessionParams::marker_history`] or was requested).
+    pub marker_snapshots: u64,
+    /// Snapshots longer than [`SessionParams::marker_history`] messages (a
+    /// late subscriber then misses the first part of the scene).
+    pub marker_history_overflows: u64,
 }
 
 /// What one [`Session::step`] did.
@@ -361,13 +374,13 @@ enum Valid {
     Projectile { position: P3, velocity: V3, mass: f64, radius: f64 },
 }
 
-/// A fixed link: its frame and mesh for `/tf_static` and markers.
+/// A fixed link: its frame for `/tf_static` and its markers (stamps set
+/// when sent).
 #[derive(Debug, Clone)]
 struct Fixed {
     name: String,
     pose: Isometry3<f64>,
-    mesh: TriMesh,
-    color: ColorRGBA,
+    markers: Vec<Marker>,
 }
 
 /// Marker bookkeeping of one namespace.
@@ -387,8 +400,12 @@ pub struct Session {
     fixed: Vec<Fixed>,
     /// Per object: markers in its namespace; its fragment count last published.
     markers: Vec<Published>,
-    projectile_markers: Vec<(u32, i32)>,
+    /// Per object: the intact object's markers (its visuals, link frame).
+    intact: Vec<Vec<Marker>>,
+    /// Live projectiles' ids and sphere markers.
+    projectile_markers: Vec<(u32, Marker)>,
     next_projectile_marker: i32,
+    marker_log: MarkerLog,
     queue: Vec<(Input, Valid)>,
     substeps: u64,
     last_fragments: f64,
@@ -435,17 +452,30 @@ impl Session {
             })
         })?;
         let world = World::with_store(scene, config, &params.world, shells)?;
-        let mut fixed = vec![];
-        for l in scene.links.iter().filter(|l| l.breakable.is_none() && !l.mesh.triangles.is_empty()) {
-            let c = l.mesh.colors.first().copied();
-            let color = c.map_or(ColorRGBA { r: 0.6, g: 0.6, b: 0.62, a: 1.0 }, |c| ColorRGBA {
-                r: c[0],
-                g: c[1],
-                b: c[2],
-                a: c[3],
-            });
-            fixed.push(Fixed { name: l.name.clone(), pose: l.world_pose, mesh: l.mesh.clone(), color });
-        }
+        let stamp = Time::default();
+        let fixed = scene
+            .links
+            .iter()
+            .filter(|l| l.breakable.is_none() && !l.mesh.triangles.is_empty())
+            .map(|l| Fixed {
+                name: l.name.clone(),
+                pose: l.world_pose,
+                markers: markers::visual_markers(&l.name, l, None, stamp),
+            })
+            .collect();
+        let intact = world
+            .objects
+            .iter()
+            .map(|o| {
+                let [r, g, b, a] = o.material.color;
+                let c = ColorRGBA { r, g, b, a };
+                scene
+                    .links
+                    .iter()
+                    .find(|l| l.name == o.name)
+                    .map_or_else(Vec::new, |l| markers::visual_markers(&o.name, l, Some(c), stamp))
+            })
+            .collect();
         let substeps = (params.step / world.params.rigid.dt).round().max(1.0) as u64;
         Ok(Session {
             markers: vec![Published::default(); world.objects.len()],
@@ -453,8 +483,10 @@ impl Session {
             world,
             stats: Stats::default(),
             fixed,
+            intact,
             projectile_markers: vec![],
             next_projectile_marker: 0,
+            marker_log: MarkerLog::new(),
             queue: vec![],
             substeps,
             last_fragments: f64::NEG_INFINITY,
@@ -516,16 +548,8 @@ impl Session {
                 .collect();
             out.push(Outgoing::TfStatic(msgs::TFMessage { transforms }));
         }
-        let mut all = vec![];
-        let mut next = 0;
-        for f in &self.fixed {
-            all.extend(triangle_markers(&f.name, &f.name, &f.mesh, f.color, stamp, &mut next));
-            next = 0;
-        }
-        for i in 0..self.world.objects.len() {
-            all.extend(self.object_markers(i, stamp));
-        }
-        out.extend(self.pack(all).into_iter().map(Outgoing::Markers));
+        self.marker_log.request();
+        out.extend(self.marker_messages(vec![], stamp).into_iter().map(Outgoing::Markers));
         out.push(Outgoing::Tf(self.tf(stamp, true)));
         out.push(Outgoing::Fragments(self.fragments(stamp)));
         self.last_tf = self.time();
@@ -643,7 +667,7 @@ impl Session {
         // launched get a sphere, retired ones are deleted.
         let mut markers = vec![];
         for &i in &changed {
-            markers.extend(self.object_markers(i, now));
+            markers.extend(self.object_markers(i, now, true));
         }
         markers.extend(self.projectile_markers(&launched, now));
         res.changed = !changed.is_empty() || !launched.is_empty();
@@ -661,8 +685,8 @@ impl Session {
         }
         res.out.extend(events.into_iter().map(Outgoing::Event));
         // Geometry last: the frames it is drawn in are out first.
-        if !markers.is_empty() {
-            res.out.extend(self.pack(markers).into_iter().map(Outgoing::Markers));
+        if !markers.is_empty() || self.marker_log.due() {
+            res.out.extend(self.marker_messages(markers, now).into_iter().map(Outgoing::Markers));
         }
         if self.params.clock {
             res.out.push(Outgoing::Clock(msgs::Clock { clock: now }));
@@ -926,37 +950,41 @@ impl Session {
         msgs::FragmentArray { header: header(&self.params.frame, stamp), fragments }
     }
 
-    /// Markers replacing everything previously published for object `i`:
-    /// the intact object in its link frame, or its fragments in theirs.
-    fn object_markers(&mut self, i: usize, stamp: Time) -> Vec<Marker> {
+    /// Markers drawing object `i` now: the intact object in its link frame,
+    /// or its fragments in theirs; with `replace`, DELETEs of what was
+    /// drawn before come first.
+    fn object_markers(&mut self, i: usize, stamp: Time, replace: bool) -> Vec<Marker> {
         let o = &self.world.objects[i];
         let pubd = &mut self.markers[i];
-        let mut out: Vec<Marker> = pubd
-            .ids
-            .drain(..)
-            .map(|id| Marker {
+        let mut out: Vec<Marker> = vec![];
+        if replace {
+            out.extend(pubd.ids.iter().map(|&id| Marker {
                 header: header(&self.params.frame, stamp),
                 ns: o.name.clone(),
                 id,
                 action: Marker::DELETE,
                 ..Default::default()
-            })
-            .collect();
-        let [r, g, b, a] = o.material.color;
-        let c = ColorRGBA { r, g, b, a };
+            }));
+        }
+        pubd.ids.clear();
+        let first = out.len();
         let mut next = pubd.next;
         if o.body.is_some() {
-            let mut local = o.mesh.clone();
-            local.positions.iter_mut().for_each(|p| *p = o.link_pose.inverse_transform_point(p));
-            out.extend(triangle_markers(&o.name, &o.name, &local, c, stamp, &mut next));
+            out.extend(self.intact[i].iter().map(|m| {
+                let id = next;
+                next += 1;
+                Marker { id, header: header(&m.header.frame_id, stamp), ..m.clone() }
+            }));
         } else {
+            let [r, g, b, a] = o.material.color;
+            let c = ColorRGBA { r, g, b, a };
             for p in &o.fragments {
                 let frame = fragment_frame(&o.name, p.id);
-                out.extend(triangle_markers(&o.name, &frame, &p.surface, c, stamp, &mut next));
+                out.extend(markers::triangle_markers(&o.name, &frame, &p.surface, c, stamp, &mut next));
             }
         }
         pubd.next = next;
-        pubd.ids.extend(out.iter().filter(|m| m.action == Marker::ADD).map(|m| m.id));
+        pubd.ids.extend(out[first..].iter().map(|m| m.id));
         out
     }
 
@@ -964,13 +992,13 @@ impl Session {
     fn projectile_markers(&mut self, launched: &[crate::world::Projectile], stamp: Time) -> Vec<Marker> {
         let alive: Vec<u32> = self.world.projectiles.iter().map(|p| p.id).collect();
         let mut out = vec![];
-        self.projectile_markers.retain(|&(pid, mid)| {
-            let keep = alive.contains(&pid);
+        self.projectile_markers.retain(|(pid, m)| {
+            let keep = alive.contains(pid);
             if !keep {
                 out.push(Marker {
                     header: header(&self.params.frame, stamp),
                     ns: PROJECTILES.into(),
-                    id: mid,
+                    id: m.id,
                     action: Marker::DELETE,
                     ..Default::default()
                 });
@@ -980,32 +1008,79 @@ impl Session {
         for p in launched.iter().filter(|p| alive.contains(&p.id)) {
             let id = self.next_projectile_marker;
             self.next_projectile_marker += 1;
-            self.projectile_markers.push((p.id, id));
             let d = 2.0 * p.radius;
-            out.push(Marker {
+            let m = Marker {
                 header: header(&projectile_frame(p.id), stamp),
                 ns: PROJECTILES.into(),
                 id,
                 type_: Marker::SPHERE,
                 action: Marker::ADD,
-                pose: msgs::Pose {
-                    orientation: msgs::Quaternion { w: 1.0, ..Default::default() },
-                    ..Default::default()
-                },
+                pose: markers::identity(),
                 scale: msgs::Vector3 { x: d, y: d, z: d },
                 color: ColorRGBA { r: 0.75, g: 0.75, b: 0.8, a: 1.0 },
                 frame_locked: true,
                 ..Default::default()
-            });
+            };
+            self.projectile_markers.push((p.id, m.clone()));
+            out.push(m);
         }
         out
     }
 
-    /// Packs markers into messages of at most [`MAX_MARKER_BYTES`]; counts
-    /// single markers above it (sent anyway: they were split already).
-    fn pack(&mut self, markers: Vec<Marker>) -> Vec<MarkerArray> {
-        self.stats.oversized += markers.iter().filter(|m| marker_bytes(m) > MAX_MARKER_BYTES).count() as u64;
-        pack_markers(markers)
+    /// The whole scene as markers: a DELETEALL, every static link, every
+    /// object (intact or in fragments) and every live projectile.
+    fn snapshot(&mut self, stamp: Time) -> Vec<Marker> {
+        let mut out = vec![markers::delete_all(&self.params.frame, stamp)];
+        for f in &self.fixed {
+            out.extend(f.markers.iter().map(|m| Marker { header: header(&f.name, stamp), ..m.clone() }));
+        }
+        // Ids start over: the DELETEALL cleared the old ones.
+        self.markers.iter_mut().for_each(|p| *p = Published::default());
+        for i in 0..self.world.objects.len() {
+            out.extend(self.object_markers(i, stamp, false));
+        }
+        out.extend(
+            self.projectile_markers
+                .iter()
+                .map(|(_, m)| Marker { header: header(&m.header.frame_id, stamp), ..m.clone() }),
+        );
+        out
+    }
+
+    /// Asks for a marker snapshot at the next step (the transport lost a
+    /// marker message, so subscribers and the history may be incomplete).
+    pub fn resync_markers(&mut self) {
+        self.marker_log.request();
+    }
+
+    /// The marker messages of `changes`, or a snapshot when the changes
+    /// would push the last snapshot out of the history (or one is due).
+    fn marker_messages(&mut self, changes: Vec<Marker>, stamp: Time) -> Vec<MarkerArray> {
+        let changes = if self.marker_log.due() { vec![] } else { pack_markers(changes) };
+        let msgs = match self.marker_log.plan(changes, self.params.marker_history) {
+            Plan::Changes(c) => c,
+            Plan::Snapshot => {
+                let snap = pack_markers(self.snapshot(stamp));
+                self.marker_log.snapshot_sent(snap.len());
+                self.stats.marker_snapshots += 1;
+                if snap.len() > self.params.marker_history {
+                    self.stats.marker_history_overflows += 1;
+                    tracing::warn!(
+                        "the scene takes {} marker messages, more than marker_history = {}: \
+                         late subscribers miss part of it",
+                        snap.len(),
+                        self.params.marker_history
+                    );
+                }
+                snap
+            }
+        };
+        self.stats.oversized += msgs
+            .iter()
+            .flat_map(|m| &m.markers)
+            .filter(|m| markers::marker_bytes(m) > MAX_MARKER_BYTES)
+            .count() as u64;
+        msgs
     }
 }
 
@@ -1026,72 +1101,4 @@ fn check_frame(h: &Header, fixed: &str) -> Result<(), Rejected> {
     } else {
         Err(Rejected::Frame(h.frame_id.clone()))
     }
-}
-
-fn header(frame: &str, stamp: Time) -> Header {
-    Header { stamp, frame_id: frame.to_string() }
-}
-
-/// Serialized size estimate of a marker, bytes.
-fn marker_bytes(m: &Marker) -> usize {
-    400 + m.ns.len() + m.header.frame_id.len() + 24 * m.points.len() + 16 * m.colors.len()
-}
-
-/// Serialized size estimate of a marker array, bytes.
-pub fn marker_array_bytes(a: &MarkerArray) -> usize {
-    4 + a.markers.iter().map(marker_bytes).sum::<usize>()
-}
-
-/// Triangle-list markers of `mesh` (in `frame`), split so that none is above
-/// about [`MAX_MARKER_BYTES`]; ids from `next`.
-fn triangle_markers(
-    ns: &str,
-    frame: &str,
-    mesh: &TriMesh,
-    c: ColorRGBA,
-    stamp: Time,
-    next: &mut i32,
-) -> Vec<Marker> {
-    let per = ((MAX_MARKER_BYTES - 1000) / 72).max(1); // 72 bytes a triangle
-    let mut out = vec![];
-    for chunk in mesh.triangles.chunks(per) {
-        let points =
-            chunk.iter().flat_map(|t| t.map(|i| msgs::Point::from(mesh.positions[i as usize]))).collect();
-        out.push(Marker {
-            header: header(frame, stamp),
-            ns: ns.to_string(),
-            id: *next,
-            type_: Marker::TRIANGLE_LIST,
-            action: Marker::ADD,
-            pose: msgs::Pose {
-                orientation: msgs::Quaternion { w: 1.0, ..Default::default() },
-                ..Default::default()
-            },
-            scale: msgs::Vector3 { x: 1.0, y: 1.0, z: 1.0 },
-            color: c,
-            frame_locked: true,
-            points,
-            ..Default::default()
-        });
-        *next += 1;
-    }
-    out
-}
-
-/// Packs markers into MarkerArray messages of at most [`MAX_MARKER_BYTES`] each.
-pub fn pack_markers(markers: Vec<Marker>) -> Vec<MarkerArray> {
-    let mut out: Vec<MarkerArray> = vec![];
-    let mut size = 0;
-    for m in markers {
-        let b = marker_bytes(&m);
-        if out.is_empty() || size + b > MAX_MARKER_BYTES {
-            out.push(MarkerArray::default());
-            size = 0;
-        }
-        size += b;
-        if let Some(last) = out.last_mut() {
-            last.markers.push(m);
-        }
-    }
-    out
 }

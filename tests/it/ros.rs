@@ -101,7 +101,7 @@ fn node_fractures_the_tile_for_an_rclpy_peer() {
     let script = format!(
         r#"set -u
 cd '{repo}'
-env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' --config tests/data/ros_small_breaks.yaml node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
+env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' node --localhost --window {WINDOW} >'{d}/node.out' 2>'{d}/node.err' &
 NP=$!
 ( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN} NODE_PID=$NP
   exec timeout 130 python3 tests/ros/impact_peer.py --object {OBJECT} --point={POINT} --impulse={IMPULSE} --timeout 60 --markers-wait 50 --also-frames vase,glass,box
@@ -169,9 +169,9 @@ echo "node_rc=$?" >>'{d}/rc'
     assert!(frags.len() >= 2, "the tile did not break: {frags:?}");
     let masses: Vec<f64> = frags.iter().map(|f| f["mass"].as_f64().unwrap()).collect();
     assert!(masses.iter().all(|&m| m > 0.0), "{masses:?}");
-    // At most the object's mass: the debris budget of this test's config
-    // (tests/data/ros_small_breaks.yaml) may have removed small fragments
-    // (bodies plus removals add up exactly: the session and replay tests).
+    // At most the object's mass: the debris budget may have removed small
+    // fragments (bodies plus removals add up exactly: the session and
+    // replay tests).
     let sum: f64 = masses.iter().sum();
     assert!(
         sum <= mass * (1.0 + 1e-9) && sum > 0.5 * mass,
@@ -188,6 +188,13 @@ echo "node_rc=$?" >>'{d}/rc'
         let frame = f["frame"].as_str().unwrap();
         assert!(tf.iter().any(|(p, c)| p == "world" && c == frame), "no /tf for {frame}: {tf:?}");
     }
+    eprintln!(
+        "late markers subscriber: {} markers, first after {} s, last after {} s; {} fragments",
+        r["markers"].as_array().map_or(0, |m| m.len()),
+        r["markers_s"],
+        r["markers_last_s"],
+        frags.len()
+    );
     // Markers, to a late transient-local subscriber: the fragments (in their own
     // frames, frame-locked triangle lists) and the other, intact, objects.
     let markers = r["markers"].as_array().expect("markers");

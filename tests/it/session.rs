@@ -2,18 +2,25 @@
 //! bundled scene: validation, a projectile that breaks the tile, and the
 //! determinism a replay relies on.
 
+use std::collections::{BTreeMap, BTreeSet};
+
 use shatter::{
     app::default_scene,
     config::Config,
-    msgs::{self, Header, Marker},
+    msgs::{self, Header, Marker, MarkerArray},
     session::{Input, Outgoing, Rejected, Session, SessionParams, WORLD},
 };
 
 fn session(window: f64) -> Session {
+    session_with(window, SessionParams::default().marker_history)
+}
+
+fn session_with(window: f64, marker_history: usize) -> Session {
     let cfg = Config::builtin();
     let scene = shatter::scene::load(&default_scene(), &cfg).unwrap();
     let mut p = SessionParams::default();
     p.world.window = window;
+    p.marker_history = marker_history;
     // Wall times in /diagnostics differ run to run; everything else must not.
     p.diagnostics_wall_times = false;
     Session::new(&scene, &cfg, &p).unwrap()
@@ -149,4 +156,157 @@ fn a_projectile_breaks_the_tile_and_the_same_inputs_give_the_same_messages() {
     for (k, (x, y)) in out_a.iter().zip(&out_b).enumerate() {
         assert!(x == y, "message {k} differs: {x:?} vs {y:?}");
     }
+}
+
+/// What a subscriber draws after `msgs`, in order (RViz's rules: DELETEALL
+/// clears every namespace, DELETE removes one marker, ADD sets one).
+fn drawn<'a>(msgs: impl IntoIterator<Item = &'a MarkerArray>) -> BTreeMap<(String, i32), Marker> {
+    let mut out = BTreeMap::new();
+    for k in msgs.into_iter().flat_map(|m| &m.markers) {
+        match k.action {
+            Marker::DELETEALL => out.clear(),
+            Marker::DELETE => {
+                out.remove(&(k.ns.clone(), k.id));
+            }
+            _ => {
+                out.insert((k.ns.clone(), k.id), k.clone());
+            }
+        }
+    }
+    out
+}
+
+fn marker_messages(out: &[Outgoing]) -> Vec<&MarkerArray> {
+    out.iter().filter_map(|m| if let Outgoing::Markers(a) = m { Some(a) } else { None }).collect()
+}
+
+/// The bundled scene's latched markers: static links and intact objects
+/// drawn from their URDF visuals (primitives as primitive markers, meshes
+/// as the file's triangles), in a few messages of at most 128 kB, so that
+/// subscribers of any history depth of 5 or more get the whole scene.
+#[test]
+fn the_startup_markers_are_the_visuals_in_a_few_small_messages() {
+    let mut s = session(1e-3);
+    let out = s.start();
+    let m = marker_messages(&out);
+    let bytes: Vec<usize> = m.iter().map(|a| shatter::session::marker_array_bytes(a)).collect();
+    let markers: Vec<&Marker> = m.iter().flat_map(|a| &a.markers).collect();
+    eprintln!("startup markers: {} messages, {:?} bytes, {} markers", m.len(), bytes, markers.len());
+    assert_eq!(markers[0].action, Marker::DELETEALL, "a snapshot starts by clearing old drawings");
+    assert!(bytes.iter().all(|&b| b <= shatter::session::MAX_MARKER_BYTES), "{bytes:?}");
+    // vase.obj (3,792 triangles) and glass.obj (1,776) at 72 bytes a
+    // triangle, the rest primitives: about 400 kB, 4 or 5 messages.
+    assert!(m.len() <= 5 && bytes.iter().sum::<usize>() < 450_000, "{bytes:?}");
+    let of = |ns: &str| {
+        markers
+            .iter()
+            .filter(|k| k.ns == ns)
+            .map(|k| (k.type_, k.header.frame_id.as_str()))
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(of("floor"), [(Marker::CUBE, "floor")]);
+    let table = of("table");
+    assert_eq!(table.len(), 5, "{table:?}");
+    assert_eq!(table.iter().filter(|t| t.0 == Marker::CYLINDER).count(), 4, "the legs: {table:?}");
+    assert_eq!(of("tile"), [(Marker::CUBE, "tile")]);
+    assert_eq!(of("box"), [(Marker::CUBE, "box")]);
+    let vase = of("vase");
+    assert!(vase.iter().all(|t| *t == (Marker::TRIANGLE_LIST, "vase")), "{vase:?}");
+    let vase_points: usize = markers.iter().filter(|k| k.ns == "vase").map(|k| k.points.len()).sum();
+    assert_eq!(vase_points, 3 * 3792, "the vase is drawn from vase.obj's triangles");
+    // The tile's box: its size and its visual's offset, in the tile's frame.
+    let tile = markers.iter().find(|k| k.ns == "tile").unwrap();
+    assert_eq!((tile.scale.x, tile.scale.y, tile.scale.z), (0.2, 0.2, 0.008));
+    assert!((tile.pose.position.z - 0.004).abs() < 1e-12 && tile.frame_locked);
+}
+
+/// Checks that the last `history` of the marker messages in `out` (what
+/// a late transient-local subscriber of that depth gets) draw exactly what
+/// all of them draw, and that this is the scene as it is now.
+fn check_marker_history(s: &Session, out: &[Outgoing], history: usize) {
+    let m = marker_messages(out);
+    let all = drawn(m.iter().copied());
+    let last = drawn(m[m.len().saturating_sub(history)..].iter().copied());
+    assert!(all == last, "the last {history} of {} marker messages draw something else", m.len());
+    // The static links, every intact object in its frame, every fragment
+    // in its own, every live projectile.
+    let frames: BTreeSet<&str> = all.values().map(|k| k.header.frame_id.as_str()).collect();
+    let mut want: BTreeSet<String> = ["floor", "table"].map(String::from).into();
+    for o in &s.world.objects {
+        if o.body.is_some() {
+            want.insert(o.name.clone());
+        } else {
+            want.extend(o.fragments.iter().map(|p| shatter::session::fragment_frame(&o.name, p.id)));
+        }
+    }
+    want.extend(s.world.projectiles.iter().map(|p| shatter::session::projectile_frame(p.id)));
+    assert_eq!(frames, want.iter().map(String::as_str).collect(), "history {history}");
+    assert_eq!(s.stats().marker_history_overflows, 0, "{:?}", s.stats());
+}
+
+/// A break: its DELETEs and fragments fit the history after the startup
+/// snapshot, which stays the only one.
+#[test]
+fn after_a_break_the_marker_history_draws_the_whole_scene() {
+    let mut s = session(1e-3);
+    let inputs = vec![(2, Input::Projectile(ball_at_tile(&s)))];
+    let out = run(&mut s, &inputs, 24);
+    let tile = s.world.find("tile").unwrap();
+    assert!(s.world.objects[tile].body.is_none(), "the tile did not break");
+    check_marker_history(&s, &out, s.params.marker_history);
+    assert_eq!(s.stats().marker_snapshots, 1, "{:?}", s.stats());
+}
+
+/// Many small changes (projectiles launched one step after another)
+/// against a short history: the session sends a new snapshot whenever a
+/// change would push the last one out, so the last `marker_history`
+/// messages still draw everything.
+#[test]
+fn a_short_marker_history_is_kept_whole_by_snapshots() {
+    let history = 8;
+    let mut s = session_with(1e-3, history);
+    let launch = |k: u64| {
+        let x = -1.5 + 0.3 * k as f64;
+        msgs::Projectile {
+            header: world_header(),
+            position: msgs::Point { x, y: 1.5, z: 2.0 },
+            velocity: msgs::Vector3 { x: 0.0, y: 0.0, z: 1.0 },
+            mass: 0.1,
+            radius: 0.02,
+        }
+    };
+    let inputs: Vec<(u64, Input)> = (0..10).map(|k| (k, Input::Projectile(launch(k)))).collect();
+    let out = run(&mut s, &inputs, 12);
+    assert_eq!(s.world.projectiles.len(), 10);
+    check_marker_history(&s, &out, history);
+    assert!(s.stats().marker_snapshots >= 2, "{:?}", s.stats());
+    // Every message of a snapshot but the first is then at most `history`
+    // messages back.
+    let m = marker_messages(&out);
+    let last_snapshot = m.iter().rposition(|a| shatter::session::is_snapshot(a)).unwrap();
+    assert!(m.len() - last_snapshot <= history, "{} of {}", last_snapshot, m.len());
+}
+
+/// A transport that lost marker messages asks for a snapshot: the next
+/// step's first marker message clears and redraws everything.
+#[test]
+fn a_resync_sends_a_snapshot_at_the_next_step() {
+    let mut s = session(1e-3);
+    let start = s.start();
+    let quiet = s.step().unwrap();
+    assert!(marker_messages(&quiet.out).is_empty(), "nothing changed, nothing drawn");
+    s.resync_markers();
+    let again = s.step().unwrap();
+    let m = marker_messages(&again.out);
+    assert!(!m.is_empty() && shatter::session::is_snapshot(m[0]));
+    let strip = |d: BTreeMap<(String, i32), Marker>| {
+        d.into_iter()
+            .map(|(k, mut v)| {
+                v.header.stamp = Default::default();
+                (k, v)
+            })
+            .collect::<Vec<_>>()
+    };
+    assert_eq!(strip(drawn(m.iter().copied())), strip(drawn(marker_messages(&start))));
+    assert_eq!(s.stats().marker_snapshots, 2);
 }

@@ -7,8 +7,9 @@ Waits until its /impacts publisher and its /fragments, /fracture_events and
 /tf subscriptions have matched the node and a /tf sample has arrived, publishes one bad Impact (NaN
 impulse, must be rejected) and then one good Impact, waits for a fracture
 event and the fragments after it, then subscribes /markers late (reliable,
-transient local: it must still get the markers; it waits until every
-fragment frame has one, or --markers-wait s). Prints one line
+transient local, depth --markers-depth: the node's marker_history, so that
+the history holds the whole scene; it waits until every fragment frame has
+a marker, or --markers-wait s). Prints one line
 "RESULT {json}" and exits 0 (the Rust test asserts on the JSON); exits 1 only
 on a timeout before matching, 2 outside a loopback-only namespace.
 """
@@ -36,6 +37,8 @@ def main():
     ap.add_argument("--impulse", type=vec, default=[0.0, 0.0, -2.0])
     ap.add_argument("--timeout", type=float, default=60.0)
     ap.add_argument("--markers-wait", type=float, default=30.0)
+    ap.add_argument("--markers-depth", type=int, default=100,
+                    help="history depth of the late markers subscriber (the node's marker_history)")
     ap.add_argument("--also-frames", default="", help="comma-separated frames whose markers to wait for too")
     args = ap.parse_args()
     others = [d for d in os.listdir("/sys/class/net") if d != "lo"]
@@ -132,7 +135,9 @@ def main():
     out["events"] = got["events"]
     frags = [f for f in (got["fragments"][-1] if got["fragments"] else []) if f["object"] == args.object]
     out["fragments"] = frags
-    late = node.create_subscription(MarkerArray, "/markers", on_markers, qos(DurabilityPolicy.TRANSIENT_LOCAL))
+    late_qos = qos(DurabilityPolicy.TRANSIENT_LOCAL)
+    late_qos.depth = args.markers_depth
+    late = node.create_subscription(MarkerArray, "/markers", on_markers, late_qos)
     t["late"] = time.monotonic()
     want = {f["frame"] for f in frags} | {f for f in args.also_frames.split(",") if f}
     spin_until(lambda: want and want <= {k["frame"] for k in got["markers"] if k["action"] == 0},
