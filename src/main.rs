@@ -209,7 +209,7 @@ enum Command {
         #[arg(long)]
         rosbag2_dir: bool,
     },
-    /// Re-run a bag's inputs (impacts, projectiles, /robot_description) in
+    /// Re-run a bag's inputs (impacts, projectiles, contact reports, /robot_description) in
     /// simulated time, as fast as possible, and write what the node would
     /// have published (and the inputs) to a new bag. Deterministic.
     Replay {

@@ -312,6 +312,86 @@ pub struct MarkerArray {
     pub markers: Vec<Marker>,
 }
 
+/// std_msgs/UInt32.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct UInt32 {
+    /// The value.
+    pub data: u32,
+}
+
+/// geometry_msgs/Wrench: force (N) and torque (N*m).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct Wrench {
+    /// Force, N.
+    pub force: Vector3,
+    /// Torque, N*m.
+    pub torque: Vector3,
+}
+
+/// ros_gz_interfaces/Entity: a Gazebo entity (here a collision).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Entity {
+    /// Gazebo's entity id (0: unset).
+    pub id: u64,
+    /// Its name; for collisions Gazebo's scoped name, `model::link::collision`.
+    pub name: String,
+    /// Entity type ([`Entity::COLLISION`], ...).
+    #[serde(rename = "type")]
+    pub type_: u8,
+}
+
+impl Entity {
+    /// `type`: a collision element.
+    pub const COLLISION: u8 = 5;
+}
+
+/// ros_gz_interfaces/JointWrench: the wrenches on the two bodies of a contact.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct JointWrench {
+    /// Stamp.
+    pub header: Header,
+    /// Body 1's name.
+    pub body_1_name: StringMsg,
+    /// Body 1's id.
+    pub body_1_id: UInt32,
+    /// Body 2's name.
+    pub body_2_name: StringMsg,
+    /// Body 2's id.
+    pub body_2_id: UInt32,
+    /// Wrench on body 1 (N, N*m; world frame).
+    pub body_1_wrench: Wrench,
+    /// Wrench on body 2 (N, N*m; world frame).
+    pub body_2_wrench: Wrench,
+}
+
+/// ros_gz_interfaces/Contact: the contact points of two collisions.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Contact {
+    /// The first collision.
+    pub collision1: Entity,
+    /// The second collision.
+    pub collision2: Entity,
+    /// Contact positions, m (world frame).
+    pub positions: Vec<Vector3>,
+    /// Contact normals (unit, world frame).
+    pub normals: Vec<Vector3>,
+    /// Penetration depths, m.
+    pub depths: Vec<f64>,
+    /// Per position, the wrenches on both bodies (empty unless the
+    /// simulator reports forces).
+    pub wrenches: Vec<JointWrench>,
+}
+
+/// ros_gz_interfaces/Contacts: a contact sensor's report (ros_gz_bridge of
+/// gz.msgs.Contacts).
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Contacts {
+    /// Stamp (simulation time) and frame.
+    pub header: Header,
+    /// The contacts.
+    pub contacts: Vec<Contact>,
+}
+
 /// shatter/Impact: an impulse applied to a breakable object (msg/Impact.msg).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct Impact {
@@ -449,6 +529,11 @@ pub const MSG_TEXTS: &[(&str, &str)] = &[
     ("geometry_msgs/TransformStamped", include_str!("../msg/ros/geometry_msgs/TransformStamped.msg")),
     ("geometry_msgs/Twist", include_str!("../msg/ros/geometry_msgs/Twist.msg")),
     ("geometry_msgs/Vector3", include_str!("../msg/ros/geometry_msgs/Vector3.msg")),
+    ("geometry_msgs/Wrench", include_str!("../msg/ros/geometry_msgs/Wrench.msg")),
+    ("ros_gz_interfaces/Contact", include_str!("../msg/ros/ros_gz_interfaces/Contact.msg")),
+    ("ros_gz_interfaces/Contacts", include_str!("../msg/ros/ros_gz_interfaces/Contacts.msg")),
+    ("ros_gz_interfaces/Entity", include_str!("../msg/ros/ros_gz_interfaces/Entity.msg")),
+    ("ros_gz_interfaces/JointWrench", include_str!("../msg/ros/ros_gz_interfaces/JointWrench.msg")),
     ("rosgraph_msgs/Clock", include_str!("../msg/ros/rosgraph_msgs/Clock.msg")),
     ("sensor_msgs/CompressedImage", include_str!("../msg/ros/sensor_msgs/CompressedImage.msg")),
     ("shatter/FractureEvent", include_str!("../msg/FractureEvent.msg")),
@@ -459,6 +544,7 @@ pub const MSG_TEXTS: &[(&str, &str)] = &[
     ("std_msgs/ColorRGBA", include_str!("../msg/ros/std_msgs/ColorRGBA.msg")),
     ("std_msgs/Header", include_str!("../msg/ros/std_msgs/Header.msg")),
     ("std_msgs/String", include_str!("../msg/ros/std_msgs/String.msg")),
+    ("std_msgs/UInt32", include_str!("../msg/ros/std_msgs/UInt32.msg")),
     ("tf2_msgs/TFMessage", include_str!("../msg/ros/tf2_msgs/TFMessage.msg")),
     ("visualization_msgs/Marker", include_str!("../msg/ros/visualization_msgs/Marker.msg")),
     ("visualization_msgs/MarkerArray", include_str!("../msg/ros/visualization_msgs/MarkerArray.msg")),
@@ -511,6 +597,12 @@ ros_msg! {
     MeshFile => "visualization_msgs/msg/MeshFile",
     Marker => "visualization_msgs/msg/Marker",
     MarkerArray => "visualization_msgs/msg/MarkerArray",
+    UInt32 => "std_msgs/msg/UInt32",
+    Wrench => "geometry_msgs/msg/Wrench",
+    Entity => "ros_gz_interfaces/msg/Entity",
+    JointWrench => "ros_gz_interfaces/msg/JointWrench",
+    Contact => "ros_gz_interfaces/msg/Contact",
+    Contacts => "ros_gz_interfaces/msg/Contacts",
     Impact => "shatter/msg/Impact",
     Projectile => "shatter/msg/Projectile",
     Fragment => "shatter/msg/Fragment",

@@ -1,5 +1,5 @@
 //! `shatter replay IN [--scene SCENE] --out OUT.mcap`: the inputs of a bag
-//! (impacts, projectiles, `/robot_description`), written by shatter, by
+//! (impacts, projectiles, contact reports, `/robot_description`), written by shatter, by
 //! `ros2 bag record` or by any rosbag2 MCAP writer, re-run through the
 //! node's simulation in simulated time as fast as possible; what the node
 //! would have published goes to OUT (with the inputs it acted on).
@@ -42,6 +42,8 @@ pub struct ReplayReport {
     pub impacts: usize,
     /// Projectiles found in the input.
     pub projectiles: usize,
+    /// Contact reports replayed.
+    pub contacts: usize,
     /// Other topics of the input, messages each (skipped).
     pub skipped: std::collections::BTreeMap<String, u64>,
     /// Input messages that could not be used: topic, log time ns, why.
@@ -100,6 +102,7 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
         scene: from,
         impacts: count(|i| matches!(i, crate::session::Input::Impact(_))),
         projectiles: count(|i| matches!(i, crate::session::Input::Projectile(_))),
+        contacts: count(|i| matches!(i, crate::session::Input::Contacts(_))),
         skipped: exp.other.clone(),
         unusable: exp.unusable.clone(),
         damage: b
@@ -116,8 +119,8 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
 /// One line per fact of a replay, for the terminal.
 pub fn text(r: &ReplayReport) -> String {
     let mut s = format!(
-        "replayed {} impacts and {} projectiles on {}: {:.2} s simulated in {:.2} s ({:.2}x real time)\n",
-        r.impacts, r.projectiles, r.scene, r.run.sim_time, r.run.wall_s, r.run.speed
+        "replayed {} impacts, {} projectiles and {} contact reports on {}: {:.2} s simulated in {:.2} s ({:.2}x real time)\n",
+        r.impacts, r.projectiles, r.contacts, r.scene, r.run.sim_time, r.run.wall_s, r.run.speed
     );
     for (o, h) in &r.run.hits {
         if h.broke {

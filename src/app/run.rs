@@ -68,7 +68,7 @@ impl Experiment {
         Experiment { events, duration: script.duration, ..Default::default() }
     }
 
-    /// The inputs of a bag (impacts, projectiles, `/robot_description`),
+    /// The inputs of a bag (impacts, projectiles, contacts, `/robot_description`),
     /// at their log times. A bag of simulated time (log times under
     /// [`SIM_TIME_BELOW`] s) keeps its times; a wall-clock recording is
     /// shifted to start at its first message, and that instant becomes the
@@ -90,6 +90,12 @@ impl Experiment {
         for (k, s) in inputs.projectiles.iter().enumerate() {
             let t = s.log_time_ns;
             let input = Input::Projectile(s.msg.clone());
+            events.push((t, n + k, Timed { at: at(t), at_ns: t.saturating_sub(base_ns), input }));
+        }
+        let n = events.len();
+        for (k, s) in inputs.contacts.iter().enumerate() {
+            let t = s.log_time_ns;
+            let input = Input::Contacts(s.msg.clone());
             events.push((t, n + k, Timed { at: at(t), at_ns: t.saturating_sub(base_ns), input }));
         }
         events.sort_by_key(|e| (e.0, e.1));
@@ -217,6 +223,7 @@ pub fn run(
             match &mut input {
                 Input::Impact(m) => m.header.stamp = stamp,
                 Input::Projectile(m) => m.header.stamp = stamp,
+                Input::Contacts(m) => m.header.stamp = stamp,
             }
             let topic = root_topic(input.topic());
             match session.submit(input.clone()) {

@@ -6,7 +6,7 @@ use std::collections::BTreeMap;
 use super::cdr::Value;
 use super::msgdef::normalize_type_name;
 use super::read::Bag;
-use crate::msgs::{Header, Impact, Point, Projectile, Time, Vector3};
+use crate::msgs::{Contact, Contacts, Entity, Header, Impact, JointWrench, Point, Projectile, Time, Vector3};
 
 /// A message with the bag's log time and its topic.
 #[derive(Debug, Clone, PartialEq)]
@@ -26,6 +26,8 @@ pub struct Inputs {
     pub impacts: Vec<Stamped<Impact>>,
     /// `shatter/msg/Projectile` messages.
     pub projectiles: Vec<Stamped<Projectile>>,
+    /// `ros_gz_interfaces/msg/Contacts` messages (a simulator's contact sensor).
+    pub contacts: Vec<Stamped<Contacts>>,
     /// Messages of other types, per topic (not inputs shatter uses).
     pub other: BTreeMap<String, u64>,
     /// Messages of our types missing a required field: (topic, log time ns, why).
@@ -94,6 +96,55 @@ pub fn projectile_from_value(v: &Value) -> Result<Projectile, String> {
     })
 }
 
+fn vec3(v: &Value) -> Result<Vector3, String> {
+    let c = |k: &str| num(v, &[k]).ok_or_else(|| format!("a vector has no number '{k}'"));
+    Ok(Vector3 { x: c("x")?, y: c("y")?, z: c("z")? })
+}
+
+fn list<'a>(v: &'a Value, name: &str) -> &'a [Value] {
+    match v.get(name) {
+        Some(Value::Array(a)) => a,
+        _ => &[],
+    }
+}
+
+/// Contacts from a decoded `ros_gz_interfaces/msg/Contacts`: per contact
+/// the collisions' names, the positions and the forces of the wrenches
+/// (what the node uses; ids, normals, depths and torques as far as present).
+pub fn contacts_from_value(v: &Value) -> Result<Contacts, String> {
+    let entity = |c: &Value, name: &str| Entity {
+        id: c.get(name).and_then(|e| e.get("id")).and_then(Value::as_i64).unwrap_or(0) as u64,
+        name: c.get(name).and_then(|e| text(e, "name")).unwrap_or_default(),
+        type_: c.get(name).and_then(|e| e.get("type")).and_then(Value::as_i64).unwrap_or(0) as u8,
+    };
+    let force = |w: &Value, body: &str| -> Result<Vector3, String> {
+        let f = w
+            .get(body)
+            .and_then(|b| b.get("force"))
+            .ok_or_else(|| format!("a wrench has no '{body}.force'"))?;
+        vec3(f)
+    };
+    let mut contacts = vec![];
+    for c in list(v, "contacts") {
+        let mut wrenches = vec![];
+        for w in list(c, "wrenches") {
+            let mut jw = JointWrench::default();
+            jw.body_1_wrench.force = force(w, "body_1_wrench")?;
+            jw.body_2_wrench.force = force(w, "body_2_wrench")?;
+            wrenches.push(jw);
+        }
+        contacts.push(Contact {
+            collision1: entity(c, "collision1"),
+            collision2: entity(c, "collision2"),
+            positions: list(c, "positions").iter().map(vec3).collect::<Result<_, _>>()?,
+            normals: list(c, "normals").iter().map(vec3).collect::<Result<_, _>>()?,
+            depths: list(c, "depths").iter().filter_map(Value::as_f64).collect(),
+            wrenches,
+        });
+    }
+    Ok(Contacts { header: header(v), contacts })
+}
+
 /// Sorts a bag's messages into shatter's inputs (by type, whatever the topic).
 pub fn inputs(bag: &Bag) -> Inputs {
     let mut out = Inputs::default();
@@ -108,6 +159,12 @@ pub fn inputs(bag: &Bag) -> Inputs {
             "shatter/Projectile" => match projectile_from_value(&m.value) {
                 Ok(msg) => {
                     out.projectiles.push(Stamped { log_time_ns: m.log_time_ns, topic: m.topic.clone(), msg })
+                }
+                Err(e) => out.rejected.push((m.topic.clone(), m.log_time_ns, e)),
+            },
+            "ros_gz_interfaces/Contacts" => match contacts_from_value(&m.value) {
+                Ok(msg) => {
+                    out.contacts.push(Stamped { log_time_ns: m.log_time_ns, topic: m.topic.clone(), msg })
                 }
                 Err(e) => out.rejected.push((m.topic.clone(), m.log_time_ns, e)),
             },

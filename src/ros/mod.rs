@@ -4,7 +4,7 @@
 //!
 //! Threads and tasks:
 //! - the main thread runs a local `smol` executor: the node's spinner, the
-//!   `impacts` and `projectiles` subscriptions (forwarded to the simulation
+//!   `impacts`, `projectiles` and `contacts` subscriptions (forwarded to the simulation
 //!   through a bounded channel) and the shutdown signal (Ctrl-C, SIGTERM,
 //!   SIGHUP), raced;
 //! - the simulation thread loads the scene and steps the session in real
@@ -15,7 +15,8 @@
 //!
 //! Topics (absolute names, built here: ros2-client turns a relative name in
 //! the root namespace into `rt//name`): `/impacts` (in, shatter/Impact),
-//! `/projectiles` (in, shatter/Projectile), `/fragments`
+//! `/projectiles` (in, shatter/Projectile), `/contacts` (in,
+//! ros_gz_interfaces/Contacts), `/fragments`
 //! (shatter/FragmentArray), `/fracture_events` (shatter/FractureEvent),
 //! `/tf` (tf2_msgs/TFMessage), `/tf_static` (tf2_msgs/TFMessage, transient
 //! local), `/markers` (visualization_msgs/MarkerArray, transient local,
@@ -604,7 +605,7 @@ fn sim_loop_inner(
                 }
                 Control::Reset(reply) => {
                     let r = build_session(setup).map(|mut s| {
-                        add_stats(&mut totals, session.stats());
+                        totals += session.stats();
                         announce(&mut s, &out, &counters, rec);
                         session = s;
                         clock0 = None;
@@ -616,7 +617,7 @@ fn sim_loop_inner(
                     let old = std::mem::replace(&mut setup.scene, *scene);
                     match build_session(setup) {
                         Ok(mut s) => {
-                            add_stats(&mut totals, session.stats());
+                            totals += session.stats();
                             announce(&mut s, &out, &counters, rec);
                             session = s;
                             clock0 = None;
@@ -734,21 +735,8 @@ fn sim_loop_inner(
             out.send(m, &counters, true);
         }
     }
-    add_stats(&mut totals, session.stats());
+    totals += session.stats();
     Ok((names, totals))
-}
-
-fn add_stats(t: &mut Stats, s: &Stats) {
-    t.impacts_received += s.impacts_received;
-    t.impacts_rejected += s.impacts_rejected;
-    t.impacts_applied += s.impacts_applied;
-    t.projectiles_received += s.projectiles_received;
-    t.projectiles_rejected += s.projectiles_rejected;
-    t.projectiles_launched += s.projectiles_launched;
-    t.hits += s.hits;
-    t.fractures += s.fractures;
-    t.steps += s.steps;
-    t.oversized += s.oversized;
 }
 
 /// std_srvs/Trigger request (an empty ROS message carries one placeholder byte).
@@ -921,6 +909,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         "Projectile",
         &volatile,
     )?;
+    let contacts = subscription::<msgs::Contacts>(
+        &mut node,
+        &resolve("contacts")?,
+        "ros_gz_interfaces",
+        "Contacts",
+        &volatile,
+    )?;
     let description = subscription::<msgs::StringMsg>(
         &mut node,
         &resolve("/robot_description")?,
@@ -1008,6 +1003,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
                 "/clock",
                 "impacts",
                 "projectiles",
+                "contacts",
             ] {
                 topics.insert(t, resolve(t)?);
             }
@@ -1041,6 +1037,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         .detach();
     let receive_impacts = forward(&impacts, &in_tx, &counters, Input::Impact);
     let receive_projectiles = forward(&projectiles, &in_tx, &counters, Input::Projectile);
+    let receive_contacts = forward(&contacts, &in_tx, &counters, Input::Contacts);
     let dctl = ctl_tx.clone();
     let base_dir = std::env::current_dir().unwrap_or_default();
     let receive_description = async {
@@ -1118,7 +1115,10 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         "simulation ended".to_string()
     };
     use smol::future::or;
-    let inputs = or(or(receive_impacts, receive_projectiles), or(receive_description, receive_clock));
+    let inputs = or(
+        or(or(receive_impacts, receive_projectiles), receive_contacts),
+        or(receive_description, receive_clock),
+    );
     let stopped_by =
         smol::block_on(executor.run(or(or(signal, timeout), or(or(inputs, serve_reset), sim_watch))));
     tracing::info!("shutting down ({stopped_by})");

@@ -75,6 +75,25 @@ impl Default for Limits {
     }
 }
 
+/// How `contacts` (ros_gz_interfaces/Contacts, a simulator's contact
+/// sensor) become impacts.
+#[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct ContactParams {
+    /// Reports whose total force on an object is below this are ignored,
+    /// N (resting contact: the objects' weights are a few N).
+    pub min_force: f64,
+    /// Time one report stands for, s (the simulator's step: Gazebo's
+    /// default is 1 ms); a report's impulse is its force times this.
+    pub report_time: f64,
+}
+
+impl Default for ContactParams {
+    fn default() -> Self {
+        ContactParams { min_force: 20.0, report_time: 0.001 }
+    }
+}
+
 /// Parameters of a [`Session`] (config struct).
 #[derive(Debug, Clone, PartialEq, Deserialize, Serialize)]
 #[serde(deny_unknown_fields, default)]
@@ -86,6 +105,8 @@ pub struct SessionParams {
     pub world: WorldParams,
     /// Bounds on inputs.
     pub limits: Limits,
+    /// Contact reports into impacts.
+    pub contacts: ContactParams,
     /// `fragments` goes out at least this often (and on every change), s.
     pub fragments_period: f64,
     /// Every /tf frame goes out at least this often, s (moving frames:
@@ -119,6 +140,7 @@ impl Default for SessionParams {
             step: 1.0 / 60.0,
             world: WorldParams::default(),
             limits: Limits::default(),
+            contacts: ContactParams::default(),
             fragments_period: 0.1,
             tf_refresh: 1.0,
             diagnostics_period: 1.0,
@@ -157,11 +179,15 @@ impl SessionParams {
             ("limits.max_projectile_radius", l.max_projectile_radius),
             ("limits.max_projectile_speed", l.max_projectile_speed),
             ("world.window", w.window),
+            ("contacts.report_time", self.contacts.report_time),
             ("world.contact_radius", w.contact_radius),
             ("world.contact_time", w.contact_time),
             ("world.projectile_lifetime", w.projectile_lifetime),
         ] {
             pos(k, v)?;
+        }
+        if !(self.contacts.min_force.is_finite() && self.contacts.min_force >= 0.0) {
+            return Err(format!("contacts.min_force = {}: must be finite and >= 0", self.contacts.min_force));
         }
         if !(w.min_impulse.is_finite() && w.min_impulse >= 0.0) {
             return Err(format!("world.min_impulse = {}: must be finite and >= 0", w.min_impulse));
@@ -197,6 +223,8 @@ pub enum Input {
     Impact(msgs::Impact),
     /// On `projectiles`.
     Projectile(msgs::Projectile),
+    /// On `contacts` (a simulator's contact sensor).
+    Contacts(msgs::Contacts),
 }
 
 impl Input {
@@ -205,6 +233,7 @@ impl Input {
         match self {
             Input::Impact(_) => "impacts",
             Input::Projectile(_) => "projectiles",
+            Input::Contacts(_) => "contacts",
         }
     }
 }
@@ -216,6 +245,7 @@ impl Input {
         match self {
             Input::Impact(m) => Encoded::new(topic, t_ns, t_ns, m),
             Input::Projectile(m) => Encoded::new(topic, t_ns, t_ns, m),
+            Input::Contacts(m) => Encoded::new(topic, t_ns, t_ns, m),
         }
     }
 }
@@ -327,6 +357,16 @@ pub struct Stats {
     pub projectiles_rejected: u64,
     /// Projectiles launched.
     pub projectiles_launched: u64,
+    /// Contact report messages submitted.
+    pub contacts_received: u64,
+    /// Contact report messages rejected (non-finite values).
+    pub contacts_rejected: u64,
+    /// Contacts (pairs of collisions in a report) that pressed on an
+    /// intact object with at least `contacts.min_force`.
+    pub contacts_applied: u64,
+    /// Contacts naming no intact object, or without forces, or below
+    /// `contacts.min_force` (ignored, no warning).
+    pub contacts_ignored: u64,
     /// Hits simulated by the spring and fracture stages (impacts and contacts).
     pub hits: u64,
     /// Fracture events (hits with at least one vertex split).
@@ -342,6 +382,46 @@ pub struct Stats {
     /// Snapshots longer than [`SessionParams::marker_history`] messages (a
     /// late subscriber then misses the first part of the scene).
     pub marker_history_overflows: u64,
+}
+
+impl std::ops::AddAssign<&Stats> for Stats {
+    /// Adds `s`'s counts (a node's totals over resets and scenes).
+    fn add_assign(&mut self, s: &Stats) {
+        let Stats {
+            impacts_received,
+            impacts_rejected,
+            impacts_applied,
+            projectiles_received,
+            projectiles_rejected,
+            projectiles_launched,
+            contacts_received,
+            contacts_rejected,
+            contacts_applied,
+            contacts_ignored,
+            hits,
+            fractures,
+            steps,
+            oversized,
+            marker_snapshots,
+            marker_history_overflows,
+        } = s;
+        self.impacts_received += impacts_received;
+        self.impacts_rejected += impacts_rejected;
+        self.impacts_applied += impacts_applied;
+        self.projectiles_received += projectiles_received;
+        self.projectiles_rejected += projectiles_rejected;
+        self.projectiles_launched += projectiles_launched;
+        self.contacts_received += contacts_received;
+        self.contacts_rejected += contacts_rejected;
+        self.contacts_applied += contacts_applied;
+        self.contacts_ignored += contacts_ignored;
+        self.hits += hits;
+        self.fractures += fractures;
+        self.steps += steps;
+        self.oversized += oversized;
+        self.marker_snapshots += marker_snapshots;
+        self.marker_history_overflows += marker_history_overflows;
+    }
 }
 
 /// What one [`Session::step`] did.
@@ -370,8 +450,22 @@ pub struct StepOutput {
 /// A validated input in the world frame.
 #[derive(Debug, Clone, PartialEq)]
 enum Valid {
-    Impact { object: usize, point: P3, impulse: V3, duration: f64, radius: f64 },
-    Projectile { position: P3, velocity: V3, mass: f64, radius: f64 },
+    /// Per intact object a report pressed on: impulse (N*s) and the
+    /// force-weighted sum of the contact points (weights in N).
+    Contacts(Vec<(usize, V3, V3, f64)>),
+    Impact {
+        object: usize,
+        point: P3,
+        impulse: V3,
+        duration: f64,
+        radius: f64,
+    },
+    Projectile {
+        position: P3,
+        velocity: V3,
+        mass: f64,
+        radius: f64,
+    },
 }
 
 /// A fixed link: its frame for `/tf_static` and its markers (stamps set
@@ -576,6 +670,14 @@ impl Session {
                 }
                 r
             }
+            Input::Contacts(m) => {
+                self.stats.contacts_received += 1;
+                let r = self.validate_contacts(m);
+                if r.is_err() {
+                    self.stats.contacts_rejected += 1;
+                }
+                r
+            }
         };
         let v = v.inspect_err(|why| {
             self.diag.rejected_since += 1;
@@ -610,8 +712,19 @@ impl Session {
         let mut res = StepOutput { start, ..Default::default() };
         let mut changed: Vec<usize> = vec![];
         let mut launched = vec![];
+        // Contact reports of this step, summed per object (object order).
+        let mut pressed: std::collections::BTreeMap<usize, (V3, V3, f64, u32)> = Default::default();
         for (input, v) in std::mem::take(&mut self.queue) {
             match v {
+                Valid::Contacts(per_object) => {
+                    for (object, impulse, weighted, weight) in per_object {
+                        let e = pressed.entry(object).or_insert((V3::zeros(), V3::zeros(), 0.0, 0));
+                        e.0 += impulse;
+                        e.1 += weighted;
+                        e.2 += weight;
+                        e.3 += 1;
+                    }
+                }
                 Valid::Impact { object, point, impulse, duration, radius } => {
                     let t = Instant::now();
                     if let Some(hit) = self.world.impact_spread(object, point, impulse, duration, radius)? {
@@ -631,6 +744,27 @@ impl Session {
                 }
             }
             res.inputs.push(input);
+        }
+        // Each object pressed on: one impact at the force-weighted contact
+        // point, over the reports' time.
+        for (object, (impulse, weighted, weight, reports)) in pressed {
+            if self.world.objects[object].body.is_none() {
+                continue; // broken by an earlier input of this step
+            }
+            let l = &self.params.limits;
+            let impulse = if impulse.norm() > l.max_impulse {
+                impulse * (l.max_impulse / impulse.norm())
+            } else {
+                impulse
+            };
+            let point = P3::from(weighted / weight);
+            let duration = (reports as f64 * self.params.contacts.report_time).min(l.max_duration);
+            let t = Instant::now();
+            if let Some(hit) = self.world.impact_spread(object, point, impulse, duration, l.default_radius)? {
+                self.stats.impacts_applied += 1;
+                res.hits.push((object, hit));
+            }
+            res.fracture_s += t.elapsed().as_secs_f64();
         }
         for _ in 0..self.substeps {
             let s = self.world.step()?;
@@ -737,6 +871,10 @@ impl Session {
                 kv("projectiles_received", st.projectiles_received.to_string()),
                 kv("projectiles_rejected", st.projectiles_rejected.to_string()),
                 kv("projectiles_launched", st.projectiles_launched.to_string()),
+                kv("contacts_received", st.contacts_received.to_string()),
+                kv("contacts_rejected", st.contacts_rejected.to_string()),
+                kv("contacts_applied", st.contacts_applied.to_string()),
+                kv("contacts_ignored", st.contacts_ignored.to_string()),
                 kv("rejected_since_last_report", d.rejected_since.to_string()),
                 kv("last_rejection", d.last_rejection.clone()),
             ],
@@ -827,6 +965,68 @@ impl Session {
         }
         let radius = if m.radius > 0.0 { m.radius } else { l.default_radius };
         Ok(Valid::Impact { object, point, impulse, duration: m.duration, radius })
+    }
+
+    /// A contact report: per intact object it names (a `::`-separated part
+    /// of a collision's scoped name, `model::link::collision`), the force
+    /// on it summed over the contact points; objects pressed with at least
+    /// `contacts.min_force` get the impulse force x `report_time`.
+    /// Positions and forces are in the world frame (Gazebo's contact
+    /// sensor: its header names the sensor, not a frame), taken as the
+    /// fixed frame.
+    fn validate_contacts(&mut self, m: &msgs::Contacts) -> Result<Valid, Rejected> {
+        let finite = |v: &msgs::Vector3| v.x.is_finite() && v.y.is_finite() && v.z.is_finite();
+        for c in &m.contacts {
+            if !c.positions.iter().all(finite) {
+                return Err(Rejected::NonFinite("contacts.positions"));
+            }
+            let forces = c.wrenches.iter().flat_map(|w| [&w.body_1_wrench.force, &w.body_2_wrench.force]);
+            if !forces.into_iter().all(finite) {
+                return Err(Rejected::NonFinite("contacts.wrenches"));
+            }
+        }
+        let dt = self.params.contacts.report_time;
+        let mut per_object: Vec<(usize, V3, V3, f64)> = vec![];
+        for c in &m.contacts {
+            let mut used = false;
+            for (side, entity) in [(0, &c.collision1), (1, &c.collision2)] {
+                let Some(object) = self.contact_object(&entity.name) else { continue };
+                let (mut force, mut weighted, mut weight) = (V3::zeros(), V3::zeros(), 0.0);
+                for (k, w) in c.wrenches.iter().enumerate() {
+                    let f = if side == 0 { &w.body_1_wrench.force } else { &w.body_2_wrench.force };
+                    let f = V3::new(f.x, f.y, f.z);
+                    let Some(p) = c.positions.get(k).or(c.positions.first()) else { continue };
+                    force += f;
+                    weighted += V3::new(p.x, p.y, p.z) * f.norm();
+                    weight += f.norm();
+                }
+                if force.norm() < self.params.contacts.min_force || weight <= 0.0 {
+                    continue;
+                }
+                used = true;
+                match per_object.iter_mut().find(|e| e.0 == object) {
+                    Some(e) => {
+                        e.1 += force * dt;
+                        e.2 += weighted;
+                        e.3 += weight;
+                    }
+                    None => per_object.push((object, force * dt, weighted, weight)),
+                }
+            }
+            if used {
+                self.stats.contacts_applied += 1;
+            } else {
+                self.stats.contacts_ignored += 1;
+            }
+        }
+        Ok(Valid::Contacts(per_object))
+    }
+
+    /// The intact object a collision's scoped name (`model::link::collision`)
+    /// names: its last part that is an object's name.
+    fn contact_object(&self, name: &str) -> Option<usize> {
+        let i = name.rsplit("::").find_map(|part| self.world.find(part))?;
+        self.world.objects[i].body.is_some().then_some(i)
     }
 
     fn validate_projectile(&self, m: &msgs::Projectile) -> Result<Valid, Rejected> {

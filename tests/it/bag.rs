@@ -163,6 +163,35 @@ fn marker() -> Marker {
     }
 }
 
+/// A Gazebo contact report (ros_gz_interfaces/Contacts), every field set.
+fn contacts() -> shatter::msgs::Contacts {
+    use shatter::msgs::{Contact, Contacts, Entity, JointWrench, UInt32, Wrench};
+    let w = JointWrench {
+        header: header(0.24, ""),
+        body_1_name: StringMsg { data: "hammer::head".into() },
+        body_1_id: UInt32 { data: 11 },
+        body_2_name: StringMsg { data: "shatter_demo::tile".into() },
+        body_2_id: UInt32 { data: 12 },
+        body_1_wrench: Wrench { force: v(0.0, 0.0, 800.0), torque: v(0.1, 0.0, 0.0) },
+        body_2_wrench: Wrench { force: v(0.0, 0.0, -800.0), torque: v(-0.1, 0.0, 0.0) },
+    };
+    Contacts {
+        header: header(0.24, "shatter_demo::hammer::head::contact_sensor"),
+        contacts: vec![Contact {
+            collision1: Entity { id: 21, name: "hammer::head::collision".into(), type_: Entity::COLLISION },
+            collision2: Entity {
+                id: 22,
+                name: "shatter_demo::tile::collision".into(),
+                type_: Entity::COLLISION,
+            },
+            positions: vec![v(-0.3, -0.15, 0.758), v(-0.29, -0.15, 0.758)],
+            normals: vec![v(0.0, 0.0, 1.0), v(0.0, 0.0, 1.0)],
+            depths: vec![1e-4, 2e-4],
+            wrenches: vec![w.clone(), w],
+        }],
+    }
+}
+
 fn transform(child: &str) -> TransformStamped {
     TransformStamped {
         header: header(0.3, "world"),
@@ -215,6 +244,7 @@ fn write_sample(path: &Path, opts: &WriterOptions) -> Vec<(String, &'static str,
     put!("/tf_static", 0, TFMessage { transforms: vec![transform("table")] });
     put!("/clock", 230_000_000, Clock { clock: Time { sec: 0, nanosec: 230_000_000 } });
     put!("/robot_description", 0, StringMsg { data: "<robot name=\"x\"/>".into() });
+    put!("/contacts", 240_000_000, contacts());
     w.finish().expect("finish");
     expect.sort_by_key(|e| e.2);
     expect

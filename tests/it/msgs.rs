@@ -115,6 +115,7 @@ fn rust_mirrors_match_the_official_msg_definitions() {
         share.join("sensor_msgs/msg"),
         share.join("diagnostic_msgs/msg"),
         repo.join("target/ros/src/tf2_msgs/msg"),
+        repo.join("msg/ros/ros_gz_interfaces"),
     ];
     let mut defs = std::collections::BTreeMap::new();
     for d in &dirs {
@@ -159,6 +160,12 @@ fn rust_mirrors_match_the_official_msg_definitions() {
         ("diagnostic_msgs/KeyValue", fields::<msgs::KeyValue>()),
         ("diagnostic_msgs/DiagnosticStatus", fields::<msgs::DiagnosticStatus>()),
         ("diagnostic_msgs/DiagnosticArray", fields::<msgs::DiagnosticArray>()),
+        ("std_msgs/UInt32", fields::<msgs::UInt32>()),
+        ("geometry_msgs/Wrench", fields::<msgs::Wrench>()),
+        ("ros_gz_interfaces/Entity", fields::<msgs::Entity>()),
+        ("ros_gz_interfaces/JointWrench", fields::<msgs::JointWrench>()),
+        ("ros_gz_interfaces/Contact", fields::<msgs::Contact>()),
+        ("ros_gz_interfaces/Contacts", fields::<msgs::Contacts>()),
     ];
     for (name, rust) in &ours {
         let def = defs.get(*name).unwrap_or_else(|| panic!("no official definition of {name}"));

@@ -232,6 +232,7 @@ echo "node_rc=$?" >>'{d}/rc'
     assert_eq!(report["domain_id"], DOMAIN, "{report}");
     assert!(report["stats"]["impacts_rejected"].as_u64() >= Some(1), "{report}");
     assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
+    assert_eq!(report["stats"]["contacts_applied"].as_u64(), Some(1), "{report}");
     assert_eq!(report["dropped"], 0, "{report}");
     // /diagnostics counted the NaN impact and warned about it with the reason.
     let d = &r["diagnostics"];
@@ -416,14 +417,17 @@ fn node_fractures_the_tile_for_a_cyclone_dds_peer() {
         eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
         return;
     }
-    // The node also records (`--record`): the bag must hold what it
-    // published and the impact it acted on, and be readable once it stopped.
+    // The peer is a Gazebo contact sensor seen through ros_gz_bridge: it
+    // hits the tile with a ros_gz_interfaces/Contacts report (the impulse
+    // as a force over one 1 ms step). The node also records (`--record`):
+    // the bag must hold what it published and the report it acted on, and
+    // be readable once it stopped.
     let rec_dir = tempfile::tempdir().unwrap();
     let bag_path = rec_dir.path().join("rec.mcap");
     let (r, report, logs) = node_with_peer(
         "cyclone",
         &format!("--localhost --window {WINDOW} --record {}", bag_path.display()),
-        &format!("python3 tests/ros/cyclone_peer.py {OBJECT} {POINT} {IMPULSE} 60"),
+        &format!("python3 tests/ros/cyclone_peer.py {OBJECT} {POINT} {IMPULSE} 60 --contacts"),
     );
     assert_eq!(r["matched"], true, "{logs}");
     let e = &r["events"][0];
@@ -431,20 +435,26 @@ fn node_fractures_the_tile_for_a_cyclone_dds_peer() {
     assert!(e["splits"].as_u64() > Some(0) && e["ids"].as_array().map_or(0, |a| a.len()) >= 2, "{e}\n{logs}");
     assert_eq!(e["frame"], "world");
     assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
+    assert_eq!(report["stats"]["contacts_applied"].as_u64(), Some(1), "{report}");
 
     let rec = &report["recording"];
     assert!(rec["error"].is_null() && rec["written"].as_u64() > Some(10), "{report}");
     let b = shatter::bag::read_bag(&bag_path, &Default::default()).expect("the recording reads back");
     assert!(b.report.summary_present, "a cleanly stopped recording has its summary");
     let count = |t: &str| b.messages.iter().filter(|m| m.topic == t).count();
-    for t in ["/impacts", "/fracture_events", "/fragments", "/tf", "/tf_static", "/markers"] {
+    for t in ["/contacts", "/fracture_events", "/fragments", "/tf", "/tf_static", "/markers"] {
         assert!(count(t) >= 1, "nothing on {t} in the recording: {:?}", b.topics);
     }
+    // The report decodes from the recording as the peer sent it (a replay
+    // of this bag acts on it again).
     let ins = shatter::bag::inputs(&b);
-    assert_eq!(ins.impacts.len(), 1, "{:?}", ins.impacts);
-    assert_eq!(ins.impacts[0].msg.object, OBJECT);
+    assert_eq!(ins.contacts.len(), 1, "{:?}", ins.contacts);
+    let c = &ins.contacts[0].msg.contacts[0];
+    assert_eq!(c.collision2.name, format!("shatter_demo::{OBJECT}::collision"));
+    let jz: f64 = IMPULSE.rsplit(',').next().unwrap().parse().unwrap();
+    assert!((c.wrenches[0].body_2_wrench.force.z - jz / 1e-3).abs() < 1e-6, "{c:?}");
     let ev = b.messages.iter().find(|m| m.topic == "/fracture_events").unwrap();
-    assert!(ev.log_time_ns >= ins.impacts[0].log_time_ns, "the event was recorded before its impact");
+    assert!(ev.log_time_ns >= ins.contacts[0].log_time_ns, "the event was recorded before its contact");
 }
 
 #[test]

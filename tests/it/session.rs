@@ -310,3 +310,83 @@ fn a_resync_sends_a_snapshot_at_the_next_step() {
     assert_eq!(strip(drawn(m.iter().copied())), strip(drawn(marker_messages(&start))));
     assert_eq!(s.stats().marker_snapshots, 2);
 }
+
+/// A Gazebo contact sensor's report (ros_gz_interfaces/Contacts): one
+/// contact between `a` and `b` at `at` with force `f` on `a` (and -f on `b`).
+fn contact_report(a: &str, b: &str, at: [f64; 3], f: [f64; 3]) -> msgs::Contacts {
+    let v = |x: [f64; 3]| msgs::Vector3 { x: x[0], y: x[1], z: x[2] };
+    let mut w = msgs::JointWrench::default();
+    w.body_1_wrench.force = v(f);
+    w.body_2_wrench.force = v([-f[0], -f[1], -f[2]]);
+    msgs::Contacts {
+        header: Header {
+            frame_id: "shatter_demo::hammer::head::contact_sensor".into(),
+            ..Default::default()
+        },
+        contacts: vec![msgs::Contact {
+            collision1: msgs::Entity { id: 7, name: a.into(), type_: msgs::Entity::COLLISION },
+            collision2: msgs::Entity { id: 9, name: b.into(), type_: msgs::Entity::COLLISION },
+            positions: vec![v(at)],
+            normals: vec![v([0.0, 0.0, 1.0])],
+            depths: vec![1e-4],
+            wrenches: vec![w],
+        }],
+    }
+}
+
+/// Contacts become impacts: reports of one step pressing on an object with
+/// at least `contacts.min_force` are summed into one impact (force x
+/// report time each, at the force-weighted point), whichever side of the
+/// contact the object is; resting contacts, other models' contacts and
+/// reports without forces are ignored, non-finite ones rejected.
+#[test]
+fn contact_reports_above_the_force_threshold_become_one_impact_per_object_and_step() {
+    let mut s = session(1e-3);
+    s.start();
+    let top = [-0.3, -0.15, 0.758];
+    // Ignored: the tile resting on the table (its weight, 1.3 N), two
+    // models that are not ours, a report without forces.
+    let resting =
+        contact_report("shatter_demo::table::top", "shatter_demo::tile::collision", top, [0.0, 0.0, 1.3]);
+    let others =
+        contact_report("robot::gripper::finger", "ground_plane::link::collision", top, [0.0, 0.0, -500.0]);
+    let mut no_force =
+        contact_report("hammer::head::collision", "shatter_demo::tile::collision", top, [0.0; 3]);
+    no_force.contacts[0].wrenches.clear();
+    for r in [resting, others, no_force] {
+        s.submit(Input::Contacts(r)).unwrap();
+    }
+    let quiet = s.step().unwrap();
+    assert!(quiet.hits.is_empty(), "{:?}", quiet.hits);
+    assert_eq!(
+        (s.stats().contacts_received, s.stats().contacts_ignored, s.stats().contacts_applied),
+        (3, 3, 0)
+    );
+    let mut nan =
+        contact_report("hammer::head::collision", "shatter_demo::tile::collision", top, [0.0, 0.0, 1.0]);
+    nan.contacts[0].wrenches[0].body_2_wrench.force.z = f64::NAN;
+    assert_eq!(s.submit(Input::Contacts(nan)), Err(Rejected::NonFinite("contacts.wrenches")));
+
+    // A push reported over three 1 ms steps of the simulator, with the
+    // box as collision2 (the force on it is body 2's): 3 x 25 N x 1 ms =
+    // 0.075 N*s along -x, one impact at the reported point.
+    let bx = s.world.find("box").unwrap();
+    let face = [0.325, -0.2, 0.79];
+    for _ in 0..3 {
+        let r =
+            contact_report("finger::tip::collision", "shatter_demo::box::collision", face, [25.0, 0.0, 0.0]);
+        s.submit(Input::Contacts(r)).unwrap();
+    }
+    let push = s.step().unwrap();
+    let hits: Vec<_> = push.hits.iter().filter(|(o, _)| *o == bx).collect();
+    assert_eq!(hits.len(), 1, "{:?}", push.hits);
+    let h = &hits[0].1;
+    assert!(
+        (h.impulse[0] + 0.075).abs() < 1e-12 && h.impulse[1] == 0.0 && h.impulse[2] == 0.0,
+        "{:?}",
+        h.impulse
+    );
+    assert!((h.window_s - 0.003).abs() < 1e-9, "the impulse spread over the 3 reports: {h:?}");
+    assert_eq!(s.stats().contacts_applied, 3);
+    assert!(push.inputs.iter().all(|i| matches!(i, Input::Contacts(_))) && push.inputs.len() == 3);
+}

@@ -19,7 +19,7 @@ comment (null if none), "comment" the rest of it. Exits 1 with a message on a pa
 
 Run with the provisioned environment:  . target/ros/env.sh && python3 tests/ros/check_msgs.py [MSG_DIR]
 (MSG_DIR default: the repository's msg/, package shatter; otherwise PKG/msg,
-package PKG, e.g. target/ros/venv/share/geometry_msgs/msg).
+package PKG, e.g. target/ros/venv/share/geometry_msgs/msg; or msg/ros/PKG).
 """
 
 import contextlib
@@ -35,8 +35,11 @@ def main() -> int:
     args = [a for a in sys.argv[1:] if a != "-v"]
     verbose = "-v" in sys.argv[1:]
     msg_dir = (pathlib.Path(args[0]) if args else root / "msg").resolve()
-    # share/<package>/msg (or the repository's msg/: shatter).
-    package = "shatter" if msg_dir == (root / "msg").resolve() else msg_dir.parent.name
+    # share/<package>/msg, msg/ros/<package> (or the repository's msg/: shatter).
+    if msg_dir == (root / "msg").resolve():
+        package = "shatter"
+    else:
+        package = msg_dir.parent.name if msg_dir.name == "msg" else msg_dir.name
     try:
         from rosidl_adapter.parser import parse_message_file
         from rosidl_adapter.msg import convert_msg_to_idl

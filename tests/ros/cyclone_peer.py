@@ -5,10 +5,15 @@ and IDL types), run inside a loopback-only netns.
 Publishes a shatter/Impact on rt/impacts once both sides have matched (1 s
 after our writer matched: a volatile sample sent before the node's reader
 matched is lost; re-sent after 20 s without an answer)
-and waits for the shatter/FractureEvent on rt/fracture_events. Prints
-"RESULT {json}" and exits 0; 1 on a timeout; 2 outside a loopback-only namespace.
+and waits for the shatter/FractureEvent on rt/fracture_events. With
+--contacts it publishes instead what a Gazebo contact sensor reports
+through ros_gz_bridge: a ros_gz_interfaces/Contacts on rt/contacts, one
+contact between `hammer::head::collision` and `shatter_demo::OBJECT::collision`
+at X,Y,Z whose force on the object is the impulse over 1 ms (one report of a
+1 ms simulator step). Prints "RESULT {json}" and exits 0; 1 on a timeout; 2
+outside a loopback-only namespace.
 
-  python3 tests/ros/cyclone_peer.py OBJECT X,Y,Z JX,JY,JZ [TIMEOUT_S]
+  python3 tests/ros/cyclone_peer.py OBJECT X,Y,Z JX,JY,JZ [TIMEOUT_S] [--contacts]
 """
 
 import dataclasses
@@ -26,8 +31,10 @@ def main():
         print(f"cyclone_peer.py: refusing to run outside a loopback-only namespace ({smoke.only_loopback()})",
               file=sys.stderr)
         return 2
-    obj, point, impulse = sys.argv[1], sys.argv[2], sys.argv[3]
-    timeout = float(sys.argv[4]) if len(sys.argv) > 4 else 60.0
+    contacts = "--contacts" in sys.argv
+    argv = [a for a in sys.argv if a != "--contacts"]
+    obj, point, impulse = argv[1], argv[2], argv[3]
+    timeout = float(argv[4]) if len(argv) > 4 else 60.0
     os.environ["CYCLONEDDS_URI"] = smoke.CYCLONE_CONFIG
     import cyclonedds.idl.types as t
     from cyclonedds.core import Policy, Qos
@@ -52,16 +59,77 @@ def main():
         location: Point
         energy: t.float64
 
+    # ros_gz_interfaces, as ros_gz_bridge publishes it (no wheel needed: IDL).
+    @dataclasses.dataclass
+    class Entity(IdlStruct, typename="ros_gz_interfaces::msg::dds_::Entity_"):
+        id: t.uint64
+        name: str
+        type: t.uint8
+
+    @dataclasses.dataclass
+    class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
+        data: str
+
+    @dataclasses.dataclass
+    class UInt32(IdlStruct, typename="std_msgs::msg::dds_::UInt32_"):
+        data: t.uint32
+
+    @dataclasses.dataclass
+    class Wrench(IdlStruct, typename="geometry_msgs::msg::dds_::Wrench_"):
+        force: Vector3
+        torque: Vector3
+
+    @dataclasses.dataclass
+    class JointWrench(IdlStruct, typename="ros_gz_interfaces::msg::dds_::JointWrench_"):
+        header: Header
+        body_1_name: String
+        body_1_id: UInt32
+        body_2_name: String
+        body_2_id: UInt32
+        body_1_wrench: Wrench
+        body_2_wrench: Wrench
+
+    @dataclasses.dataclass
+    class Contact(IdlStruct, typename="ros_gz_interfaces::msg::dds_::Contact_"):
+        collision1: Entity
+        collision2: Entity
+        positions: t.sequence[Vector3]
+        normals: t.sequence[Vector3]
+        depths: t.sequence[t.float64]
+        wrenches: t.sequence[JointWrench]
+
+    @dataclasses.dataclass
+    class Contacts(IdlStruct, typename="ros_gz_interfaces::msg::dds_::Contacts_"):
+        header: Header
+        contacts: t.sequence[Contact]
+
     qos = Qos(Policy.Reliability.Reliable(duration(seconds=1)), Policy.Durability.Volatile,
               Policy.History.KeepLast(10))
     dp = DomainParticipant(int(os.environ.get("ROS_DOMAIN_ID", "0")))
-    writer = DataWriter(dp, Topic(dp, "rt/impacts", Impact, qos=qos), qos=qos)
     reader = DataReader(dp, Topic(dp, "rt/fracture_events", FractureEvent, qos=qos), qos=qos)
     p = [float(v) for v in point.split(",")]
     j = [float(v) for v in impulse.split(",")]
-    sample = Impact(header=Header(stamp=Time(sec=0, nanosec=0), frame_id="world"), object=obj,
-                    point=Point(x=p[0], y=p[1], z=p[2]), impulse=Vector3(x=j[0], y=j[1], z=j[2]),
-                    duration=0.0, radius=0.0)
+    stamp = Time(sec=0, nanosec=0)
+    if contacts:
+        writer = DataWriter(dp, Topic(dp, "rt/contacts", Contacts, qos=qos), qos=qos)
+        zero = Vector3(x=0.0, y=0.0, z=0.0)
+        force = Vector3(x=j[0] / 1e-3, y=j[1] / 1e-3, z=j[2] / 1e-3)
+        wrench = JointWrench(header=Header(stamp=stamp, frame_id=""),
+                             body_1_name=String(data="hammer::head"), body_1_id=UInt32(data=11),
+                             body_2_name=String(data=f"shatter_demo::{obj}"), body_2_id=UInt32(data=12),
+                             body_1_wrench=Wrench(force=Vector3(x=-force.x, y=-force.y, z=-force.z), torque=zero),
+                             body_2_wrench=Wrench(force=force, torque=zero))
+        contact = Contact(collision1=Entity(id=21, name="hammer::head::collision", type=5),
+                          collision2=Entity(id=22, name=f"shatter_demo::{obj}::collision", type=5),
+                          positions=[Vector3(x=p[0], y=p[1], z=p[2])], normals=[Vector3(x=0.0, y=0.0, z=1.0)],
+                          depths=[1e-4], wrenches=[wrench])
+        sample = Contacts(header=Header(stamp=stamp, frame_id="shatter_demo::hammer::head::contact_sensor"),
+                          contacts=[contact])
+    else:
+        writer = DataWriter(dp, Topic(dp, "rt/impacts", Impact, qos=qos), qos=qos)
+        sample = Impact(header=Header(stamp=stamp, frame_id="world"), object=obj,
+                        point=Point(x=p[0], y=p[1], z=p[2]), impulse=Vector3(x=j[0], y=j[1], z=j[2]),
+                        duration=0.0, radius=0.0)
     t0 = time.monotonic()
     deadline = t0 + timeout
     out = {"matched": False, "events": []}
