@@ -291,6 +291,8 @@ struct Outbox {
     /// Bytes of the batches in `geometry` (the marker thread subtracts
     /// what it took).
     queued: Arc<AtomicUsize>,
+    /// `markers` has a subscriber (the executor polls the graph).
+    markers_wanted: Arc<AtomicBool>,
 }
 
 impl Outbox {
@@ -389,7 +391,7 @@ fn publish_loop(p: Publishers, rx: Receiver<Outgoing>, counters: Arc<Counters>) 
 /// [`MARKER_BYTES_PER_S`]. Batches waiting behind a later snapshot are
 /// skipped: the snapshot redraws the whole scene.
 fn marker_loop(
-    p: ros2_client::Publisher<msgs::MarkerArray>,
+    p: &ros2_client::Publisher<msgs::MarkerArray>,
     rx: Receiver<Vec<msgs::MarkerArray>>,
     queued: Arc<AtomicUsize>,
     counters: Arc<Counters>,
@@ -655,6 +657,8 @@ fn sim_loop_inner(
                 session.warn_rejected(&why);
             }
         }
+        // Markers cost nothing while nobody subscribes and nothing records.
+        session.set_markers_wanted(rec.is_some() || out.markers_wanted.load(Ordering::Relaxed));
         let res = session.step()?;
         if let Some(r) = rec.as_mut() {
             let t_in = session.stamp_at(res.start).nanos();
@@ -867,13 +871,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let resolve = |n: &str| names.resolve(n).map_err(RosError::Args);
     let volatile = qos(Durability::Volatile, 10);
     let latched = qos(Durability::TransientLocal, 10);
-    let markers = publisher::<msgs::MarkerArray>(
+    let markers = Arc::new(publisher::<msgs::MarkerArray>(
         &mut node,
         &resolve("markers")?,
         "visualization_msgs",
         "MarkerArray",
         qos(Durability::TransientLocal, session_params.marker_history),
-    )?;
+    )?);
     let pubs = Publishers {
         fragments: publisher(
             &mut node,
@@ -966,7 +970,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let (state_tx, state_rx) = mpsc::sync_channel::<Outgoing>(opts.queue.max(1));
     let (geometry_tx, geometry_rx) = mpsc::sync_channel::<Vec<msgs::MarkerArray>>(opts.queue.max(1));
     let queued = Arc::new(AtomicUsize::new(0));
-    let out_tx = Outbox { state: state_tx, geometry: geometry_tx, queued: queued.clone() };
+    let markers_wanted = Arc::new(AtomicBool::new(false));
+    let out_tx = Outbox {
+        state: state_tx,
+        geometry: geometry_tx,
+        queued: queued.clone(),
+        markers_wanted: markers_wanted.clone(),
+    };
     let (in_tx, in_rx) = mpsc::sync_channel::<Input>(256);
     let pc = counters.clone();
     let publisher_thread = thread::Builder::new()
@@ -976,7 +986,10 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let mc = counters.clone();
     let marker_thread = thread::Builder::new()
         .name("shatter-markers".into())
-        .spawn(move || marker_loop(markers, geometry_rx, queued, mc))
+        .spawn({
+            let markers = markers.clone();
+            move || marker_loop(&markers, geometry_rx, queued, mc)
+        })
         .map_err(|e| RosError::Thread(e.to_string()))?;
     let clock_ns = Arc::new(AtomicU64::new(0));
     let pace = if fast {
@@ -1108,8 +1121,11 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         }
     };
     let sim_watch = async {
-        // The simulation thread ending on its own (an error) stops the node too.
+        // The simulation thread ending on its own (an error) stops the node
+        // too. Meanwhile: whether `markers` has subscribers (without any,
+        // the simulation builds no geometry).
         while !sim_thread.is_finished() {
+            markers_wanted.store(markers.get_subscription_count(&node) > 0, Ordering::Relaxed);
             smol::Timer::after(Duration::from_millis(50)).await;
         }
         "simulation ended".to_string()
@@ -1135,7 +1151,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     marker_thread.join().map_err(|_| RosError::Thread("marker thread panicked".into()))?;
     // The node first (its drop stops the spinner, still owned by the
     // executor), then the executor, then the DDS participant.
-    drop((impacts, projectiles, description, clock_sub, reset));
+    drop((impacts, projectiles, contacts, description, clock_sub, reset, markers));
     drop(node);
     drop(executor);
     drop(context);

@@ -373,6 +373,9 @@ pub struct Stats {
     pub fractures: u64,
     /// Session steps.
     pub steps: u64,
+    /// Steps whose changes drew no markers because nobody wanted them
+    /// ([`Session::set_markers_wanted`]).
+    pub marker_changes_skipped: u64,
     /// Single markers over [`MAX_MARKER_BYTES`] (sent anyway, each alone
     /// in its message).
     pub oversized: u64,
@@ -404,6 +407,7 @@ impl std::ops::AddAssign<&Stats> for Stats {
             oversized,
             marker_snapshots,
             marker_history_overflows,
+            marker_changes_skipped,
         } = s;
         self.impacts_received += impacts_received;
         self.impacts_rejected += impacts_rejected;
@@ -421,6 +425,7 @@ impl std::ops::AddAssign<&Stats> for Stats {
         self.oversized += oversized;
         self.marker_snapshots += marker_snapshots;
         self.marker_history_overflows += marker_history_overflows;
+        self.marker_changes_skipped += marker_changes_skipped;
     }
 }
 
@@ -500,6 +505,8 @@ pub struct Session {
     projectile_markers: Vec<(u32, Marker)>,
     next_projectile_marker: i32,
     marker_log: MarkerLog,
+    /// Someone wants markers (see [`Session::set_markers_wanted`]).
+    markers_wanted: bool,
     queue: Vec<(Input, Valid)>,
     substeps: u64,
     last_fragments: f64,
@@ -581,6 +588,7 @@ impl Session {
             projectile_markers: vec![],
             next_projectile_marker: 0,
             marker_log: MarkerLog::new(),
+            markers_wanted: true,
             queue: vec![],
             substeps,
             last_fragments: f64::NEG_INFINITY,
@@ -800,10 +808,15 @@ impl Session {
         // Markers: broken objects' fragments replace the object; projectiles
         // launched get a sphere, retired ones are deleted.
         let mut markers = vec![];
-        for &i in &changed {
-            markers.extend(self.object_markers(i, now, true));
+        let spheres = self.projectile_markers(&launched, now);
+        if self.markers_wanted {
+            for &i in &changed {
+                markers.extend(self.object_markers(i, now, true));
+            }
+            markers.extend(spheres);
+        } else if !changed.is_empty() || !spheres.is_empty() {
+            self.stats.marker_changes_skipped += 1;
         }
-        markers.extend(self.projectile_markers(&launched, now));
         res.changed = !changed.is_empty() || !launched.is_empty();
         let refresh = res.time - self.last_tf >= self.params.tf_refresh - 1e-9;
         let tf = self.tf(now, refresh || !changed.is_empty() || !launched.is_empty());
@@ -819,7 +832,7 @@ impl Session {
         }
         res.out.extend(events.into_iter().map(Outgoing::Event));
         // Geometry last: the frames it is drawn in are out first.
-        if !markers.is_empty() || self.marker_log.due() {
+        if self.markers_wanted && (!markers.is_empty() || self.marker_log.due()) {
             res.out.extend(self.marker_messages(markers, now).into_iter().map(Outgoing::Markers));
         }
         if self.params.clock {
@@ -1245,6 +1258,17 @@ impl Session {
                 .map(|(_, m)| Marker { header: header(&m.header.frame_id, stamp), ..m.clone() }),
         );
         out
+    }
+
+    /// Whether anyone wants markers (the node: a `markers` subscriber or a
+    /// recording). While not, steps build no geometry (a break costs no
+    /// marker work); when wanted again, the next step sends a snapshot.
+    /// On by default.
+    pub fn set_markers_wanted(&mut self, wanted: bool) {
+        if wanted && !self.markers_wanted {
+            self.marker_log.request();
+        }
+        self.markers_wanted = wanted;
     }
 
     /// Asks for a marker snapshot at the next step (the transport lost a

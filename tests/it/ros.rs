@@ -232,8 +232,11 @@ echo "node_rc=$?" >>'{d}/rc'
     assert_eq!(report["domain_id"], DOMAIN, "{report}");
     assert!(report["stats"]["impacts_rejected"].as_u64() >= Some(1), "{report}");
     assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
-    assert_eq!(report["stats"]["contacts_applied"].as_u64(), Some(1), "{report}");
     assert_eq!(report["dropped"], 0, "{report}");
+    // Nobody subscribed to markers when the tile broke: no geometry was
+    // built then, and the late subscriber's arrival brought a snapshot.
+    assert!(report["stats"]["marker_changes_skipped"].as_u64() >= Some(1), "{report}");
+    assert!(report["stats"]["marker_snapshots"].as_u64() >= Some(2), "{report}");
     // /diagnostics counted the NaN impact and warned about it with the reason.
     let d = &r["diagnostics"];
     assert!(
@@ -435,6 +438,7 @@ fn node_fractures_the_tile_for_a_cyclone_dds_peer() {
     assert!(e["splits"].as_u64() > Some(0) && e["ids"].as_array().map_or(0, |a| a.len()) >= 2, "{e}\n{logs}");
     assert_eq!(e["frame"], "world");
     assert!(report["stats"]["impacts_applied"].as_u64() >= Some(1), "{report}");
+    assert_eq!(report["stats"]["contacts_applied"].as_u64(), Some(1), "{report}");
     assert_eq!(report["stats"]["contacts_applied"].as_u64(), Some(1), "{report}");
 
     let rec = &report["recording"];

@@ -390,3 +390,30 @@ fn contact_reports_above_the_force_threshold_become_one_impact_per_object_and_st
     assert_eq!(s.stats().contacts_applied, 3);
     assert!(push.inputs.iter().all(|i| matches!(i, Input::Contacts(_))) && push.inputs.len() == 3);
 }
+
+/// Markers nobody wants cost nothing: while off, changes build no
+/// geometry; once wanted, the next step sends a snapshot of the scene as
+/// it is.
+#[test]
+fn markers_nobody_wants_are_not_built_and_a_snapshot_follows_when_wanted() {
+    let mut s = session(1e-3);
+    let mut out = s.start();
+    s.set_markers_wanted(false);
+    for k in 0..3 {
+        let mut p = ball_at_tile(&s);
+        p.position.z += 1.0 + k as f64;
+        p.velocity.z = 1.0;
+        s.submit(Input::Projectile(p)).unwrap();
+        let r = s.step().unwrap();
+        assert!(marker_messages(&r.out).is_empty(), "step {k} drew markers nobody wants");
+        out.extend(r.out);
+    }
+    assert_eq!(s.stats().marker_changes_skipped, 3);
+    s.set_markers_wanted(true);
+    let r = s.step().unwrap();
+    let m = marker_messages(&r.out);
+    assert!(!m.is_empty() && shatter::session::is_snapshot(m[0]), "no snapshot once wanted");
+    out.extend(r.out);
+    assert_eq!(s.world.projectiles.len(), 3);
+    check_marker_history(&s, &out, s.params.marker_history);
+}
