@@ -529,11 +529,11 @@ fn init_logging(g: &Global) {
         let dds = if g.verbose >= 2 { level } else { "error" };
         tracing_subscriber::EnvFilter::new(format!("shatter={level},rustdds={dds},{level}"))
     });
-    let _ = tracing_subscriber::fmt()
-        .with_env_filter(filter)
-        .with_writer(std::io::stderr)
-        .with_target(false)
-        .try_init();
+    use tracing_subscriber::{layer::SubscriberExt, util::SubscriberInitExt, Layer};
+    let stderr =
+        tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_target(false).with_filter(filter);
+    // The node's /rosout (idle unless `shatter node` runs).
+    let _ = tracing_subscriber::registry().with(stderr).with(shatter::ros::rosout::layer()).try_init();
 }
 
 fn json<T: serde::Serialize>(v: &T) -> Result<String, Error> {

@@ -46,6 +46,7 @@ use smol::stream::StreamExt;
 
 pub mod args;
 pub mod params;
+pub mod rosout;
 
 use crate::session::{Input, Outgoing, Session, SessionParams, Stats};
 use crate::{config::Config, msgs, world::WorldParams, Error};
@@ -1040,6 +1041,8 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         if localhost { " (loopback only)" } else { "" },
     );
     let executor = smol::LocalExecutor::new();
+    let logger = format!("{}.{}", names.namespace.trim_matches('/').replace('/', "."), names.node);
+    let rosout = rosout::Forwarder::start(&node, logger.trim_start_matches('.').to_string());
     let spinner = node.spinner().map_err(setup("spinner"))?;
     executor
         .spawn(async move {
@@ -1151,6 +1154,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     marker_thread.join().map_err(|_| RosError::Thread("marker thread panicked".into()))?;
     // The node first (its drop stops the spinner, still owned by the
     // executor), then the executor, then the DDS participant.
+    drop(rosout);
     drop((impacts, projectiles, contacts, description, clock_sub, reset, markers));
     drop(node);
     drop(executor);

@@ -237,6 +237,21 @@ echo "node_rc=$?" >>'{d}/rc'
     // built then, and the late subscriber's arrival brought a snapshot.
     assert!(report["stats"]["marker_changes_skipped"].as_u64() >= Some(1), "{report}");
     assert!(report["stats"]["marker_snapshots"].as_u64() >= Some(2), "{report}");
+    // /rosout: the node's own log lines, as an rclcpp node's (logger name
+    // "shatter"): the warning about the NaN impact, the hit's INFO line.
+    let rosout = r["rosout"].as_array().expect("rosout");
+    assert!(
+        rosout
+            .iter()
+            .any(|l| l["level"] == 30 && l["msg"].as_str().is_some_and(|m| m.contains("input rejected"))),
+        "no rejection warning on /rosout: {rosout:?}"
+    );
+    assert!(
+        rosout
+            .iter()
+            .any(|l| l["level"] == 20 && l["msg"].as_str().is_some_and(|m| m.contains("'tile' hit"))),
+        "no hit line on /rosout: {rosout:?}"
+    );
     // /diagnostics counted the NaN impact and warned about it with the reason.
     let d = &r["diagnostics"];
     assert!(

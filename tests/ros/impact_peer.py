@@ -52,6 +52,7 @@ def main():
     from tf2_msgs.msg import TFMessage
     from visualization_msgs.msg import MarkerArray
     from diagnostic_msgs.msg import DiagnosticArray
+    from rcl_interfaces.msg import Log
 
     def qos(durability=DurabilityPolicy.VOLATILE):
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -59,7 +60,7 @@ def main():
 
     rclpy.init()
     node = rclpy.create_node("shatter_impact_peer")
-    got = {"events": [], "fragments": [], "tf": set(), "markers": [], "diagnostics": {}, "warnings": []}
+    got = {"events": [], "fragments": [], "tf": set(), "markers": [], "diagnostics": {}, "warnings": [], "rosout": []}
     t = {}
 
     def on_event(m):
@@ -87,6 +88,10 @@ def main():
             if got["diagnostics"][st.name]["level"] > 0:
                 got["warnings"].append({"name": st.name, "message": st.message})
 
+    def on_rosout(m):
+        if m.name == "shatter":
+            got["rosout"].append({"level": int(m.level), "msg": m.msg, "file": m.file, "line": int(m.line)})
+
     def on_markers(m):
         t.setdefault("markers", time.monotonic())
         t["markers_last"] = time.monotonic()
@@ -98,7 +103,8 @@ def main():
     subs = [node.create_subscription(FractureEvent, "/fracture_events", on_event, qos()),
             node.create_subscription(FragmentArray, "/fragments", on_fragments, qos()),
             node.create_subscription(TFMessage, "/tf", on_tf, qos()),
-            node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, qos())]
+            node.create_subscription(DiagnosticArray, "/diagnostics", on_diagnostics, qos()),
+            node.create_subscription(Log, "/rosout", on_rosout, qos())]
     pub = node.create_publisher(Impact, "/impacts", qos())
     deadline = time.monotonic() + args.timeout
 
@@ -151,6 +157,7 @@ def main():
     spin_until(lambda: rej() >= 1, time.monotonic() + 5.0)
     out["diagnostics"] = got["diagnostics"]
     out["diagnostic_warnings"] = got["warnings"]
+    out["rosout"] = got["rosout"][:200]
     print("RESULT " + json.dumps(out), flush=True)
     del late, subs
     node.destroy_node()
