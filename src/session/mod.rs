@@ -452,12 +452,36 @@ pub struct StepOutput {
     pub changed: bool,
 }
 
+/// What contact reports did to one object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Press {
+    /// Impulse, N*s.
+    impulse: V3,
+    /// Contact points weighted by their force magnitudes, m*N.
+    weighted: V3,
+    /// Sum of those magnitudes, N.
+    weight: f64,
+    /// Reports summed.
+    reports: u32,
+}
+
+impl Press {
+    const NONE: Press =
+        Press { impulse: V3::new(0.0, 0.0, 0.0), weighted: V3::new(0.0, 0.0, 0.0), weight: 0.0, reports: 0 };
+
+    fn add(&mut self, o: &Press) {
+        self.impulse += o.impulse;
+        self.weighted += o.weighted;
+        self.weight += o.weight;
+        self.reports += o.reports;
+    }
+}
+
 /// A validated input in the world frame.
 #[derive(Debug, Clone, PartialEq)]
 enum Valid {
-    /// Per intact object a report pressed on: impulse (N*s) and the
-    /// force-weighted sum of the contact points (weights in N).
-    Contacts(Vec<(usize, V3, V3, f64)>),
+    /// Per intact object a report pressed on (object index, press).
+    Contacts(Vec<(usize, Press)>),
     Impact {
         object: usize,
         point: P3,
@@ -721,29 +745,20 @@ impl Session {
         let mut changed: Vec<usize> = vec![];
         let mut launched = vec![];
         // Contact reports of this step, summed per object (object order).
-        let mut pressed: std::collections::BTreeMap<usize, (V3, V3, f64, u32)> = Default::default();
+        let mut pressed: std::collections::BTreeMap<usize, Press> = Default::default();
         for (input, v) in std::mem::take(&mut self.queue) {
             match v {
                 Valid::Contacts(per_object) => {
-                    for (object, impulse, weighted, weight) in per_object {
-                        let e = pressed.entry(object).or_insert((V3::zeros(), V3::zeros(), 0.0, 0));
-                        e.0 += impulse;
-                        e.1 += weighted;
-                        e.2 += weight;
-                        e.3 += 1;
+                    for (object, p) in per_object {
+                        pressed.entry(object).or_insert(Press::NONE).add(&p);
                     }
                 }
                 Valid::Impact { object, point, impulse, duration, radius } => {
-                    let t = Instant::now();
-                    if let Some(hit) = self.world.impact_spread(object, point, impulse, duration, radius)? {
-                        self.stats.impacts_applied += 1;
-                        res.hits.push((object, hit));
-                    } else {
+                    if !self.apply_impact(&mut res, object, point, impulse, duration, radius)? {
                         self.stats.impacts_rejected += 1;
                         let why = Rejected::Broken(self.world.objects[object].name.clone());
                         self.warn_rejected(&why);
                     }
-                    res.fracture_s += t.elapsed().as_secs_f64();
                 }
                 Valid::Projectile { position, velocity, mass, radius } => {
                     let p = self.world.launch(position, velocity, mass, radius)?;
@@ -754,25 +769,15 @@ impl Session {
             res.inputs.push(input);
         }
         // Each object pressed on: one impact at the force-weighted contact
-        // point, over the reports' time.
-        for (object, (impulse, weighted, weight, reports)) in pressed {
-            if self.world.objects[object].body.is_none() {
-                continue; // broken by an earlier input of this step
-            }
+        // point, over the reports' time (an object broken by an earlier
+        // input of this step takes none).
+        for (object, p) in pressed {
             let l = &self.params.limits;
-            let impulse = if impulse.norm() > l.max_impulse {
-                impulse * (l.max_impulse / impulse.norm())
-            } else {
-                impulse
-            };
-            let point = P3::from(weighted / weight);
-            let duration = (reports as f64 * self.params.contacts.report_time).min(l.max_duration);
-            let t = Instant::now();
-            if let Some(hit) = self.world.impact_spread(object, point, impulse, duration, l.default_radius)? {
-                self.stats.impacts_applied += 1;
-                res.hits.push((object, hit));
-            }
-            res.fracture_s += t.elapsed().as_secs_f64();
+            let n = p.impulse.norm();
+            let impulse = if n > l.max_impulse { p.impulse * (l.max_impulse / n) } else { p.impulse };
+            let duration = (p.reports as f64 * self.params.contacts.report_time).min(l.max_duration);
+            let (point, radius) = (P3::from(p.weighted / p.weight), l.default_radius);
+            self.apply_impact(&mut res, object, point, impulse, duration, radius)?;
         }
         for _ in 0..self.substeps {
             let s = self.world.step()?;
@@ -808,14 +813,18 @@ impl Session {
         // Markers: broken objects' fragments replace the object; projectiles
         // launched get a sphere, retired ones are deleted.
         let mut markers = vec![];
+        // (None while nobody wants them; none when a snapshot is due
+        // anyway: it draws the changes too.)
         let spheres = self.projectile_markers(&launched, now);
-        if self.markers_wanted {
+        if !self.markers_wanted {
+            if !changed.is_empty() || !spheres.is_empty() {
+                self.stats.marker_changes_skipped += 1;
+            }
+        } else if !self.marker_log.due() {
             for &i in &changed {
                 markers.extend(self.object_markers(i, now, true));
             }
             markers.extend(spheres);
-        } else if !changed.is_empty() || !spheres.is_empty() {
-            self.stats.marker_changes_skipped += 1;
         }
         res.changed = !changed.is_empty() || !launched.is_empty();
         let refresh = res.time - self.last_tf >= self.params.tf_refresh - 1e-9;
@@ -980,6 +989,26 @@ impl Session {
         Ok(Valid::Impact { object, point, impulse, duration: m.duration, radius })
     }
 
+    /// Simulates an impact on object `object` into `res` (its hit and
+    /// wall time); false if the object is already broken.
+    fn apply_impact(
+        &mut self,
+        res: &mut StepOutput,
+        object: usize,
+        point: P3,
+        impulse: V3,
+        duration: f64,
+        radius: f64,
+    ) -> Result<bool, Error> {
+        let t = Instant::now();
+        let hit = self.world.impact_spread(object, point, impulse, duration, radius)?;
+        res.fracture_s += t.elapsed().as_secs_f64();
+        let Some(hit) = hit else { return Ok(false) };
+        self.stats.impacts_applied += 1;
+        res.hits.push((object, hit));
+        Ok(true)
+    }
+
     /// A contact report: per intact object it names (a `::`-separated part
     /// of a collision's scoped name, `model::link::collision`), the force
     /// on it summed over the contact points; objects pressed with at least
@@ -999,7 +1028,7 @@ impl Session {
             }
         }
         let dt = self.params.contacts.report_time;
-        let mut per_object: Vec<(usize, V3, V3, f64)> = vec![];
+        let mut per_object: Vec<(usize, Press)> = vec![];
         for c in &m.contacts {
             let mut used = false;
             for (side, entity) in [(0, &c.collision1), (1, &c.collision2)] {
@@ -1017,13 +1046,10 @@ impl Session {
                     continue;
                 }
                 used = true;
+                let p = Press { impulse: force * dt, weighted, weight, reports: 0 };
                 match per_object.iter_mut().find(|e| e.0 == object) {
-                    Some(e) => {
-                        e.1 += force * dt;
-                        e.2 += weighted;
-                        e.3 += weight;
-                    }
-                    None => per_object.push((object, force * dt, weighted, weight)),
+                    Some(e) => e.1.add(&p),
+                    None => per_object.push((object, Press { reports: 1, ..p })),
                 }
             }
             if used {

@@ -49,6 +49,7 @@ def main():
     Impact = types["/shatter/impact"]
     Header, Point, Vector3 = (Impact.__annotations__[k] for k in ("header", "point", "impulse"))
     Time = Header.__annotations__["stamp"]
+    String = types["/chatter"]  # std_msgs/String
 
     @dataclasses.dataclass
     class FractureEvent(IdlStruct, typename="shatter::msg::dds_::FractureEvent_"):
@@ -65,10 +66,6 @@ def main():
         id: t.uint64
         name: str
         type: t.uint8
-
-    @dataclasses.dataclass
-    class String(IdlStruct, typename="std_msgs::msg::dds_::String_"):
-        data: str
 
     @dataclasses.dataclass
     class UInt32(IdlStruct, typename="std_msgs::msg::dds_::UInt32_"):
