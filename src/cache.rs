@@ -324,6 +324,10 @@ pub fn key(query: &ShellQuery<'_>) -> [u8; HASH] {
             put_f64(&mut w, l);
         }
         Resolution::Input => w.push(2),
+        Resolution::Edges(n) => {
+            w.push(3);
+            put_f64(&mut w, n);
+        }
     }
     // Every field, by destructuring: a new parameter does not compile until
     // it is part of the key.

@@ -432,6 +432,23 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// Mesh resolution against cost and crack impulse: the bundled scene's
+    /// breakable objects at several edge counts across their diagonal.
+    Resolution {
+        /// Edges across each object's bounding-box diagonal (the default
+        /// resolution is 40).
+        #[arg(long, value_delimiter = ',', default_values_t = [16.0f64, 25.0, 32.0, 40.0, 50.0])]
+        edges: Vec<f64>,
+        /// Objects of the bundled scene.
+        #[arg(long, value_delimiter = ',', default_values_t = ["vase".to_string(), "glass".into(), "tile".into(), "box".into()])]
+        objects: Vec<String>,
+        /// Longest simulated time per trial (a trial stops at its first split), s.
+        #[arg(long, default_value_t = 0.001)]
+        time: f64,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Breaking-impulse convergence: the 20 x 20 cm x 8 mm ceramic tile hit at
     /// its centre, over mesh resolution and time step.
     Convergence {
@@ -796,6 +813,15 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("{}", json(&rows)?);
             } else {
                 emit!("{}", app::fracture_bench::table2_table(&rows));
+            }
+        }
+        Command::Bench { which: Bench::Resolution { edges, objects, time, json: as_json } } => {
+            let cfg = g.config()?;
+            let rows = app::fracture_bench::resolution_study(&cfg, &objects, &edges, time, tty)?;
+            if as_json {
+                emitln!("{}", json(&rows)?);
+            } else {
+                emit!("{}", app::fracture_bench::resolution_table(&rows));
             }
         }
         Command::Bench { which: Bench::Region { margins, grow, contact, time, json: as_json } } => {

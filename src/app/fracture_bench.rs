@@ -688,3 +688,194 @@ pub fn region_table(rows: &[RegionRow]) -> String {
     }
     s
 }
+
+/// One row of the resolution study (`shatter bench resolution`).
+#[derive(Debug, Clone, Serialize)]
+pub struct ResolutionRow {
+    /// Object of the bundled scene.
+    pub object: String,
+    /// Edges across the bounding-box diagonal asked for, unitless.
+    pub edges: f64,
+    /// Whether this is the default ([`Resolution::Auto`]).
+    pub default: bool,
+    /// Edge-length target, m (max(diagonal / edges, 2 * thickness)).
+    pub target: f64,
+    /// Vertices of S.
+    pub vertices: usize,
+    /// Mass points and springs of the spring model.
+    pub points: usize,
+    /// Springs.
+    pub springs: usize,
+    /// Stable step at the start (the substep is 0.9 of it), s.
+    pub critical_dt: f64,
+    /// Smallest impulse that starts a crack (the first vertex split) within
+    /// the window, N*s (bisection to 1%).
+    pub crack_impulse: f64,
+    /// Change of the crack impulse against the finest row of the object, %.
+    pub change_pct: f64,
+    /// Wall time per simulated millisecond of spring window, over every
+    /// trial of the bisection, s.
+    pub wall_per_ms: f64,
+}
+
+/// The hits of the resolution study: each breakable object of the bundled
+/// scene, hit where and from where the demo's experiment hits it (a point
+/// near its surface, m, and a unit direction).
+fn demo_hits() -> [(&'static str, P3, V3); 4] {
+    [
+        ("vase", P3::new(0.25, 0.15, 0.775), V3::x()),
+        ("glass", P3::new(0.08, 0.2, 0.8236), -V3::x()),
+        ("tile", P3::new(-0.3, -0.15, 0.758), -V3::z()),
+        ("box", P3::new(0.325, -0.2, 0.79), -V3::x()),
+    ]
+}
+
+/// The resolution study: each breakable object of the bundled scene, as the
+/// world prepares it (its material, thickness, layer choice and
+/// large-fragment cracks), free in space, at each of `edges` edges across its
+/// diagonal ([`Resolution::Edges`]). For each: the model's size, its stable
+/// step, the impulse that first cracks it (spread over the world's contact
+/// radius and time, in the demo's direction; a window of `time` s) and the
+/// wall time a millisecond of window costs.
+pub fn resolution_study(
+    config: &Config,
+    objects: &[String],
+    edges: &[f64],
+    time: f64,
+    progress: bool,
+) -> Result<Vec<ResolutionRow>, Error> {
+    use crate::world::World;
+    if let Some(o) = objects.iter().find(|o| !demo_hits().iter().any(|h| h.0 == o.as_str())) {
+        return Err(crate::config::ConfigError::Invalid {
+            file: "command line".into(),
+            key: "--objects".into(),
+            message: format!("'{o}' is not a breakable object of the bundled scene (vase, glass, tile, box)"),
+        }
+        .into());
+    }
+    let hits: Vec<_> = demo_hits().into_iter().filter(|h| objects.iter().any(|o| o == h.0)).collect();
+    let bar = if progress {
+        indicatif::ProgressBar::new((hits.len() * edges.len()) as u64)
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut rows: Vec<ResolutionRow> = vec![];
+    let store = crate::cache::open(config);
+    for &(name, at, dir) in &hits {
+        let first = rows.len();
+        for &n in edges {
+            bar.set_message(format!("{name}: {n} edges"));
+            let mut cfg = config.clone();
+            cfg.session.world.setup.resolution = Resolution::Edges(n);
+            let params = cfg.session.world.clone();
+            let scene = scene::load(&crate::app::default_scene(), &cfg)?;
+            let world = World::with_store(&scene, &cfg, &params, store.clone())?;
+            let Some(i) = world.find(name) else { continue };
+            let pose = nalgebra::Isometry3::identity();
+            let b = world.breakable(i, &pose)?;
+            let diag = b.shell.outer.aabb().diagonal();
+            let target = Resolution::Edges(n).target(diag, world.objects[i].thickness)?.unwrap_or(0.0);
+            let (vertices, points, springs, critical_dt) =
+                (b.sim.model.outer, b.sim.model.points, b.sim.model.a.len(), b.sim.model.critical_dt());
+            let point = b.nearest_surface_point(at);
+            let (mut wall, mut simulated) = (0.0, 0.0);
+            let mut cracks = |j: f64| -> Result<bool, Error> {
+                let mut obj = world.breakable(i, &pose)?;
+                let loads = Loads {
+                    impulses: vec![Impulse {
+                        point: point.into(),
+                        impulse: (dir * j).into(),
+                        radius: params.contact_radius,
+                        start: 0.0,
+                        duration: params.contact_time,
+                    }],
+                    ..Default::default()
+                };
+                let t0 = std::time::Instant::now();
+                let mut cracked = false;
+                for _ in 0..20 {
+                    obj.advance(time / 20.0, &loads)?;
+                    if obj.fracture.stats.splits > 0 {
+                        cracked = true;
+                        break;
+                    }
+                }
+                wall += t0.elapsed().as_secs_f64();
+                simulated += obj.sim.state.time;
+                Ok(cracked)
+            };
+            let (mut lo, mut hi) = (0.0, 0.01);
+            while !cracks(hi)? {
+                lo = hi;
+                hi *= 2.0;
+                if hi > 1e4 {
+                    break;
+                }
+            }
+            if lo == 0.0 {
+                lo = hi / 2.0;
+                while lo > 1e-9 && cracks(lo)? {
+                    hi = lo;
+                    lo /= 2.0;
+                }
+            }
+            while hi / lo > 1.01 {
+                let mid = (lo * hi).sqrt();
+                if cracks(mid)? {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            rows.push(ResolutionRow {
+                object: name.into(),
+                edges: n,
+                default: n == crate::pipeline::AUTO_EDGES,
+                target,
+                vertices,
+                points,
+                springs,
+                critical_dt,
+                crack_impulse: hi,
+                change_pct: 0.0,
+                wall_per_ms: wall / (simulated * 1e3).max(1e-12),
+            });
+            bar.inc(1);
+        }
+        // Against the finest (most edges) row of this object.
+        let finest = rows[first..]
+            .iter()
+            .max_by(|a, b| a.edges.total_cmp(&b.edges))
+            .map(|r| r.crack_impulse)
+            .unwrap_or(f64::NAN);
+        for r in &mut rows[first..] {
+            r.change_pct = (r.crack_impulse / finest - 1.0) * 100.0;
+        }
+    }
+    bar.finish_and_clear();
+    Ok(rows)
+}
+
+/// Markdown table of the resolution study.
+pub fn resolution_table(rows: &[ResolutionRow]) -> String {
+    let mut s = String::from(
+        "| object | edges across | target edge mm | vertices | points / springs | stable step s | crack impulse N*s | change vs finest | wall s per ms of window |\n|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for r in rows {
+        s += &format!(
+            "| {} | {}{} | {:.1} | {} | {} / {} | {:.2e} | {:.4} | {:+.1}% | {:.2} |\n",
+            r.object,
+            r.edges,
+            if r.default { " (default)" } else { "" },
+            r.target * 1e3,
+            r.vertices,
+            r.points,
+            r.springs,
+            r.critical_dt,
+            r.crack_impulse,
+            r.change_pct,
+            r.wall_per_ms
+        );
+    }
+    s
+}

@@ -265,10 +265,11 @@ pub fn prepare(name: &str, raw: &TriMesh, opts: &MeshOptions) -> Result<Prepared
 }
 
 /// The automatic edge-length target, m, of a breakable object of
-/// bounding-box diagonal `diagonal` and shell thickness `thickness` (m):
-/// max(diagonal / 40, 2 * thickness). Primitives of breakable links are
+/// bounding-box diagonal `diagonal` and shell thickness `thickness` (m),
+/// with about `edges` edges across the diagonal (unitless):
+/// max(diagonal / edges, 2 * thickness). Primitives of breakable links are
 /// tessellated finer than this (target / 1.5) by the scene loader, and
 /// `pipeline::Breakable` regularizes every mesh to it.
-pub fn auto_resolution(diagonal: f64, thickness: f64) -> f64 {
-    (diagonal / 40.0).max(2.0 * thickness)
+pub fn auto_resolution(diagonal: f64, thickness: f64, edges: f64) -> f64 {
+    (diagonal / edges).max(2.0 * thickness)
 }

@@ -33,14 +33,42 @@ use crate::{
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Resolution {
-    /// max(diagonal / 40, 2 * thickness): about 40 edges across the object,
-    /// never much finer than the shell is thick, m.
+    /// As `Edges(AUTO_EDGES)`: about 40 edges across the object's diagonal,
+    /// never much finer than the shell is thick.
     #[default]
     Auto,
+    /// max(diagonal / n, 2 * thickness), m: about n edges across the
+    /// object's bounding-box diagonal (`shatter bench resolution` measures
+    /// what n costs and what it changes).
+    Edges(f64),
     /// No edge longer than this, m.
     MaxEdge(f64),
     /// Keep the input tessellation.
     Input,
+}
+
+/// Edges across the diagonal of [`Resolution::Auto`], unitless.
+pub const AUTO_EDGES: f64 = 40.0;
+
+impl Resolution {
+    /// The edge-length target of an object of bounding-box diagonal
+    /// `diagonal` and shell thickness `thickness` (m), m; None: keep the
+    /// input. A non-positive or non-finite length or count is an error.
+    pub fn target(self, diagonal: f64, thickness: f64) -> Result<Option<f64>, Error> {
+        let bad = |what: String| Err(Error::Shell(shell::ShellError::Params(what)));
+        match self {
+            Resolution::Auto => Ok(Some(auto_resolution(diagonal, thickness, AUTO_EDGES))),
+            Resolution::Edges(n) if n > 0.0 && n.is_finite() => {
+                Ok(Some(auto_resolution(diagonal, thickness, n)))
+            }
+            Resolution::Edges(n) => {
+                bad(format!("resolution edges across the object must be positive, got {n}"))
+            }
+            Resolution::MaxEdge(l) if l > 0.0 && l.is_finite() => Ok(Some(l)),
+            Resolution::MaxEdge(l) => bad(format!("resolution edge length must be positive, got {l} m")),
+            Resolution::Input => Ok(None),
+        }
+    }
 }
 
 pub use crate::mesh::auto_resolution;
@@ -212,16 +240,7 @@ pub struct ThickShell {
 pub fn preprocess(mesh: &TriMesh, resolution: Resolution, params: &ShellParams) -> Result<TriMesh, Error> {
     let diag = mesh.aabb().diagonal();
     let thickness = if params.relative { params.thickness * diag } else { params.thickness };
-    let target = match resolution {
-        Resolution::Auto => Some(auto_resolution(diag, thickness)),
-        Resolution::MaxEdge(l) if l > 0.0 && l.is_finite() => Some(l),
-        Resolution::MaxEdge(l) => {
-            return Err(Error::Shell(shell::ShellError::Params(format!(
-                "resolution edge length must be positive, got {l} m"
-            ))))
-        }
-        Resolution::Input => None,
-    };
+    let target = resolution.target(diag, thickness)?;
     Ok(match target {
         Some(l) => regularize(mesh, 0.75 * l, 5),
         None => mesh.clone(),
@@ -449,6 +468,9 @@ impl Breakable {
         let start = self.sim.state.time;
         let end = start + max;
         let mut last_split = start;
+        // Splits per elastic transit (quiet / 5), for the debug log.
+        let bin = if quiet.is_finite() && quiet > 0.0 { quiet / 5.0 } else { max / 20.0 };
+        let mut timeline: Vec<usize> = vec![];
         while self.sim.state.time < end {
             let t = self.sim.state.time;
             if quiet.is_finite() && t >= load_end.max(last_split) + quiet {
@@ -460,11 +482,24 @@ impl Breakable {
             let r = self.advance(h, loads)?;
             if r.splits > 0 {
                 last_split = self.sim.state.time;
+                let k = ((last_split - start) / bin) as usize;
+                if timeline.len() <= k {
+                    timeline.resize(k + 1, 0);
+                }
+                timeline[k] += r.splits;
             }
             rep.substeps += r.substeps;
             rep.splits += r.splits;
             rep.max_strain = rep.max_strain.max(r.max_strain);
         }
+        tracing::debug!(
+            "spring window {:.3} ms, {} substeps, {} splits; splits per {:.1} us: {:?}",
+            (self.sim.state.time - start) * 1e3,
+            rep.substeps,
+            rep.splits,
+            bin * 1e6,
+            timeline
+        );
         Ok(rep)
     }
 
@@ -479,5 +514,31 @@ impl Breakable {
         let f = fragments::extract(&self.fracture, &self.sim, self.material.density, placement);
         self.times.fragments_s += t0.elapsed().as_secs_f64();
         f
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn resolution_targets_follow_the_edge_count_and_the_thickness_floor() {
+        // 1 m diagonal, 5 mm shell: the floor is 10 mm.
+        assert_eq!(Resolution::Auto.target(1.0, 0.005).unwrap(), Some(1.0 / AUTO_EDGES));
+        assert_eq!(
+            Resolution::Edges(40.0).target(1.0, 0.005).unwrap(),
+            Resolution::Auto.target(1.0, 0.005).unwrap()
+        );
+        assert_eq!(Resolution::Edges(20.0).target(1.0, 0.005).unwrap(), Some(0.05));
+        assert_eq!(Resolution::Edges(200.0).target(1.0, 0.005).unwrap(), Some(0.01));
+        assert_eq!(Resolution::MaxEdge(0.02).target(1.0, 0.005).unwrap(), Some(0.02));
+        assert_eq!(Resolution::Input.target(1.0, 0.005).unwrap(), None);
+        for bad in [Resolution::Edges(0.0), Resolution::Edges(f64::NAN), Resolution::MaxEdge(-1.0)] {
+            let e = bad.target(1.0, 0.005).unwrap_err().to_string();
+            assert!(e.contains("must be positive") && !e.contains('\n'), "{e}");
+        }
+        // The config spelling.
+        let r: Resolution = serde_yaml_ng::from_str("!edges 25").unwrap();
+        assert_eq!(r, Resolution::Edges(25.0));
     }
 }

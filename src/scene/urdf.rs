@@ -314,7 +314,13 @@ pub(super) fn load_urdf(
             let prims =
                 !visuals.is_empty() && visuals.iter().all(|v| !matches!(v.geometry, Geometry::Mesh { .. }));
             if prims && config.tessellation.max_edge.is_none() && !mesh.triangles.is_empty() {
-                let target = crate::mesh::auto_resolution(mesh.aabb().diagonal(), b.thickness);
+                // The world's resolution rule (an absolute edge length, or
+                // edges across the object; Input keeps the automatic one).
+                let diag = mesh.aabb().diagonal();
+                let target = match config.session.world.setup.resolution.target(diag, b.thickness) {
+                    Ok(Some(l)) => l,
+                    _ => crate::mesh::auto_resolution(diag, b.thickness, crate::pipeline::AUTO_EDGES),
+                };
                 let tess = primitives::Tessellation { max_edge: Some(target / 1.5), ..config.tessellation };
                 let mut fine = TriMesh::default();
                 for v in &mut visuals {

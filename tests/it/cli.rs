@@ -132,6 +132,33 @@ fn inspect_text_and_bench_run() {
 }
 
 #[test]
+fn bench_resolution_measures_each_edge_count_and_names_bad_objects() {
+    let mut c = shatter();
+    c.args(["bench", "resolution", "--objects", "box", "--edges", "10,14", "--time", "2e-4", "--json"]);
+    let (code, out, err) = run(c);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<Value> = serde_json::from_str(&out).unwrap();
+    assert_eq!(rows.len(), 2, "{out}");
+    for (r, n) in rows.iter().zip([10.0, 14.0]) {
+        assert_eq!(
+            (r["object"].as_str(), r["edges"].as_f64(), r["default"].as_bool()),
+            (Some("box"), Some(n), Some(false))
+        );
+        let j = r["crack_impulse"].as_f64().unwrap();
+        assert!(j > 0.0 && j.is_finite(), "{r}");
+        assert!(r["vertices"].as_u64().unwrap() > 8 && r["critical_dt"].as_f64().unwrap() > 0.0, "{r}");
+    }
+    // More edges, a finer mesh; the finest row is the reference.
+    assert!(rows[1]["vertices"].as_u64() > rows[0]["vertices"].as_u64(), "{out}");
+    assert!(rows[1]["change_pct"].as_f64().unwrap().abs() < 1e-12, "{out}");
+    let mut c = shatter();
+    c.args(["bench", "resolution", "--objects", "box,teapot"]);
+    let (code, _, err) = run(c);
+    assert_eq!(code, 2, "{err}");
+    assert!(err.contains("'teapot' is not a breakable object of the bundled scene"), "{err}");
+}
+
+#[test]
 fn usage_errors_exit_2() {
     let (code, _, _) = run({
         let mut c = shatter();
