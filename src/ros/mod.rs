@@ -45,6 +45,7 @@ use serde::Serialize;
 use smol::stream::StreamExt;
 
 pub mod args;
+pub mod latency;
 pub mod params;
 pub mod rosout;
 
@@ -154,6 +155,8 @@ pub struct NodeReport {
     pub objects: Vec<String>,
     /// What the simulation received, rejected and did.
     pub stats: Stats,
+    /// Impact to first FragmentArray, per accepted impact (see [`latency`]).
+    pub impact_latency: latency::LatencySummary,
     /// Input samples that could not be decoded or found the input queue full.
     pub undecodable: u64,
     /// Outgoing messages dropped (publishing queue full; lost markers are
@@ -514,7 +517,11 @@ fn announce(session: &mut Session, out: &Outbox, counters: &Counters, rec: &mut 
 
 /// The `shatter: transport` diagnostic status: what the node's DDS side
 /// and its recording dropped or failed (WARN once anything was lost).
-fn transport_status(c: &Counters, rec: Option<&Rec>) -> msgs::DiagnosticStatus {
+fn transport_status(
+    c: &Counters,
+    rec: Option<&Rec>,
+    latency: &latency::LatencySummary,
+) -> msgs::DiagnosticStatus {
     let ld = |a: &AtomicU64| a.load(Ordering::Relaxed);
     let kv = |k: &str, v: String| msgs::KeyValue { key: k.into(), value: v };
     let lost = ld(&c.undecodable) + ld(&c.dropped) + ld(&c.publish_errors);
@@ -524,6 +531,10 @@ fn transport_status(c: &Counters, rec: Option<&Rec>) -> msgs::DiagnosticStatus {
         kv("superseded_markers", ld(&c.superseded).to_string()),
         kv("published", ld(&c.published).to_string()),
         kv("publish_errors", ld(&c.publish_errors).to_string()),
+        kv("impacts_timed", latency.count.to_string()),
+        kv("impact_to_fragments_p50_ms", format!("{:.3}", latency.p50_ms)),
+        kv("impact_to_fragments_p99_ms", format!("{:.3}", latency.p99_ms)),
+        kv("impact_to_fragments_max_ms", format!("{:.3}", latency.max_ms)),
     ];
     let failed = rec.is_some_and(|r| r.recorder.failed());
     if let Some(r) = rec {
@@ -552,7 +563,8 @@ fn transport_status(c: &Counters, rec: Option<&Rec>) -> msgs::DiagnosticStatus {
 }
 
 /// What the simulation thread ends with: the object names and the counters.
-type SimResult = Result<(Vec<String>, Stats), Error>;
+/// The simulation thread's result: object names, totals and latencies.
+type SimResult = Result<(Vec<String>, Stats, latency::LatencySummary), Error>;
 
 /// The simulation thread's loop: a [`Session`] stepped at `setup.pace`.
 /// Inputs are taken at step boundaries. In real time, a step that takes
@@ -561,7 +573,7 @@ type SimResult = Result<(Vec<String>, Stats), Error>;
 /// close to wall time (RViz keeps 10 s of /tf).
 fn sim_loop(
     mut setup: SimSetup,
-    inputs: Receiver<Input>,
+    inputs: Receiver<(Input, Instant)>,
     control: Receiver<Control>,
     out: Outbox,
     counters: Arc<Counters>,
@@ -574,13 +586,13 @@ fn sim_loop(
 
 fn sim_loop_inner(
     setup: &mut SimSetup,
-    inputs: Receiver<Input>,
+    inputs: Receiver<(Input, Instant)>,
     control: Receiver<Control>,
     out: Outbox,
     counters: Arc<Counters>,
     stop: Arc<AtomicBool>,
     rec: &mut Option<Rec>,
-) -> Result<(Vec<String>, Stats), Error> {
+) -> SimResult {
     let mut session = build_session(setup)?;
     let names = session.object_names();
     // Sim time: the latched state goes out once the clock has started (its
@@ -591,6 +603,7 @@ fn sim_loop_inner(
         announced = true;
     }
     let mut totals = Stats::default();
+    let mut latency = latency::Latency::default();
     let mut next = Instant::now();
     let mut clock0: Option<u64> = None;
     while !stop.load(Ordering::Relaxed) {
@@ -653,9 +666,12 @@ fn sim_loop_inner(
                 continue;
             }
         }
-        while let Ok(m) = inputs.try_recv() {
-            if let Err(why) = session.submit(m) {
-                session.warn_rejected(&why);
+        while let Ok((m, at)) = inputs.try_recv() {
+            let impact = matches!(m, Input::Impact(_));
+            match session.submit(m) {
+                Ok(()) if impact => latency.accepted(at),
+                Ok(()) => {}
+                Err(why) => session.warn_rejected(&why),
             }
         }
         // Markers cost nothing while nobody subscribes and nothing records.
@@ -696,7 +712,7 @@ fn sim_loop_inner(
         let mut msgs = Vec::with_capacity(res.out.len());
         for mut m in res.out {
             if let Outgoing::Diagnostics(d) = &mut m {
-                d.status.push(transport_status(&counters, rec.as_ref()));
+                d.status.push(transport_status(&counters, rec.as_ref(), &latency.summary()));
             }
             let periodic = match m {
                 Outgoing::Tf(_) | Outgoing::Fragments(_) => !res.changed,
@@ -711,8 +727,12 @@ fn sim_loop_inner(
             }
             msgs.push(m);
         }
+        let fragments = msgs.iter().any(|m| matches!(m, Outgoing::Fragments(_)));
         // Free-running, the publishers pace the simulation (lossless).
         dispatch(&mut session, msgs, &out, &counters, matches!(setup.pace, Pace::Fast));
+        if fragments {
+            latency.fragments_sent(Instant::now());
+        }
         if let Pace::RealTime = setup.pace {
             let period = session.step_length();
             next += Duration::from_secs_f64(period);
@@ -741,7 +761,17 @@ fn sim_loop_inner(
         }
     }
     totals += session.stats();
-    Ok((names, totals))
+    let latency = latency.summary();
+    if latency.count > 0 {
+        tracing::info!(
+            "impact to first FragmentArray: {} impacts, median {:.1} ms, p99 {:.1} ms, max {:.1} ms",
+            latency.count,
+            latency.p50_ms,
+            latency.p99_ms,
+            latency.max_ms
+        );
+    }
+    Ok((names, totals, latency))
 }
 
 /// std_srvs/Trigger request (an empty ROS message carries one placeholder byte).
@@ -978,7 +1008,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         queued: queued.clone(),
         markers_wanted: markers_wanted.clone(),
     };
-    let (in_tx, in_rx) = mpsc::sync_channel::<Input>(256);
+    let (in_tx, in_rx) = mpsc::sync_channel::<(Input, Instant)>(256);
     let pc = counters.clone();
     let publisher_thread = thread::Builder::new()
         .name("shatter-publish".into())
@@ -1161,12 +1191,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     drop(context);
     let c = &counters;
     let ld = |a: &AtomicU64| a.load(Ordering::Relaxed);
-    let (objects, stats) = sim_result.as_ref().map(|r| r.clone()).unwrap_or_default();
+    let (objects, stats, impact_latency) = sim_result.as_ref().map(|r| r.clone()).unwrap_or_default();
     let report = NodeReport {
         domain_id,
         node: format!("{}/{}", if names.namespace == "/" { "" } else { &names.namespace }, names.node),
         objects,
         stats,
+        impact_latency,
         undecodable: ld(&c.undecodable),
         dropped: ld(&c.dropped),
         superseded: ld(&c.superseded),
@@ -1213,7 +1244,7 @@ fn wall_now() -> f64 {
 /// (at most once a second).
 async fn forward<M: 'static + serde::de::DeserializeOwned>(
     sub: &ros2_client::Subscription<M>,
-    tx: &SyncSender<Input>,
+    tx: &SyncSender<(Input, Instant)>,
     counters: &Counters,
     wrap: fn(M) -> Input,
 ) -> String {
@@ -1221,7 +1252,7 @@ async fn forward<M: 'static + serde::de::DeserializeOwned>(
     let mut stream = std::pin::pin!(sub.async_stream());
     while let Some(r) = stream.next().await {
         let why = match r {
-            Ok((m, _info)) => match tx.try_send(wrap(m)) {
+            Ok((m, _info)) => match tx.try_send((wrap(m), Instant::now())) {
                 Ok(()) => continue,
                 Err(_) => "input queue full".to_string(),
             },

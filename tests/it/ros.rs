@@ -237,6 +237,19 @@ echo "node_rc=$?" >>'{d}/rc'
     // built then, and the late subscriber's arrival brought a snapshot.
     assert!(report["stats"]["marker_changes_skipped"].as_u64() >= Some(1), "{report}");
     assert!(report["stats"]["marker_snapshots"].as_u64() >= Some(2), "{report}");
+    // The node timed the impact to its first FragmentArray (the hit's window
+    // included), and so did the peer, over DDS.
+    let lat = &report["impact_latency"];
+    assert!(lat["count"].as_u64() >= Some(1), "{report}");
+    let p50 = lat["p50_ms"].as_f64().unwrap_or(0.0);
+    assert!(p50 > 0.0 && p50 <= lat["max_ms"].as_f64().unwrap_or(0.0), "{report}");
+    let peer_s =
+        r["fragments_s"].as_f64().unwrap_or_else(|| panic!("the peer saw no fragments of {OBJECT}: {r}"));
+    eprintln!(
+        "impact to first FragmentArray: node {p50:.1} ms (median of {}), rclpy peer {:.1} ms",
+        lat["count"],
+        peer_s * 1e3
+    );
     // /rosout: the node's own log lines, as an rclcpp node's (logger name
     // "shatter"): the warning about the NaN impact, the hit's INFO line.
     let rosout = r["rosout"].as_array().expect("rosout");

@@ -70,6 +70,10 @@ def main():
                               "location": [m.location.x, m.location.y, m.location.z]})
 
     def on_fragments(m):
+        # The first FragmentArray with a fragment of the object: the end of
+        # the impact-to-fragments latency as this peer sees it.
+        if "impact" in t and any(f.object == args.object for f in m.fragments):
+            t.setdefault("fragments", time.monotonic())
         if "event" in t:
             got["fragments"].append([{"object": f.object, "id": f.id, "frame": f.frame_id, "mass": f.mass,
                                       "triangles": f.triangle_count,
@@ -138,6 +142,7 @@ def main():
     spin_until(lambda: got["events"] and got["fragments"], deadline)
     spin_until(lambda: False, time.monotonic() + 0.3)
     out["event_s"] = t["event"] - t["impact"] if "event" in t else None
+    out["fragments_s"] = t["fragments"] - t["impact"] if "fragments" in t else None
     out["events"] = got["events"]
     frags = [f for f in (got["fragments"][-1] if got["fragments"] else []) if f["object"] == args.object]
     out["fragments"] = frags
