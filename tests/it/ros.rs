@@ -540,4 +540,12 @@ fn node_survives_a_flood_of_impacts_and_stays_responsive() {
         r["rate"].as_f64().unwrap_or(f64::NAN),
         rep["slowest_s"].as_f64().unwrap_or(f64::NAN),
     );
+    // Every applied push was timed to the next FragmentArray (none breaks
+    // the box: that is a step plus the fragments period at most).
+    let lat = &report["impact_latency"];
+    assert_eq!(lat["count"].as_u64(), st["impacts_applied"].as_u64(), "{report}");
+    eprintln!(
+        "flood: impact to next FragmentArray: median {} ms, p99 {} ms, max {} ms",
+        lat["p50_ms"], lat["p99_ms"], lat["max_ms"]
+    );
 }
