@@ -128,7 +128,9 @@ pub struct FractureReport {
 }
 
 /// Loads the object named by `link` (default: the first breakable link with
-/// geometry) as a world-frame mesh, with its material name and thickness.
+/// geometry) as a world-frame mesh, with its material name, its thickness
+/// (m) and the diagonal of its bounding box in its own link frame (m: the
+/// automatic resolution's size, whatever the link's pose).
 /// Primitives are tessellated at the fracture resolution (unless the config
 /// sets `tessellation.max_edge`), so that flat faces get well-shaped
 /// triangles instead of the slivers that subdividing two big triangles
@@ -137,7 +139,7 @@ pub fn load_object(
     scene: &Path,
     link: Option<&str>,
     config: &Config,
-) -> Result<(String, TriMesh, String, f64), Error> {
+) -> Result<(String, TriMesh, String, f64, f64), Error> {
     // (The scene loader tessellates breakable primitives at the simulation's
     // resolution.)
     load_object_with(scene, link, config)
@@ -147,7 +149,7 @@ fn load_object_with(
     scene: &Path,
     link: Option<&str>,
     config: &Config,
-) -> Result<(String, TriMesh, String, f64), Error> {
+) -> Result<(String, TriMesh, String, f64, f64), Error> {
     let sc = crate::scene::load(scene, config)?;
     let chosen = match link {
         Some(name) => sc.links.iter().find(|l| l.name == name).ok_or_else(|| {
@@ -170,6 +172,7 @@ fn load_object_with(
         })?,
     };
     let mut mesh = crate::mesh::prepare(&format!("link '{}'", chosen.name), &chosen.mesh, &config.mesh)?.mesh;
+    let own_diagonal = mesh.aabb().diagonal();
     mesh.transform(&chosen.world_pose);
     let (material, thickness) = match &chosen.breakable {
         Some(b) => (b.material.clone(), b.thickness),
@@ -178,7 +181,7 @@ fn load_object_with(
             (m.name.clone(), m.default_thickness)
         }
     };
-    Ok((chosen.name.clone(), mesh, material, thickness))
+    Ok((chosen.name.clone(), mesh, material, thickness, own_diagonal))
 }
 
 /// Runs `shatter fracture`.
@@ -190,7 +193,7 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
             opts.time
         ))));
     }
-    let (object, mesh, link_material, link_thickness) =
+    let (object, mesh, link_material, link_thickness, own_diagonal) =
         load_object(&opts.scene, opts.link.as_deref(), config)?;
     let name = opts.material.clone().unwrap_or(link_material);
     let material = config.materials.get(&name, "--material")?.clone();
@@ -199,8 +202,16 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
     } else {
         link_thickness
     });
+    // The automatic resolution from the object's own size, as the world
+    // does (not from its world-frame box, which grows when it is turned).
+    let resolution = match opts.max_edge {
+        Some(l) => Resolution::MaxEdge(l),
+        None => {
+            Resolution::Auto.target(own_diagonal, thickness)?.map_or(Resolution::Auto, Resolution::MaxEdge)
+        }
+    };
     let mut setup = Setup {
-        resolution: opts.max_edge.map(Resolution::MaxEdge).unwrap_or_default(),
+        resolution,
         shell: ShellParams { thickness, ..Default::default() },
         layers: opts.layers,
         ..Default::default()

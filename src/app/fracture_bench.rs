@@ -105,6 +105,40 @@ pub struct ConvergenceRow {
     pub wall_s: f64,
 }
 
+/// The smallest impulse (N*s) for which `breaks` holds, by bisection on a
+/// log scale until hi / lo <= `ratio` (1.01: 1%). It starts at 0.01 N*s,
+/// doubles until something breaks (infinity past 1e4 N*s) and halves while
+/// it still breaks (down to 1e-9 N*s).
+fn smallest_breaking(mut breaks: impl FnMut(f64) -> Result<bool, Error>, ratio: f64) -> Result<f64, Error> {
+    let (mut lo, mut hi) = (0.0, 0.01);
+    while !breaks(hi)? {
+        lo = hi;
+        hi *= 2.0;
+        if hi > 1e4 {
+            return Ok(f64::INFINITY);
+        }
+    }
+    if lo == 0.0 {
+        lo = hi / 2.0;
+        while breaks(lo)? {
+            hi = lo;
+            lo /= 2.0;
+            if lo < 1e-9 {
+                return Ok(hi);
+            }
+        }
+    }
+    while hi / lo > ratio {
+        let mid = (lo * hi).sqrt();
+        if breaks(mid)? {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    Ok(hi)
+}
+
 /// The smallest breaking impulse by bisection on a log scale to 1%.
 fn bisect(
     mesh: &TriMesh,
@@ -114,30 +148,7 @@ fn bisect(
     radius: (f64, f64, Criterion),
     time: f64,
 ) -> Result<f64, Error> {
-    let (mut lo, mut hi) = (0.0, 0.01);
-    while !breaks(mesh, mat, layers, fraction, hi, radius, time)?.1 {
-        lo = hi;
-        hi *= 2.0;
-        if hi > 1e4 {
-            return Ok(f64::INFINITY);
-        }
-    }
-    if lo == 0.0 {
-        lo = hi / 2.0;
-        while breaks(mesh, mat, layers, fraction, lo, radius, time)?.1 {
-            hi = lo;
-            lo /= 2.0;
-        }
-    }
-    while hi / lo > 1.01 {
-        let mid = (lo * hi).sqrt();
-        if breaks(mesh, mat, layers, fraction, mid, radius, time)?.1 {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
-    }
-    Ok(hi)
+    smallest_breaking(|j| Ok(breaks(mesh, mat, layers, fraction, j, radius, time)?.1), 1.01)
 }
 
 /// The breaking-impulse convergence study: the ceramic tile hit at its
@@ -534,30 +545,7 @@ fn cracks(
 }
 
 fn bisect_crack(c: &RegionCase, region: Option<ActiveRegion>, contact: f64, time: f64) -> Result<f64, Error> {
-    let (mut lo, mut hi) = (0.0, 0.01);
-    while !cracks(c, region, hi, contact, time)? {
-        lo = hi;
-        hi *= 2.0;
-        if hi > 1e4 {
-            return Ok(f64::INFINITY);
-        }
-    }
-    if lo == 0.0 {
-        lo = hi / 2.0;
-        while cracks(c, region, lo, contact, time)? {
-            hi = lo;
-            lo /= 2.0;
-        }
-    }
-    while hi / lo > 1.005 {
-        let mid = (lo * hi).sqrt();
-        if cracks(c, region, mid, contact, time)? {
-            hi = mid;
-        } else {
-            lo = mid;
-        }
-    }
-    Ok(hi)
+    smallest_breaking(|j| cracks(c, region, j, contact, time), 1.005)
 }
 
 /// Runs `c` at impulse `j` for `time` s in 20 chunks; the position samples,
@@ -773,13 +761,15 @@ pub fn resolution_study(
             let Some(i) = world.find(name) else { continue };
             let pose = nalgebra::Isometry3::identity();
             let b = world.breakable(i, &pose)?;
-            let diag = b.shell.outer.aabb().diagonal();
-            let target = Resolution::Edges(n).target(diag, world.objects[i].thickness)?.unwrap_or(0.0);
+            let target = match world.resolution(i)? {
+                Resolution::MaxEdge(l) => l,
+                _ => 0.0,
+            };
             let (vertices, points, springs, critical_dt) =
                 (b.sim.model.outer, b.sim.model.points, b.sim.model.a.len(), b.sim.model.critical_dt());
             let point = b.nearest_surface_point(at);
             let (mut wall, mut simulated) = (0.0, 0.0);
-            let mut cracks = |j: f64| -> Result<bool, Error> {
+            let cracks = |j: f64| -> Result<bool, Error> {
                 let mut obj = world.breakable(i, &pose)?;
                 let loads = Loads {
                     impulses: vec![Impulse {
@@ -804,29 +794,7 @@ pub fn resolution_study(
                 simulated += obj.sim.state.time;
                 Ok(cracked)
             };
-            let (mut lo, mut hi) = (0.0, 0.01);
-            while !cracks(hi)? {
-                lo = hi;
-                hi *= 2.0;
-                if hi > 1e4 {
-                    break;
-                }
-            }
-            if lo == 0.0 {
-                lo = hi / 2.0;
-                while lo > 1e-9 && cracks(lo)? {
-                    hi = lo;
-                    lo /= 2.0;
-                }
-            }
-            while hi / lo > 1.01 {
-                let mid = (lo * hi).sqrt();
-                if cracks(mid)? {
-                    hi = mid;
-                } else {
-                    lo = mid;
-                }
-            }
+            let crack_impulse = smallest_breaking(cracks, 1.01)?;
             rows.push(ResolutionRow {
                 object: name.into(),
                 edges: n,
@@ -836,7 +804,7 @@ pub fn resolution_study(
                 points,
                 springs,
                 critical_dt,
-                crack_impulse: hi,
+                crack_impulse,
                 change_pct: 0.0,
                 wall_per_ms: wall / (simulated * 1e3).max(1e-12),
             });

@@ -468,8 +468,11 @@ impl Breakable {
         let start = self.sim.state.time;
         let end = start + max;
         let mut last_split = start;
-        // Splits per elastic transit (quiet / 5), for the debug log.
-        let bin = if quiet.is_finite() && quiet > 0.0 { quiet / 5.0 } else { max / 20.0 };
+        // Splits per elastic transit (quiet / 5), for the debug log: at
+        // most TIMELINE_BINS bins over the window.
+        const TIMELINE_BINS: usize = 200;
+        let transit = if quiet.is_finite() && quiet > 0.0 { quiet / 5.0 } else { max / 20.0 };
+        let bin = transit.max(max / TIMELINE_BINS as f64);
         let mut timeline: Vec<usize> = vec![];
         while self.sim.state.time < end {
             let t = self.sim.state.time;
@@ -482,7 +485,7 @@ impl Breakable {
             let r = self.advance(h, loads)?;
             if r.splits > 0 {
                 last_split = self.sim.state.time;
-                let k = ((last_split - start) / bin) as usize;
+                let k = (((last_split - start) / bin) as usize).min(TIMELINE_BINS);
                 if timeline.len() <= k {
                     timeline.resize(k + 1, 0);
                 }

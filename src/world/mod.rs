@@ -538,6 +538,22 @@ impl World {
         hit
     }
 
+    /// The resolution object `i` is meshed at: an automatic rule
+    /// ([`Resolution::Auto`], [`Resolution::Edges`]) becomes the edge length
+    /// it gives for the object's size in its own link frame, so that it does
+    /// not depend on how the object is turned in the world (the world-frame
+    /// box of the bundled tile, yawed by 0.3 rad, is 25% larger).
+    pub fn resolution(&self, i: usize) -> Result<Resolution, Error> {
+        let o = &self.objects[i];
+        let r = self.params.setup.resolution;
+        if !matches!(r, Resolution::Auto | Resolution::Edges(_)) {
+            return Ok(r);
+        }
+        let mut own = o.mesh.clone();
+        own.transform(&o.link_pose.inverse());
+        Ok(r.target(own.aabb().diagonal(), o.thickness)?.map_or(r, Resolution::MaxEdge))
+    }
+
     /// Object `i`'s shell, springs and fracture state as a hit builds them,
     /// with the object's start surface moved by `pose` (its body's
     /// displacement; identity: where it started). Its total mass is the
@@ -548,6 +564,7 @@ impl World {
         mesh.transform(pose);
         let mut setup = self.params.setup.clone();
         setup.shell = ShellParams { thickness: o.thickness, relative: false, ..setup.shell };
+        setup.resolution = self.resolution(i)?;
         let mut b = Breakable::with_store(&mesh, &o.material, &setup, &*self.shells)?;
         // The springs' lumped masses (of the preprocessed mesh's shell) are
         // scaled to the intact body's exact mass, so fragments share exactly

@@ -244,3 +244,36 @@ fn static_links_become_primitives_and_meshes() {
     assert!(!names.contains(&"upper_arm_link"), "the breakable arm is a body: {names:?}");
     assert_eq!(w.objects.len(), 1);
 }
+
+#[test]
+fn a_turned_object_is_meshed_as_the_unturned_one() {
+    // The tile on its floor, turned about z and tipped about x: the same
+    // resolution (from its own link frame) and the same spring model size.
+    let cfg = Config::builtin();
+    let text =
+        std::fs::read_to_string(shatter::app::source_dir().join("tests/data/tile_on_floor.urdf")).unwrap();
+    let dir = shatter::app::source_dir().join("tests/data");
+    let build = |rpy: &str| {
+        let urdf = text.replace(
+            "<parent link=\"floor\"/><child link=\"tile\"/>\n    <origin xyz=\"0 0 0\"/>",
+            &format!(
+                "<parent link=\"floor\"/><child link=\"tile\"/>\n    <origin xyz=\"0 0 0\" rpy=\"{rpy}\"/>"
+            ),
+        );
+        assert!(urdf.contains(rpy), "the test's URDF edit did not apply");
+        let scene = shatter::scene::load_urdf_str("tile_on_floor", &urdf, &dir, &cfg).unwrap();
+        let w = World::from_scene(&scene, &cfg, &WorldParams::default()).unwrap();
+        let i = w.find("tile").unwrap();
+        let r = w.resolution(i).unwrap();
+        let b = w.breakable(i, &nalgebra::Isometry3::identity()).unwrap();
+        (r, b.sim.model.outer, b.sim.model.a.len())
+    };
+    let straight = build("0 0 0");
+    // 20 x 20 x 0.8 cm with a 4 mm shell: max(0.283 m / 40, 2 x 4 mm) = 8 mm.
+    assert_eq!(straight.0, shatter::pipeline::Resolution::MaxEdge(0.008), "{straight:?}");
+    for rpy in ["0 0 0.3", "0 0 0.785", "0.4 0 1.1"] {
+        let turned = build(rpy);
+        assert_eq!(turned.0, straight.0, "rpy {rpy}");
+        assert_eq!((turned.1, turned.2), (straight.1, straight.2), "rpy {rpy}: vertices, springs");
+    }
+}
