@@ -562,8 +562,8 @@ fn transport_status(
     }
 }
 
-/// What the simulation thread ends with: the object names and the counters.
-/// The simulation thread's result: object names, totals and latencies.
+/// What the simulation thread ends with: the object names, the counters and
+/// the impact latencies.
 type SimResult = Result<(Vec<String>, Stats, latency::LatencySummary), Error>;
 
 /// The simulation thread's loop: a [`Session`] stepped at `setup.pace`.
