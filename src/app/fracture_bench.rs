@@ -535,8 +535,14 @@ fn cracks(
 ) -> Result<bool, Error> {
     let mut obj = Breakable::new(&c.1, &c.2, &region_setup(c.3, region))?;
     let loads = region_loads(&obj, c, j, contact);
+    splits_within(&mut obj, &loads, time)
+}
+
+/// Whether `obj` splits a vertex within `time` s under `loads`, checked
+/// after each twentieth of it (the run stops at the first split).
+fn splits_within(obj: &mut Breakable, loads: &Loads, time: f64) -> Result<bool, Error> {
     for _ in 0..20 {
-        obj.advance(time / 20.0, &loads)?;
+        obj.advance(time / 20.0, loads)?;
         if obj.fracture.stats.splits > 0 {
             return Ok(true);
         }
@@ -749,15 +755,20 @@ pub fn resolution_study(
     };
     let mut rows: Vec<ResolutionRow> = vec![];
     let store = crate::cache::open(config);
+    // One world per edge count, shared by the objects.
+    let mut worlds = vec![];
+    for &n in edges {
+        let mut cfg = config.clone();
+        cfg.session.world.setup.resolution = Resolution::Edges(n);
+        let scene = scene::load(&crate::app::default_scene(), &cfg)?;
+        worlds.push((n, World::with_store(&scene, &cfg, &cfg.session.world, store.clone())?));
+    }
     for &(name, at, dir) in &hits {
         let first = rows.len();
-        for &n in edges {
+        for (n, world) in &worlds {
+            let n = *n;
             bar.set_message(format!("{name}: {n} edges"));
-            let mut cfg = config.clone();
-            cfg.session.world.setup.resolution = Resolution::Edges(n);
-            let params = cfg.session.world.clone();
-            let scene = scene::load(&crate::app::default_scene(), &cfg)?;
-            let world = World::with_store(&scene, &cfg, &params, store.clone())?;
+            let params = &world.params;
             let Some(i) = world.find(name) else { continue };
             let pose = nalgebra::Isometry3::identity();
             let b = world.breakable(i, &pose)?;
@@ -782,14 +793,7 @@ pub fn resolution_study(
                     ..Default::default()
                 };
                 let t0 = std::time::Instant::now();
-                let mut cracked = false;
-                for _ in 0..20 {
-                    obj.advance(time / 20.0, &loads)?;
-                    if obj.fracture.stats.splits > 0 {
-                        cracked = true;
-                        break;
-                    }
-                }
+                let cracked = splits_within(&mut obj, &loads, time)?;
                 wall += t0.elapsed().as_secs_f64();
                 simulated += obj.sim.state.time;
                 Ok(cracked)
