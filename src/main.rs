@@ -218,12 +218,25 @@ enum Command {
         /// Scene (URDF or mesh). Default: the bag's /robot_description, else the bundled scene.
         #[arg(long)]
         scene: Option<PathBuf>,
-        /// The bag to write (.mcap; a directory with --rosbag2-dir).
+        /// The bag to write (.mcap; a directory with --rosbag2-dir). Optional with --publish.
         #[arg(long)]
-        out: PathBuf,
+        out: Option<PathBuf>,
         /// Write a rosbag2 directory: OUT/OUT_0.mcap and OUT/metadata.yaml.
         #[arg(long)]
         rosbag2_dir: bool,
+        /// Then play the output onto DDS at real time, like `ros2 bag play` (inputs not
+        /// played). Domain: ROS_DOMAIN_ID.
+        #[arg(long)]
+        publish: bool,
+        /// Play at X times real time (implies --publish).
+        #[arg(long, value_name = "X")]
+        rate: Option<f64>,
+        /// Publish on the loopback interface only (with --publish).
+        #[arg(long)]
+        localhost: bool,
+        /// Wait before the first message is published, s (discovery).
+        #[arg(long, default_value_t = 1.0)]
+        delay: f64,
         /// Use everything readable of a damaged bag and count the damage.
         #[arg(long)]
         lenient: bool,
@@ -914,10 +927,41 @@ fn run(cli: Cli) -> Result<(), Error> {
                 r.duration
             );
         }
-        Command::Replay { input, scene, out, rosbag2_dir, lenient, remap, settle, json: as_json } => {
+        Command::Replay {
+            input,
+            scene,
+            out,
+            rosbag2_dir,
+            publish,
+            rate,
+            localhost,
+            delay,
+            lenient,
+            remap,
+            settle,
+            json: as_json,
+        } => {
             let cfg = g.config()?;
             let remap = remap.iter().map(|r| app::replay::parse_remap(r)).collect::<Result<Vec<_>, _>>()?;
-            let opts = app::replay::ReplayOptions { input, scene, out, rosbag2_dir, lenient, remap, settle };
+            if !(delay.is_finite() && delay >= 0.0) {
+                return Err(Error::Usage(format!("--delay {delay} s: must be a non-negative number")));
+            }
+            let publish = (publish || rate.is_some()).then(|| shatter::ros::play::PlayOptions {
+                rate: rate.unwrap_or(1.0),
+                localhost,
+                delay,
+                ..Default::default()
+            });
+            let opts = app::replay::ReplayOptions {
+                input,
+                scene,
+                out,
+                rosbag2_dir,
+                lenient,
+                remap,
+                settle,
+                publish,
+            };
             let r = app::replay::replay(&opts, &cfg, tty)?;
             if as_json {
                 emitln!("{}", json(&r)?);

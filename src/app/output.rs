@@ -62,3 +62,13 @@ pub fn spinner(show: bool, msg: &str) -> indicatif::ProgressBar {
     bar.set_message(msg.to_string());
     bar
 }
+
+/// A bar of `len` units on stderr when `show` (a terminal), else a hidden one.
+pub fn bar(show: bool, len: u64, msg: &str) -> indicatif::ProgressBar {
+    let bar = if show { indicatif::ProgressBar::new(len) } else { indicatif::ProgressBar::hidden() };
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{msg} {bar:30} {pos}/{len}") {
+        bar.set_style(style);
+    }
+    bar.set_message(msg.to_string());
+    bar
+}

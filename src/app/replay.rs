@@ -4,6 +4,11 @@
 //! node's simulation in simulated time as fast as possible; what the node
 //! would have published goes to OUT (with the inputs it acted on).
 //! Deterministic: the same bag gives the same bytes.
+//!
+//! `--publish` (or `--rate X`) then plays that output onto DDS at its own
+//! log times, real time (or X times faster), like `ros2 bag play` of OUT
+//! ([`crate::ros::play`]); the inputs are not played (a node listening
+//! would act on them again). OUT is optional then.
 
 use std::path::PathBuf;
 
@@ -19,8 +24,9 @@ pub struct ReplayOptions {
     pub input: PathBuf,
     /// The scene (URDF or mesh); None: the bag's `/robot_description`, else the bundled scene.
     pub scene: Option<PathBuf>,
-    /// The bag to write (`.mcap`, or a rosbag2 directory with `rosbag2_dir`).
-    pub out: PathBuf,
+    /// The bag to write (`.mcap`, or a rosbag2 directory with `rosbag2_dir`);
+    /// None: none (only with `publish`).
+    pub out: Option<PathBuf>,
     /// Write a rosbag2 directory (`OUT/OUT_0.mcap` + `metadata.yaml`).
     pub rosbag2_dir: bool,
     /// Use everything readable of a damaged bag (damage counted), instead of failing.
@@ -29,13 +35,15 @@ pub struct ReplayOptions {
     pub remap: Vec<(String, String)>,
     /// Simulated time after the last input (or the bag's last message), s.
     pub settle: f64,
+    /// Play the output onto DDS afterwards, paced by its log times.
+    pub publish: Option<crate::ros::play::PlayOptions>,
 }
 
 /// What `shatter replay` did.
 #[derive(Debug, Clone, serde::Serialize)]
 pub struct ReplayReport {
-    /// The bag written.
-    pub file: PathBuf,
+    /// The bag written (None: no `--out`).
+    pub file: Option<PathBuf>,
     /// Where the scene came from (a path, `/robot_description`, or the bundled scene).
     pub scene: String,
     /// Impacts found in the input.
@@ -54,12 +62,41 @@ pub struct ReplayReport {
     pub summary_present: bool,
     /// The run.
     pub run: run::RunReport,
+    /// The output played onto DDS (`--publish`).
+    pub published: Option<crate::ros::play::PlayReport>,
+}
+
+/// A run's sink for replay: the bag (if any), and the messages kept in
+/// memory for playing them afterwards (if publishing).
+struct ReplaySink {
+    bag: Option<BagWriter>,
+    kept: Option<Vec<bag::Encoded>>,
+}
+
+impl run::Sink for ReplaySink {
+    fn put(&mut self, e: bag::Encoded) -> Result<(), Error> {
+        if let Some(w) = self.bag.as_mut() {
+            w.write_encoded(&e)?;
+        }
+        if let Some(k) = self.kept.as_mut() {
+            k.push(e);
+        }
+        Ok(())
+    }
 }
 
 /// The `replay` command.
 pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<ReplayReport, Error> {
     if !(opts.settle.is_finite() && opts.settle >= 0.0) {
         return Err(Error::Usage(format!("--settle {} s: must be a non-negative number", opts.settle)));
+    }
+    if opts.out.is_none() && opts.publish.is_none() {
+        return Err(Error::Usage("replay: give --out OUT.mcap, --publish, or both".into()));
+    }
+    if let Some(p) = &opts.publish {
+        if !(p.rate.is_finite() && p.rate > 0.0) {
+            return Err(Error::Usage(format!("--rate {}: must be a positive number", p.rate)));
+        }
     }
     let read = ReadOptions { lenient: opts.lenient, remap: opts.remap.clone(), only_types: None };
     let b = bag::read_bag(&opts.input, &read)?;
@@ -91,14 +128,32 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
         atomic: true,
         ..WriterOptions::default()
     };
-    let mut w = BagWriter::create(&opts.out, &wopts)?;
+    let mut sink = ReplaySink {
+        bag: opts.out.as_ref().map(|o| BagWriter::create(o, &wopts)).transpose()?,
+        kept: opts.publish.as_ref().map(|_| vec![]),
+    };
     bar.set_message("replaying");
-    let run = run::run(&mut session, &exp, &mut w, &bar, &mut |_| {})?;
-    let summary = w.finish()?;
+    let run = run::run(&mut session, &exp, &mut sink, &bar, &mut |_| {})?;
+    let file = sink.bag.map(|w| w.finish()).transpose()?.map(|s| s.file);
     bar.finish_and_clear();
+    let published = match (&opts.publish, sink.kept) {
+        (Some(p), Some(kept)) => {
+            let mut p = p.clone();
+            p.marker_history = params.marker_history;
+            let bag_ns = kept
+                .last()
+                .map_or(0, |m| m.log_time_ns)
+                .saturating_sub(kept.first().map_or(0, |m| m.log_time_ns));
+            let bar = super::output::bar(progress, (bag_ns as f64 * 1e-6) as u64, "publishing (bag ms)");
+            let r = crate::ros::play::play(kept, &p, &|t| bar.set_position((t * 1e3) as u64))?;
+            bar.finish_and_clear();
+            Some(r)
+        }
+        _ => None,
+    };
     let count = |f: fn(&crate::session::Input) -> bool| exp.events.iter().filter(|e| f(&e.input)).count();
     Ok(ReplayReport {
-        file: summary.file,
+        file,
         scene: from,
         impacts: count(|i| matches!(i, crate::session::Input::Impact(_))),
         projectiles: count(|i| matches!(i, crate::session::Input::Projectile(_))),
@@ -113,6 +168,7 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
             .collect(),
         summary_present: b.report.summary_present,
         run,
+        published,
     })
 }
 
@@ -137,7 +193,24 @@ pub fn text(r: &ReplayReport) -> String {
     if !r.damage.is_empty() {
         s += &format!("  {} damaged records skipped (lenient)\n", r.damage.len());
     }
-    s += &format!("wrote {} ({} messages)\n", r.file.display(), r.run.written.values().sum::<u64>());
+    let n = r.run.written.values().sum::<u64>();
+    match &r.file {
+        Some(f) => s += &format!("wrote {} ({n} messages)\n", f.display()),
+        None => s += &format!("{n} messages (no --out)\n"),
+    }
+    if let Some(p) = &r.published {
+        s += &format!(
+            "published {} messages on domain {} at {}x in {:.2} s ({}; late: median {:.1} ms, worst {:.1} ms{})\n",
+            p.published.values().sum::<u64>(),
+            p.domain_id,
+            p.rate,
+            p.wall_s,
+            p.stopped_by,
+            p.late_p50_ms,
+            p.late_max_ms,
+            if p.publish_errors > 0 { format!(", {} publish errors", p.publish_errors) } else { String::new() }
+        );
+    }
     s
 }
 

@@ -47,6 +47,7 @@ use smol::stream::StreamExt;
 pub mod args;
 pub mod latency;
 pub mod params;
+pub mod play;
 pub mod rosout;
 
 use crate::session::{Input, Outgoing, Session, SessionParams, Stats};
@@ -250,6 +251,22 @@ pub fn domain_id_from_env() -> Result<u16, RosError> {
         Ok(s) if s.trim().is_empty() => Ok(0),
         Ok(s) => s.trim().parse::<u16>().ok().filter(|&d| d <= 232).ok_or(RosError::DomainId(s)),
     }
+}
+
+/// `ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST` (Jazzy's way to keep DDS on this machine).
+fn localhost_from_env() -> bool {
+    std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"))
+}
+
+/// A ROS context on its own DDS participant in `domain_id`; `localhost`:
+/// on the loopback interface only (no traffic leaves the machine).
+fn context(domain_id: u16, localhost: bool) -> Result<Context, RosError> {
+    let mut builder = DomainParticipantBuilder::new(domain_id);
+    if localhost {
+        builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
+    }
+    let participant = builder.build().map_err(setup("DDS participant"))?;
+    Context::from_domain_participant(participant).map_err(setup("ROS context"))
 }
 
 fn setup<E: std::fmt::Display>(what: &str) -> impl FnOnce(E) -> RosError + '_ {
@@ -820,8 +837,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     if fast && use_sim_time {
         return Err(RosError::Param("fast and use_sim_time exclude each other".into()).into());
     }
-    let localhost = opts.localhost
-        || std::env::var("ROS_AUTOMATIC_DISCOVERY_RANGE").is_ok_and(|v| v.eq_ignore_ascii_case("LOCALHOST"));
+    let localhost = opts.localhost || localhost_from_env();
     let scene_path = scene_path.unwrap_or_else(crate::app::default_scene);
     // Bad input fails before joining the graph; the world is built in the
     // simulation thread (seconds: a thick shell per object).
@@ -830,12 +846,7 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         return Err(no_breakables(&scene_path).into());
     }
 
-    let mut builder = DomainParticipantBuilder::new(domain_id);
-    if localhost {
-        builder = builder.with_only_networks([IpAddr::V4(Ipv4Addr::LOCALHOST)]);
-    }
-    let participant = builder.build().map_err(setup("DDS participant"))?;
-    let context = Context::from_domain_participant(participant).map_err(setup("ROS context"))?;
+    let context = context(domain_id, localhost)?;
 
     // Parameters served to `ros2 param`: validated against the whole set;
     // accepted values go to the simulation thread.

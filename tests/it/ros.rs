@@ -313,6 +313,28 @@ fn tail(s: &str) -> String {
     lines[lines.len().saturating_sub(30)..].join("\n") + "\n"
 }
 
+/// Runs `bash -c SCRIPT` in a fresh loopback-only namespace (named after
+/// `tag`), killed after `limit`; its exit status (None: killed).
+fn in_netns(tag: &str, script: &str, limit: Duration) -> Option<std::process::ExitStatus> {
+    let netns = format!("shatter-{tag}-{}", std::process::id());
+    let child = Command::new(repo().join("tests/ros/netns.sh"))
+        .args([&netns, "--", "bash", "-c", script])
+        .stdin(Stdio::null())
+        .spawn()
+        .expect("run tests/ros/netns.sh");
+    let mut guard = Guard { child: Some(child), netns };
+    let start = Instant::now();
+    loop {
+        if let Some(s) = guard.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
+            return Some(s);
+        }
+        if start.elapsed() > limit {
+            return None;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+}
+
 /// Runs `shatter node NODE_ARGS` and `PEER` (a shell command run with the
 /// peer environment) in a fresh loopback-only namespace; SIGTERM to the node
 /// when the peer ends. Returns the peer's RESULT JSON, the node's report
@@ -343,24 +365,7 @@ echo "node_rc=$?" >>'{d}/rc'
         cache = crate::common::test_cache_dir().display(),
         d = d.display(),
     );
-    let netns = format!("shatter-{tag}-{}", std::process::id());
-    let child = Command::new(repo.join("tests/ros/netns.sh"))
-        .args([&netns, "--", "bash", "-c", &script])
-        .stdin(Stdio::null())
-        .spawn()
-        .expect("run tests/ros/netns.sh");
-    let mut guard = Guard { child: Some(child), netns };
-    let start = Instant::now();
-    let status = loop {
-        if let Some(s) = guard.child.as_mut().and_then(|c| c.try_wait().ok().flatten()) {
-            break Some(s);
-        }
-        if start.elapsed() > Duration::from_secs(120) {
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(100));
-    };
-    drop(guard);
+    let status = in_netns(tag, &script, Duration::from_secs(120));
     let logs = format!(
         "--- rc\n{}--- peer.out\n{}--- peer.err (tail)\n{}--- node.out\n{}--- node.err (tail)\n{}",
         read(&d.join("rc")),
@@ -548,4 +553,94 @@ fn node_survives_a_flood_of_impacts_and_stays_responsive() {
         "flood: impact to next FragmentArray: median {} ms, p99 {} ms, max {} ms",
         lat["p50_ms"], lat["p99_ms"], lat["max_ms"]
     );
+}
+
+#[test]
+fn replay_publishes_its_output_byte_for_byte_at_the_asked_rate() {
+    if !is_root() {
+        eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
+        return;
+    }
+    let repo = repo();
+    let prov =
+        Command::new(repo.join("tests/ros/provision.sh")).status().expect("run tests/ros/provision.sh");
+    assert!(prov.success(), "tests/ros/provision.sh failed");
+    let dir = tempfile::tempdir().expect("tempdir");
+    let d = dir.path();
+    // The tile of tests/data/tile_on_floor.urdf, hit hard enough to break
+    // (as in the bag tests); 1.1 s of bag played at half speed.
+    let input = crate::common::script_bag(
+        d,
+        "duration: 0.1\nevents:\n  - at: 0.02\n    impact: {object: tile, point: [0.0, 0.0, 0.008], \
+         impulse: [0.0, 0.0, -5.0], duration: 0.001, radius: 0.008}\n",
+    );
+    const RATE: f64 = 0.5;
+    let script = format!(
+        r#"set -u
+cd '{repo}'
+( . target/ros/env.sh; export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 ROS_DOMAIN_ID={DOMAIN}
+  exec timeout 90 python3 tests/ros/play_peer.py --bag '{d}/out.mcap' --ready '{d}/ready' --idle 3
+) >'{d}/peer.out' 2>'{d}/peer.err' &
+PP=$!
+for _ in $(seq 300); do [ -e '{d}/ready' ] && break; sleep 0.1; done
+env -u RUST_LOG SHATTER_CACHE_DIR='{cache}' ROS_DOMAIN_ID={DOMAIN} '{bin}' replay '{input}' \
+  --scene tests/data/tile_on_floor.urdf --out '{d}/out.mcap' --rate {RATE} --localhost --delay 2 --json \
+  >'{d}/replay.out' 2>'{d}/replay.err'
+echo "replay_rc=$?" >'{d}/rc'
+wait $PP
+echo "peer_rc=$?" >>'{d}/rc'
+"#,
+        repo = repo.display(),
+        bin = env!("CARGO_BIN_EXE_shatter"),
+        cache = crate::common::test_cache_dir().display(),
+        d = d.display(),
+        input = input.display(),
+    );
+    let status = in_netns("play", &script, Duration::from_secs(150));
+    let logs = format!(
+        "--- rc\n{}--- peer.out\n{}--- peer.err (tail)\n{}--- replay.out\n{}--- replay.err (tail)\n{}",
+        read(&d.join("rc")),
+        read(&d.join("peer.out")),
+        tail(&read(&d.join("peer.err"))),
+        read(&d.join("replay.out")),
+        tail(&read(&d.join("replay.err")))
+    );
+    let status = status.unwrap_or_else(|| panic!("timed out\n{logs}"));
+    assert!(status.success(), "netns run failed: {status}\n{logs}");
+    let rc = read(&d.join("rc"));
+    assert!(rc.contains("replay_rc=0") && rc.contains("peer_rc=0"), "exit codes: {rc}\n{logs}");
+    let peer = read(&d.join("peer.out"));
+    let line =
+        peer.lines().find_map(|l| l.strip_prefix("RESULT ")).unwrap_or_else(|| panic!("no RESULT\n{logs}"));
+    let r: Value = serde_json::from_str(line).expect("peer JSON");
+    let rep: Value = serde_json::from_str(read(&d.join("replay.out")).trim()).expect("replay --json");
+    let p = &rep["published"];
+    assert_eq!(p["stopped_by"], "end", "{p}");
+    assert_eq!(p["publish_errors"], 0, "{p}");
+    // Nothing of the inputs went out (a node listening would act on them).
+    assert!(p["published"].get("/impacts").is_none() && p["skipped"]["/impacts"] == 1, "{p}");
+    // Every message of every topic arrived, in order, byte for byte as in the bag.
+    for t in ["/clock", "/fragments", "/fracture_events", "/tf", "/markers"] {
+        let n = r["bag_counts"][t].as_u64().unwrap();
+        assert!(n > 0, "no {t} in the bag\n{r}");
+        assert_eq!(p["published"][t].as_u64(), Some(n), "{t}: published\n{p}");
+        assert_eq!(r["counts"][t].as_u64(), Some(n), "{t}: received\n{r}\n{logs}");
+        assert_eq!(r["identical"][t].as_u64(), Some(n), "{t}: payloads differ\n{r}");
+    }
+    assert!(r["fragments_last_n"].as_u64() >= Some(2), "the tile did not break\n{r}");
+    // Paced at the rate: the wall time between the first and the last
+    // /clock is the bag's span over RATE (within 15 %, a loaded machine).
+    let clock = r["clock"].as_array().unwrap();
+    let (a0, s0) = (clock[0][0].as_f64().unwrap(), clock[0][1].as_f64().unwrap());
+    let last = clock.last().unwrap();
+    let (a1, s1) = (last[0].as_f64().unwrap(), last[1].as_f64().unwrap());
+    assert!(s1 - s0 > 1.0, "bag span {} s\n{r}", s1 - s0);
+    let ratio = (a1 - a0) * RATE / (s1 - s0);
+    assert!((0.85..1.15).contains(&ratio), "wall/bag x rate = {ratio}\n{r}");
+    // ... and every sample on time: arrival minus its own schedule spread
+    // less than 0.2 s (no burst at the end, no stall).
+    let offs: Vec<f64> =
+        clock.iter().map(|c| c[0].as_f64().unwrap() - a0 - (c[1].as_f64().unwrap() - s0) / RATE).collect();
+    let (lo, hi) = offs.iter().fold((f64::MAX, f64::MIN), |(l, h), &o| (l.min(o), h.max(o)));
+    assert!(hi - lo < 0.2, "arrivals off their schedule by {lo}..{hi} s\n{p}");
 }
