@@ -442,6 +442,8 @@ impl Fracture {
         }
         self.live.retain(|&s| !self.spent[s as usize]);
         if rep.splits > 0 {
+            // Elements moved to copied points (and re-meshing made new ones).
+            sim.model.rebuild_terms(&self.partner);
             sim.topology_changed();
         }
         Ok(rep)

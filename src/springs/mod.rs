@@ -6,11 +6,13 @@
 //! model/data split: the model never changes during a run), and a
 //! [`Simulator`] holds the mutable [`State`] and advances it with
 //! [`Simulator::step`]. The mapping from material to masses, stiffness and
-//! damping is documented in [`model`]; the integrators in [`sim`].
+//! damping is documented in [`model`]; the integrators in [`sim`]; the
+//! optional area- and volume-preserving terms (Teschner 2004) in [`terms`].
 
 pub mod model;
 pub mod region;
 pub mod sim;
+pub mod terms;
 
 pub use model::{
     build, choose_layers, LayerChoice, Layers, SpringError, SpringKind, SpringModel, SpringParams,
@@ -19,3 +21,4 @@ pub use region::{Region, RegionParams, Seed};
 pub use sim::{
     Ground, Impulse, Integrator, Loads, Obstacle, PhaseTimes, Simulator, State, StepReport, StrainWatch,
 };
+pub use terms::{TermParams, Terms};

@@ -24,6 +24,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::terms::{TermParams, Terms};
 use crate::{config::Material, geom::P3, shell::Shell};
 
 /// How many layers of springs.
@@ -64,6 +65,26 @@ pub struct SpringParams {
     /// Smallest depth used for masses and stiffness, as a fraction of the
     /// mean depth (vertices of zero depth still get mass), unitless.
     pub min_depth_fraction: f64,
+    /// Area-preserving terms (two layers), a fraction of the material's
+    /// areal modulus E h / (2 (1 - nu)), unitless; 0: none (see [`super::terms`]).
+    pub area_stiffness: f64,
+    /// Volume-preserving terms (two layers), a fraction of the bulk modulus
+    /// E / (3 (1 - 2 nu)), unitless; 0: none.
+    pub volume_stiffness: f64,
+    /// Tetrahedra flatter than this fraction of a regular tetrahedron's
+    /// volume (same mean edge) get no volume term, unitless.
+    pub volume_floor: f64,
+}
+
+impl SpringParams {
+    /// The area and volume terms' parameters.
+    pub fn terms(&self) -> TermParams {
+        TermParams {
+            area_stiffness: self.area_stiffness,
+            volume_stiffness: self.volume_stiffness,
+            volume_floor: self.volume_floor,
+        }
+    }
 }
 
 impl Default for SpringParams {
@@ -73,6 +94,9 @@ impl Default for SpringParams {
             extrusion_factor: 1.0,
             damping_ratio: 0.05,
             min_depth_fraction: 0.05,
+            area_stiffness: 0.0,
+            volume_stiffness: 0.0,
+            volume_floor: TermParams::default().volume_floor,
         }
     }
 }
@@ -112,6 +136,8 @@ pub struct SpringModel {
     pub surface: Vec<bool>,
     /// Damping ratio zeta every spring's damping was made with, unitless.
     pub damping_ratio: f64,
+    /// Area- and volume-preserving terms (two layers; empty when off).
+    pub terms: Terms,
 }
 
 /// Everything the spring stage can refuse.
@@ -146,6 +172,7 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
     if !(params.damping_ratio.is_finite() && params.damping_ratio >= 0.0) {
         return Err(SpringError::Model(format!("damping ratio must be >= 0, got {}", params.damping_ratio)));
     }
+    params.terms().validate().map_err(SpringError::Model)?;
     let m = &shell.outer;
     let n = m.positions.len();
     if n == 0 || m.triangles.is_empty() {
@@ -237,6 +264,11 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         outer_springs: 0,
         surface: (0..points).map(|i| i < n).collect(),
         damping_ratio: params.damping_ratio,
+        terms: Terms {
+            params: params.terms(),
+            material: (e_mod, material.poisson_ratio),
+            ..Default::default()
+        },
     };
     let zeta = params.damping_ratio;
     let push = |model: &mut SpringModel, a: u32, b: u32, k: f64, kind: SpringKind| {
@@ -292,6 +324,8 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
             push(&mut model, p, q + nn, k, SpringKind::Cross);
             push(&mut model, q, p + nn, k, SpringKind::Cross);
         }
+        let partner: Vec<u32> = (0..n as u32).map(|i| i + nn).collect();
+        model.rebuild_terms(&partner);
     }
     Ok(model)
 }
@@ -315,6 +349,26 @@ impl SpringModel {
         self.inv_mass.iter_mut().for_each(|m| *m /= f);
         let r = f.sqrt();
         self.c.iter_mut().for_each(|c| *c *= r);
+        self.terms.scale_damping(r);
+    }
+
+    /// Rebuilds the area and volume terms (if their parameters are on) from
+    /// the rest positions, masses and triangles of S, with `partner[v]` the
+    /// inner partner of outer vertex v (>= `points`: none). For the
+    /// builder and for fracture after it changed the topology.
+    pub fn rebuild_terms(&mut self, partner: &[u32]) {
+        if !self.terms.params.any() {
+            return;
+        }
+        self.terms = Terms::build(
+            self.terms.params,
+            self.terms.material,
+            self.damping_ratio,
+            &self.rest,
+            &self.mass,
+            &self.triangles,
+            partner,
+        );
     }
 
     /// Total mass, kg.
@@ -330,6 +384,8 @@ impl SpringModel {
             sum[self.a[s] as usize] += self.k[s];
             sum[self.b[s] as usize] += self.k[s];
         }
+        let mut unused = vec![0.0; self.points];
+        self.terms.add_row_sums(&self.rest, &mut sum, &mut unused);
         sum.iter().zip(&self.inv_mass).map(|(k, im)| 2.0 * k * im).fold(0.0, f64::max).sqrt()
     }
 
@@ -348,6 +404,7 @@ impl SpringModel {
                 c[p] += self.c[s];
             }
         }
+        self.terms.add_row_sums(&self.rest, &mut k, &mut c);
         (0..self.points)
             .filter(|&i| k[i] > 0.0)
             .map(|i| {

@@ -569,6 +569,12 @@ impl Simulator {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(SpringError::Input(format!("time step must be positive, got {dt} s")));
         }
+        if matches!(self.integrator, Integrator::ImplicitEuler { .. }) && !self.model.terms.is_empty() {
+            return Err(SpringError::Input(
+                "area and volume terms need the symplectic Euler integrator (the implicit one has no Jacobian for them)"
+                    .into(),
+            ));
+        }
         let mut rep = StepReport::default();
         let sub = match self.integrator {
             Integrator::SymplecticEuler => (dt / (0.9 * self.critical_dt())).ceil().max(1.0) as u32,
@@ -578,7 +584,12 @@ impl Simulator {
         if let Some(r) = &mut self.region {
             // Loads the region does not model: everything is simulated.
             let implicit = matches!(self.integrator, Integrator::ImplicitEuler { .. });
-            if implicit || loads.ground.is_some() || !loads.obstacles.is_empty() || !loads.forces.is_empty() {
+            if implicit
+                || loads.ground.is_some()
+                || !loads.obstacles.is_empty()
+                || !loads.forces.is_empty()
+                || !self.model.terms.is_empty()
+            {
                 r.dissolve();
             }
             if loads.gravity != V3::zeros() {
@@ -874,6 +885,9 @@ impl Simulator {
         if watch.is_some() {
             *watched_max_strain = best;
         }
+        if !m.terms.is_empty() {
+            m.terms.add_forces(x, v, force);
+        }
         for &(i, f) in &loads.forces {
             if i < m.points {
                 external[i] += f;
@@ -1022,7 +1036,8 @@ impl Simulator {
                 let l = (x[m.b[s] as usize] - x[m.a[s] as usize]).norm();
                 0.5 * m.k[s] * (l - m.rest_length[s]).powi(2)
             })
-            .sum()
+            .sum::<f64>()
+            + m.terms.energy(x)
     }
 
     /// Linear momentum, N*s.

@@ -409,3 +409,38 @@ fn remeshing_makes_cracks_straight() {
     assert!(straight < 0.25 * cell, "re-meshed crack strays {straight} m from its plane");
     assert!(plain > 3.0 * straight, "plain {plain} m vs re-meshed {straight} m");
 }
+
+#[test]
+fn a_plate_with_area_and_volume_terms_breaks_and_no_term_spans_a_crack() {
+    // Two layers with Teschner's terms at the material's moduli: the plate
+    // still breaks (at a larger impulse than the springs alone need: the
+    // terms stiffen it), masses and momentum hold through every pass (run_plate),
+    // and after the splits every term lies within one piece, so no term
+    // holds two fragments together.
+    let mesh = plate(12);
+    let mut setup = tile_setup(0.008, Mode::Coarse, 3);
+    setup.layers = Some(Layers::Two);
+    setup.springs.area_stiffness = 1.0;
+    setup.springs.volume_stiffness = 1.0;
+    let mut obj = run_plate(&mesh, &setup, 4.0, 0.002);
+    let frags = obj.fragments();
+    assert!(frags.len() > 1, "did not break");
+    let (sim, fr) = (&obj.sim, &obj.fracture);
+    let t = &sim.model.terms;
+    assert_eq!(t.areas.len(), 2 * sim.model.triangles.len());
+    assert_eq!(t.volumes.len() + t.thin, 3 * sim.model.triangles.len());
+    let mut piece = vec![u32::MAX; sim.model.points];
+    for (k, tri) in sim.model.triangles.iter().enumerate() {
+        for &p in tri {
+            piece[p as usize] = fr.components.label[k];
+        }
+    }
+    for p in 0..sim.model.points {
+        if piece[p] == u32::MAX {
+            piece[p] = piece[fr.outer_of[p] as usize];
+        }
+    }
+    let spans = |pts: &[u32]| pts.iter().any(|&p| piece[p as usize] != piece[pts[0] as usize]);
+    assert!(!t.areas.iter().any(|a| spans(&a.p)), "an area term spans a crack");
+    assert!(!t.volumes.iter().any(|v| spans(&v.p)), "a volume term spans a crack");
+}
