@@ -462,6 +462,26 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// shatter against rapier3d's own soft bodies with tearing: the cow and the
+    /// 600-vertex wall, one soft material, one impact, each against its own
+    /// converged reference.
+    Soft {
+        /// Simulated time, s.
+        #[arg(long, default_value_t = 0.1)]
+        time: f64,
+        /// Speed given to the hit points, m/s.
+        #[arg(long, default_value_t = 8.0)]
+        speed: f64,
+        /// rapier's time step, s.
+        #[arg(long, default_value_t = 1.0 / 60.0)]
+        dt: f64,
+        /// rapier's substeps per step (its reference: 4x).
+        #[arg(long, default_value_t = 4)]
+        substeps: usize,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Breaking-impulse convergence: the 20 x 20 cm x 8 mm ceramic tile hit at
     /// its centre, over mesh resolution and time step.
     Convergence {
@@ -835,6 +855,25 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("{}", json(&rows)?);
             } else {
                 emit!("{}", app::fracture_bench::resolution_table(&rows));
+            }
+        }
+        Command::Bench { which: Bench::Soft { time, speed, dt, substeps, json: as_json } } => {
+            let cfg = g.config()?;
+            if !(time.is_finite()
+                && time > 0.0
+                && dt.is_finite()
+                && dt > 0.0
+                && substeps > 0
+                && speed.is_finite())
+            {
+                return Err(Error::Usage("bench soft: --time, --dt and --substeps must be positive".into()));
+            }
+            let opts = app::soft_bench::SoftBenchOptions { time, speed, dt, substeps };
+            let rows = app::soft_bench::run(&cfg, &opts, tty)?;
+            if as_json {
+                emitln!("{}", json(&rows)?);
+            } else {
+                emit!("{}", app::soft_bench::table(&rows));
             }
         }
         Command::Bench { which: Bench::Region { margins, grow, contact, time, json: as_json } } => {

@@ -15,6 +15,7 @@ pub mod render;
 pub mod replay;
 pub mod run;
 pub mod shell;
+pub mod soft_bench;
 
 use std::path::PathBuf;
 

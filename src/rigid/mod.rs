@@ -35,6 +35,7 @@
 pub mod bench;
 mod convert;
 mod shapes;
+pub mod soft;
 
 use std::{
     collections::{BTreeMap, BTreeSet},

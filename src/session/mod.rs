@@ -107,7 +107,8 @@ pub struct SessionParams {
     pub limits: Limits,
     /// Contact reports into impacts.
     pub contacts: ContactParams,
-    /// `fragments` goes out at least this often (and on every change), s.
+    /// `fragments` goes out at least this often (and in every step with a
+    /// hit or a break), s.
     pub fragments_period: f64,
     /// Every /tf frame goes out at least this often, s (moving frames:
     /// every step).
@@ -835,7 +836,9 @@ impl Session {
         if !tf.transforms.is_empty() {
             res.out.push(Outgoing::Tf(tf));
         }
-        if !changed.is_empty() || res.time - self.last_fragments >= self.params.fragments_period - 1e-9 {
+        // A hit (even one that broke nothing: it changed the object's motion)
+        // is answered in its own step, not at the next period.
+        if !res.hits.is_empty() || res.time - self.last_fragments >= self.params.fragments_period - 1e-9 {
             res.out.push(Outgoing::Fragments(self.fragments(now)));
             self.last_fragments = res.time;
         }

@@ -159,6 +159,37 @@ fn bench_resolution_measures_each_edge_count_and_names_bad_objects() {
 }
 
 #[test]
+fn bench_soft_runs_shatter_and_rapier_on_the_same_objects() {
+    // A short window (20 ms): every row has its reference, both systems
+    // ran on both objects, the kick moved something and nothing broke the
+    // numbers.
+    let mut c = shatter();
+    c.args(["bench", "soft", "--time", "0.02", "--json"]);
+    let (code, out, err) = run(c);
+    assert_eq!(code, 0, "{err}");
+    let rows: Vec<Value> = serde_json::from_str(&out).unwrap();
+    assert_eq!(rows.len(), 10, "{out}");
+    for object in ["cow", "wall"] {
+        let of: Vec<&Value> =
+            rows.iter().filter(|r| r["object"].as_str().is_some_and(|o| o.starts_with(object))).collect();
+        let systems: Vec<&str> = of.iter().filter_map(|r| r["system"].as_str()).collect();
+        for s in ["shatter", "rapier surface", "rapier volume"] {
+            assert!(systems.contains(&s), "{object}: no {s} in {systems:?}");
+        }
+        for r in of {
+            assert!(r["fragments"].as_u64() >= Some(1) && r["ref_fragments"].as_u64() >= Some(1), "{r}");
+            let d = r["max_displacement"].as_f64().unwrap();
+            assert!(d > 0.0 && d.is_finite() && r["rate"].as_f64().unwrap() > 0.0, "{r}");
+            assert!(r["mass"].as_f64().unwrap() > 0.0, "{r}");
+        }
+    }
+    let mut c = shatter();
+    c.args(["bench", "soft", "--substeps", "0"]);
+    let (code, _, err) = run(c);
+    assert_eq!(code, 2, "{err}");
+}
+
+#[test]
 fn usage_errors_exit_2() {
     let (code, _, _) = run({
         let mut c = shatter();

@@ -644,3 +644,39 @@ echo "peer_rc=$?" >>'{d}/rc'
     let (lo, hi) = offs.iter().fold((f64::MAX, f64::MIN), |(l, h), &o| (l.min(o), h.max(o)));
     assert!(hi - lo < 0.2, "arrivals off their schedule by {lo}..{hi} s\n{p}");
 }
+
+#[test]
+fn node_answers_every_push_with_a_fragment_array_over_dds() {
+    if !is_root() {
+        eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
+        return;
+    }
+    // 100 gentle pushes on the box (taken rigidly, nothing breaks), one
+    // every 0.1 s: each is answered by a FragmentArray from the step that
+    // applied it (the periodic ones are 10 s apart here, so the first one
+    // after a push is its answer).
+    // The latencies are printed (BENCHMARKS.md, "impact latency"); speed is
+    // not asserted here.
+    let (r, report, logs) = node_with_peer(
+        "latency",
+        "--localhost --ros-args -p fragments_period:=10.0",
+        "python3 tests/ros/latency_peer.py --object box --count 100 --interval 0.1 --timeout 60",
+    );
+    assert_eq!(r["matched"], true, "{logs}");
+    assert_eq!(r["answered"], r["sent"], "pushes without an answer\n{r}\n{logs}");
+    let st = &report["stats"];
+    assert_eq!(st["impacts_applied"].as_u64(), Some(100), "{report}");
+    assert_eq!(st["fractures"].as_u64(), Some(0), "a push broke something: {report}");
+    let lat = &report["impact_latency"];
+    assert_eq!(lat["count"].as_u64(), Some(100), "{report}");
+    eprintln!(
+        "pushes: rclpy publish to FragmentArray: median {:.2} ms, p99 {:.2} ms, max {:.2} ms; \
+         node (received to dispatched): median {} ms, p99 {} ms, max {} ms",
+        r["p50_ms"].as_f64().unwrap_or(f64::NAN),
+        r["p99_ms"].as_f64().unwrap_or(f64::NAN),
+        r["max_ms"].as_f64().unwrap_or(f64::NAN),
+        lat["p50_ms"],
+        lat["p99_ms"],
+        lat["max_ms"]
+    );
+}
