@@ -21,7 +21,15 @@
 //! - the impact: every particle within `radius` of `point` gets the
 //!   velocity `speed` along `dir` (an impulse m v each), as shatter's
 //!   [`crate::springs::Impulse`] of the same total gives its points;
-//! - `max_extra_substeps` 0, so the substep count is the one asked.
+//! - `max_extra_substeps` 0, so the substep count is the one asked (rapier
+//!   adds up to 4 on contact by default).
+//!
+//! Pitfalls (measured with a probe of the API, session 9): rapier checks
+//! tearing once per step, not per substep, so its reference is more
+//! substeps, not a smaller step; a tear that would split off a piece
+//! smaller than `min_piece` (6 cells, 10 cloth triangles) waits; particle
+//! rest positions (`initial_rest_position`) are relative to the rest centre
+//! of mass, and pieces split off keep that offset.
 
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Instant;

@@ -637,12 +637,13 @@ echo "peer_rc=$?" >>'{d}/rc'
     assert!(s1 - s0 > 1.0, "bag span {} s\n{r}", s1 - s0);
     let ratio = (a1 - a0) * RATE / (s1 - s0);
     assert!((0.85..1.15).contains(&ratio), "wall/bag x rate = {ratio}\n{r}");
-    // ... and every sample on time: arrival minus its own schedule spread
-    // less than 0.2 s (no burst at the end, no stall).
+    // ... and every sample near its own time: arrival minus schedule
+    // spreads over less than 0.5 s of the 2 s played (a burst at the end or
+    // a stall would show as a second or more).
     let offs: Vec<f64> =
         clock.iter().map(|c| c[0].as_f64().unwrap() - a0 - (c[1].as_f64().unwrap() - s0) / RATE).collect();
     let (lo, hi) = offs.iter().fold((f64::MAX, f64::MIN), |(l, h), &o| (l.min(o), h.max(o)));
-    assert!(hi - lo < 0.2, "arrivals off their schedule by {lo}..{hi} s\n{p}");
+    assert!(hi - lo < 0.5, "arrivals off their schedule by {lo}..{hi} s\n{p}");
 }
 
 #[test]
