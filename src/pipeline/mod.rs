@@ -453,21 +453,25 @@ impl Breakable {
 
     /// Like [`Breakable::advance`] for at most `max` seconds, but stops
     /// early once nothing breaks any more: at the first substep boundary at
-    /// least `quiet` seconds after both `load_end` (simulated time, s: when
-    /// the last load stops) and the last vertex split. Cracks that have
-    /// stopped for several elastic wave transits of the object do not start
-    /// again by themselves; the rest of the window would only ring down.
+    /// least `quiet.0` seconds after `load_end` (simulated time, s: when
+    /// the last load stops) with at most `quiet.1` fracture passes that
+    /// split in the last `quiet.0` seconds (0: none since the last split).
+    /// Cracks that have stopped for several elastic wave transits of the
+    /// object do not start again by themselves; the rest of the window
+    /// would only ring down.
     pub fn advance_until_quiet(
         &mut self,
         max: f64,
         load_end: f64,
-        quiet: f64,
+        quiet: (f64, usize),
         loads: &Loads,
     ) -> Result<AdvanceReport, Error> {
+        let (quiet, allowed) = quiet;
         let mut rep = AdvanceReport { max_strain: f64::NEG_INFINITY, ..Default::default() };
         let start = self.sim.state.time;
         let end = start + max;
-        let mut last_split = start;
+        // Times of the passes that split, within the last `quiet` s.
+        let mut recent: std::collections::VecDeque<f64> = Default::default();
         // Splits per elastic transit (quiet / 5), for the debug log: at
         // most TIMELINE_BINS bins over the window.
         const TIMELINE_BINS: usize = 200;
@@ -476,7 +480,10 @@ impl Breakable {
         let mut timeline: Vec<usize> = vec![];
         while self.sim.state.time < end {
             let t = self.sim.state.time;
-            if quiet.is_finite() && t >= load_end.max(last_split) + quiet {
+            while recent.front().is_some_and(|&s| s + quiet <= t) {
+                recent.pop_front();
+            }
+            if quiet.is_finite() && t >= load_end.max(start) + quiet && recent.len() <= allowed {
                 rep.quiet_at = Some(t - start);
                 break;
             }
@@ -484,7 +491,8 @@ impl Breakable {
             let h = self.max_substep().min(end - t);
             let r = self.advance(h, loads)?;
             if r.splits > 0 {
-                last_split = self.sim.state.time;
+                let last_split = self.sim.state.time;
+                recent.push_back(last_split);
                 let k = (((last_split - start) / bin) as usize).min(TIMELINE_BINS);
                 if timeline.len() <= k {
                     timeline.resize(k + 1, 0);

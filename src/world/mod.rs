@@ -89,6 +89,10 @@ pub struct WorldParams {
     /// both the end of the load and the last vertex split, unitless
     /// (infinity: always the whole window).
     pub quiet_transits: f64,
+    /// The window may end with this many fracture passes that split (a
+    /// lone vertex split or one crack's extensions each) in its last
+    /// `quiet_transits`, count (0: none, a strict quiet).
+    pub quiet_events: usize,
     /// Contact patch an impulse is spread over, m (external impacts with
     /// radius 0 use it too).
     pub contact_radius: f64,
@@ -126,6 +130,7 @@ impl Default for WorldParams {
             rigid_stress_fraction: 0.1,
             window: 2e-3,
             quiet_transits: 5.0,
+            quiet_events: 0,
             contact_radius: 0.01,
             contact_time: 1e-4,
             projectile_lifetime: 5.0,
@@ -669,7 +674,7 @@ impl World {
         let window = b.advance_until_quiet(
             self.params.window.max(spread.duration),
             start + spread.duration,
-            if quiet.is_nan() { f64::INFINITY } else { quiet },
+            (if quiet.is_nan() { f64::INFINITY } else { quiet }, self.params.quiet_events),
             &loads,
         )?;
         let frags = b.fragments();

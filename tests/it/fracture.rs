@@ -444,3 +444,30 @@ fn a_plate_with_area_and_volume_terms_breaks_and_no_term_spans_a_crack() {
     assert!(!t.areas.iter().any(|a| spans(&a.p)), "an area term spans a crack");
     assert!(!t.volumes.iter().any(|v| spans(&v.p)), "a volume term spans a crack");
 }
+
+#[test]
+fn a_window_that_allows_split_passes_ends_at_the_quiet_time_after_the_load() {
+    // The plate under a breaking blow (an instantaneous load): allowing any
+    // number of fracture passes that split in the trailing quiet interval
+    // ends the window at the first substep at or after `quiet`; the strict
+    // rule (0) runs on while cracks still grow, and never ends earlier.
+    let mesh = plate(12);
+    let setup = tile_setup(0.008, Mode::Coarse, 3);
+    let mat = material("ceramic_tile");
+    let quiet = 2e-4;
+    let run = |allowed: usize| {
+        let mut b = Breakable::new(&mesh, &mat, &setup).unwrap();
+        let h = b.max_substep();
+        let r = b.advance_until_quiet(2e-3, 0.0, (quiet, allowed), &hit(2.0)).unwrap();
+        (r, h)
+    };
+    let (loose, h) = run(usize::MAX);
+    let at = loose.quiet_at.expect("ended early");
+    assert!(at >= quiet && at < quiet + 1.01 * h, "ended at {at} s, quiet {quiet} s, substep {h} s");
+    assert!(loose.splits > 0, "the blow cracked nothing");
+    let (strict, _) = run(0);
+    let strict_at = strict.quiet_at.unwrap_or(2e-3);
+    assert!(strict_at >= at, "strict {strict_at} s, loose {at} s");
+    assert!(strict.splits >= loose.splits);
+    assert!(strict_at > at, "cracks stopped within {quiet} s: the case does not tell the rules apart");
+}
