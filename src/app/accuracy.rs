@@ -81,17 +81,25 @@ fn simulate(
     })
 }
 
-/// The study's models: the cow (one and two layers) and a 600-vertex wall,
-/// with the impulse that drives each.
-pub fn models(config: &Config) -> Result<Vec<(String, SpringModel, Loads)>, Error> {
+/// The paper's scenes, cleaned: the cow (tests/data/cow.obj, 2,903
+/// vertices) and the 600-vertex wall (a 1.0 x 0.1 x 0.7 m box, edges of at
+/// most 6 cm), m.
+pub fn cow_and_wall(config: &Config) -> Result<(mesh::TriMesh, mesh::TriMesh), Error> {
     let dir = crate::app::source_dir().join("tests/data");
     let s = scene::load(&dir.join("cow.obj"), config)?;
     let cow = mesh::prepare("cow", &s.links[0].mesh, &config.mesh)?.mesh;
-    let cow_shell =
-        shell::build(&cow, &ShellParams { thickness: 0.01, relative: true, ..Default::default() })?;
     let tess = mesh::primitives::Tessellation { max_edge: Some(0.06), ..Default::default() };
     let wall = mesh::primitives::cuboid([1.0, 0.1, 0.7], &tess)?;
     let wall = mesh::prepare("wall", &wall, &config.mesh)?.mesh;
+    Ok((cow, wall))
+}
+
+/// The study's models: the cow (one and two layers) and a 600-vertex wall,
+/// with the impulse that drives each.
+pub fn models(config: &Config) -> Result<Vec<(String, SpringModel, Loads)>, Error> {
+    let (cow, wall) = cow_and_wall(config)?;
+    let cow_shell =
+        shell::build(&cow, &ShellParams { thickness: 0.01, relative: true, ..Default::default() })?;
     let wall_shell = shell::build(&wall, &ShellParams { thickness: 0.05, ..Default::default() })?;
     let porcelain = config.materials.get("porcelain", "")?;
     let tile = config.materials.get("ceramic_tile", "")?;

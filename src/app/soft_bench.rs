@@ -28,7 +28,7 @@ use crate::pipeline::{Breakable, Resolution, Setup};
 use crate::rigid::soft::{self, SoftCase, SoftModel};
 use crate::shell::ShellParams;
 use crate::springs::Loads;
-use crate::{mesh, scene, Error};
+use crate::{mesh, Error};
 
 /// The benchmark's settings.
 #[derive(Debug, Clone)]
@@ -106,12 +106,7 @@ struct Object {
 }
 
 fn objects(config: &Config) -> Result<Vec<Object>, Error> {
-    let dir = crate::app::source_dir().join("tests/data");
-    let s = scene::load(&dir.join("cow.obj"), config)?;
-    let cow = mesh::prepare("cow", &s.links[0].mesh, &config.mesh)?.mesh;
-    let tess = mesh::primitives::Tessellation { max_edge: Some(0.06), ..Default::default() };
-    let wall = mesh::primitives::cuboid([1.0, 0.1, 0.7], &tess)?;
-    let wall = mesh::prepare("wall", &wall, &config.mesh)?.mesh;
+    let (cow, wall) = super::accuracy::cow_and_wall(config)?;
     let d = cow.aabb().diagonal();
     Ok(vec![
         Object { name: format!("cow ({} v)", cow.vertex_count()), thickness: 0.01 * d, mesh: cow },

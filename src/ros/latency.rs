@@ -63,13 +63,9 @@ impl Latency {
 
     /// The quantile `q` (0..=1, nearest rank) of the recent latencies, s.
     fn quantile(&self, q: f64) -> f64 {
-        if self.recent.is_empty() {
-            return 0.0;
-        }
         let mut v: Vec<f64> = self.recent.iter().copied().collect();
         v.sort_by(f64::total_cmp);
-        let rank = ((q * v.len() as f64).ceil() as usize).clamp(1, v.len());
-        v[rank - 1]
+        quantile(&v, q)
     }
 
     /// Count, median, 99th percentile and maximum, ms.
@@ -81,6 +77,15 @@ impl Latency {
             max_ms: self.max * 1e3,
         }
     }
+}
+
+/// The quantile `q` (0..=1, nearest rank) of `sorted` (ascending); 0 if empty.
+pub(super) fn quantile(sorted: &[f64], q: f64) -> f64 {
+    if sorted.is_empty() {
+        return 0.0;
+    }
+    let rank = ((q * sorted.len() as f64).ceil() as usize).clamp(1, sorted.len());
+    sorted[rank - 1]
 }
 
 #[cfg(test)]

@@ -27,11 +27,11 @@ use std::sync::{mpsc, Arc};
 use std::thread;
 use std::time::{Duration, Instant};
 
-use ros2_client::qos::{Durability, History, Reliability, WhenFull};
-use ros2_client::{MessageTypeName, Name, NodeName, NodeOptions, QosProfile};
+use ros2_client::qos::Durability;
+use ros2_client::{NodeName, NodeOptions, QosProfile};
 use serde::ser::SerializeTuple;
 
-use super::{args, setup, RosError};
+use super::{setup, RosError};
 use crate::bag::{self, Encoded, Qos};
 use crate::Error;
 
@@ -118,38 +118,22 @@ pub struct PlayReport {
     pub stopped_by: String,
 }
 
-/// The ros2-client profile of a bag QoS: keep-last, `publish` waits at most 100 ms.
-pub(super) fn profile(q: Qos) -> QosProfile {
-    QosProfile::publisher_default()
-        .reliability(match q.reliability {
-            bag::qos::Reliability::Reliable => {
-                Reliability::Reliable { when_full: WhenFull::Wait(Duration::from_millis(100)) }
-            }
-            bag::qos::Reliability::BestEffort => Reliability::BestEffort,
-        })
-        .durability(match q.durability {
-            bag::qos::Durability::Volatile => Durability::Volatile,
-            bag::qos::Durability::TransientLocal => Durability::TransientLocal,
-        })
-        .history(History::KeepLast { depth: q.depth.max(1) as usize })
+/// The node's profile of a bag QoS (reliable, keep-last, `publish` waits
+/// at most 100 ms; [`Qos::for_topic`] gives no other reliability).
+fn profile(q: Qos) -> QosProfile {
+    let durability = match q.durability {
+        bag::qos::Durability::Volatile => Durability::Volatile,
+        bag::qos::Durability::TransientLocal => Durability::TransientLocal,
+    };
+    super::qos(durability, q.depth.max(1) as usize)
 }
 
-/// `pkg/msg/Type` as ros2-client's type name.
-fn type_name(t: &str) -> Result<MessageTypeName, RosError> {
+/// `pkg/msg/Type` (or `pkg/Type`) as its package and type.
+fn type_name(t: &str) -> Result<(&str, &str), RosError> {
     match t.split('/').collect::<Vec<_>>().as_slice() {
-        [pkg, "msg", ty] | [pkg, ty] if !pkg.is_empty() && !ty.is_empty() => {
-            Ok(MessageTypeName::new(pkg, ty))
-        }
+        [pkg, "msg", ty] | [pkg, ty] if !pkg.is_empty() && !ty.is_empty() => Ok((pkg, ty)),
         _ => Err(RosError::Setup(format!("type '{t}': not pkg/msg/Type"))),
     }
-}
-
-fn percentile(sorted: &[f64], p: f64) -> f64 {
-    if sorted.is_empty() {
-        return 0.0;
-    }
-    let k = ((sorted.len() - 1) as f64 * p).round() as usize;
-    sorted[k.min(sorted.len() - 1)]
 }
 
 /// Sleeps until `t` or until `stop`; returns false if stopped.
@@ -201,11 +185,8 @@ pub fn play(mut msgs: Vec<Encoded>, opts: &PlayOptions, progress: &dyn Fn(f64)) 
             if m.topic.rsplit('/').next() == Some("markers") {
                 q.depth = opts.marker_history as u32;
             }
-            let q = profile(q);
-            let (ns, base) = args::Names::split(&m.topic);
-            let name = Name::new(&ns, &base).map_err(setup(&m.topic))?;
-            let t = node.create_topic(&name, type_name(m.type_name)?, &q).map_err(setup(&m.topic))?;
-            let p = node.create_publisher::<RawCdr>(&t, Some(q)).map_err(setup(&m.topic))?;
+            let (pkg, ty) = type_name(m.type_name)?;
+            let p = super::publisher::<RawCdr>(&mut node, &m.topic, pkg, ty, profile(q))?;
             pubs.insert(m.topic.clone(), Arc::new(p));
         }
     }
@@ -308,8 +289,8 @@ pub fn play(mut msgs: Vec<Encoded>, opts: &PlayOptions, progress: &dyn Fn(f64)) 
     rep.wall_s = start.elapsed().as_secs_f64();
     progress(rep.bag_s);
     late.sort_by(f64::total_cmp);
-    rep.late_p50_ms = percentile(&late, 0.5);
-    rep.late_p99_ms = percentile(&late, 0.99);
+    rep.late_p50_ms = super::latency::quantile(&late, 0.5);
+    rep.late_p99_ms = super::latency::quantile(&late, 0.99);
     rep.late_max_ms = late.last().copied().unwrap_or(0.0);
     if rep.stopped_by == "end" {
         sleep_until(Instant::now() + Duration::from_secs_f64(opts.linger.max(0.0)), &stop);
