@@ -119,6 +119,8 @@ pub struct FractureReport {
     /// Stability limit of the spring model before and after, s (splits
     /// leave smaller masses, so it can only shrink).
     pub critical_dt: [f64; 2],
+    /// What selective mass scaling (`springs.added_mass`) did to the model.
+    pub mass_scaling: crate::springs::MassScaling,
     /// Fragments, largest first.
     pub fragments: Vec<FragmentEntry>,
     /// Wall time per stage, s.
@@ -287,6 +289,7 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
         max_strain,
         failure_strain: obj.fracture.tensile_strain,
         critical_dt: [dt0, obj.sim.critical_dt()],
+        mass_scaling: obj.sim.model.mass_scaling,
         fragments: entries,
         times: obj.times,
         wall_s: t0.elapsed().as_secs_f64(),

@@ -702,6 +702,9 @@ pub struct ResolutionRow {
     pub springs: usize,
     /// Stable step at the start (the substep is 0.9 of it), s.
     pub critical_dt: f64,
+    /// Points whose mass selective mass scaling raised, and the mass it
+    /// added as a fraction of the object's (before scaling back), unitless.
+    pub mass_scaled: (usize, f64),
     /// Smallest impulse that starts a crack (the first vertex split) within
     /// the window, N*s (bisection to 1%).
     pub crack_impulse: f64,
@@ -778,6 +781,7 @@ pub fn resolution_study(
             };
             let (vertices, points, springs, critical_dt) =
                 (b.sim.model.outer, b.sim.model.points, b.sim.model.a.len(), b.sim.model.critical_dt());
+            let mass_scaled = (b.sim.model.mass_scaling.points, b.sim.model.mass_scaling.added);
             let point = b.nearest_surface_point(at);
             let (mut wall, mut simulated) = (0.0, 0.0);
             let cracks = |j: f64| -> Result<bool, Error> {
@@ -808,6 +812,7 @@ pub fn resolution_study(
                 points,
                 springs,
                 critical_dt,
+                mass_scaled,
                 crack_impulse,
                 change_pct: 0.0,
                 wall_per_ms: wall / (simulated * 1e3).max(1e-12),
@@ -831,11 +836,11 @@ pub fn resolution_study(
 /// Markdown table of the resolution study.
 pub fn resolution_table(rows: &[ResolutionRow]) -> String {
     let mut s = String::from(
-        "| object | edges across | target edge mm | vertices | points / springs | stable step s | crack impulse N*s | change vs finest | wall s per ms of window |\n|---|---|---|---|---|---|---|---|---|\n",
+        "| object | edges across | target edge mm | vertices | points / springs | stable step s | mass-scaled points (added) | crack impulse N*s | change vs finest | wall s per ms of window |\n|---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
         s += &format!(
-            "| {} | {}{} | {:.1} | {} | {} / {} | {:.2e} | {:.4} | {:+.1}% | {:.2} |\n",
+            "| {} | {}{} | {:.1} | {} | {} / {} | {:.2e} | {} ({:.2}%) | {:.4} | {:+.1}% | {:.2} |\n",
             r.object,
             r.edges,
             if r.default { " (default)" } else { "" },
@@ -844,6 +849,8 @@ pub fn resolution_table(rows: &[ResolutionRow]) -> String {
             r.points,
             r.springs,
             r.critical_dt,
+            r.mass_scaled.0,
+            r.mass_scaled.1 * 100.0,
             r.crack_impulse,
             r.change_pct,
             r.wall_per_ms

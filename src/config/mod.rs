@@ -153,6 +153,25 @@ impl Default for Config {
     }
 }
 
+/// Lays `top` over `base`: mappings key by key (recursively), anything else
+/// replaced.
+fn overlay(base: &mut serde_yaml_ng::Value, top: serde_yaml_ng::Value) {
+    use serde_yaml_ng::Value;
+    match (base, top) {
+        (Value::Mapping(b), Value::Mapping(t)) => {
+            for (k, v) in t {
+                match b.get_mut(&k) {
+                    Some(slot) => overlay(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, t) => *b = t,
+    }
+}
+
 impl Config {
     /// The built-in configuration (`config/shatter.yaml`, compiled in).
     pub fn builtin() -> Config {
@@ -176,7 +195,18 @@ impl Config {
         let mut cfg: Config = if value.is_null() {
             Config::default()
         } else {
-            serde_yaml_ng::from_str(text)
+            // Parsed from the text first, for errors with their line and column.
+            let _: Config = serde_yaml_ng::from_str(text)
+                .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
+            // Then laid over the defaults key by key, so an omitted key keeps
+            // the default of the struct it is in, at every depth (a section's
+            // own `Default` can differ from its enclosing struct's: the
+            // world's setup breaks in large-fragment mode, a bare `Setup` in
+            // coarse mode).
+            let mut merged = serde_yaml_ng::to_value(Config::default())
+                .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
+            overlay(&mut merged, value);
+            serde_yaml_ng::from_value(merged)
                 .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?
         };
         cfg.base_dir = base_dir;
@@ -267,6 +297,28 @@ mod tests {
     #[test]
     fn shipped_yaml_documents_the_defaults() {
         assert_eq!(Config::builtin(), Config::default());
+    }
+
+    #[test]
+    fn a_nested_key_keeps_the_defaults_of_the_sections_around_it() {
+        // The world's setup breaks in large-fragment mode while a bare
+        // Setup breaks in coarse mode: setting one springs key must not
+        // switch the world to coarse.
+        let c = Config::from_yaml(
+            "t.yaml",
+            "session:\n  world:\n    setup:\n      springs:\n        added_mass: 0.0\n",
+            ".".into(),
+        )
+        .unwrap();
+        let mut want = Config::default();
+        want.session.world.setup.springs.added_mass = 0.0;
+        assert_eq!(c, want);
+        assert_eq!(c.session.world.setup.fracture.mode, crate::fracture::Mode::Large);
+        // Errors still name the line.
+        let e =
+            Config::from_yaml("t.yaml", "session:\n  world:\n    setup:\n      sprongs: {}\n", ".".into())
+                .unwrap_err();
+        assert!(e.to_string().contains("line 4"), "{e}");
     }
 
     #[test]

@@ -15,7 +15,8 @@ pub mod sim;
 pub mod terms;
 
 pub use model::{
-    build, choose_layers, LayerChoice, Layers, SpringError, SpringKind, SpringModel, SpringParams,
+    build, choose_layers, LayerChoice, Layers, MassScaling, SpringError, SpringKind, SpringModel,
+    SpringParams,
 };
 pub use region::{Region, RegionParams, Seed};
 pub use sim::{

@@ -21,6 +21,12 @@
 //!   mass of its two ends, zeta the damping ratio; the force along the spring
 //!   is -(k (L - L0) + c (dv . u)) u, which damps only relative motion along
 //!   the spring (momentum and angular momentum are kept exactly).
+//! * Selective mass scaling (`SpringParams::added_mass`, a fraction of the
+//!   object's mass): the few points of the smallest elements, which set
+//!   the explicit integrator's stable step for the whole object, get more
+//!   mass (kg) up to a common per-point limit, and all masses are scaled
+//!   back so the total stays the shell's
+//!   ([`SpringModel::scale_limiting_masses`]).
 
 use serde::{Deserialize, Serialize};
 
@@ -74,6 +80,11 @@ pub struct SpringParams {
     /// Tetrahedra flatter than this fraction of a regular tetrahedron's
     /// volume (same mean edge) get no volume term, unitless.
     pub volume_floor: f64,
+    /// Selective mass scaling: the most mass that may be added to the points
+    /// that limit the stable step (the smallest elements), as a fraction of
+    /// the object's mass, unitless; 0: none. All masses are then scaled back
+    /// so the total is the shell's (see [`SpringModel::scale_limiting_masses`]).
+    pub added_mass: f64,
 }
 
 impl SpringParams {
@@ -87,6 +98,12 @@ impl SpringParams {
     }
 }
 
+/// The default [`SpringParams::added_mass`]: 0.2% of an object's mass. On
+/// the bundled scene it lengthens the stable step by 6-15% and moves the
+/// crack impulse by at most 1.6% (the glass; BENCHMARKS.md, "Selective mass
+/// scaling"), less than the mesh's own error.
+pub const DEFAULT_ADDED_MASS: f64 = 0.002;
+
 impl Default for SpringParams {
     fn default() -> Self {
         SpringParams {
@@ -97,6 +114,7 @@ impl Default for SpringParams {
             area_stiffness: 0.0,
             volume_stiffness: 0.0,
             volume_floor: TermParams::default().volume_floor,
+            added_mass: DEFAULT_ADDED_MASS,
         }
     }
 }
@@ -138,6 +156,23 @@ pub struct SpringModel {
     pub damping_ratio: f64,
     /// Area- and volume-preserving terms (two layers; empty when off).
     pub terms: Terms,
+    /// What selective mass scaling did (all zero when off).
+    pub mass_scaling: MassScaling,
+}
+
+/// The outcome of [`SpringModel::scale_limiting_masses`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct MassScaling {
+    /// Points whose mass was raised.
+    pub points: usize,
+    /// Mass added before the total was scaled back, as a fraction of the
+    /// total, unitless.
+    pub added: f64,
+    /// The smallest undamped per-point limit sqrt(2 m_i / K_i) before, s.
+    pub limit_before: f64,
+    /// The same after (the target every raised point was brought to, times
+    /// the scale-back's sqrt), s.
+    pub limit_after: f64,
 }
 
 /// Everything the spring stage can refuse.
@@ -262,6 +297,7 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         kind: vec![],
         triangles: m.triangles.clone(),
         outer_springs: 0,
+        mass_scaling: MassScaling::default(),
         surface: (0..points).map(|i| i < n).collect(),
         damping_ratio: params.damping_ratio,
         terms: Terms {
@@ -327,6 +363,14 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         let partner: Vec<u32> = (0..n as u32).map(|i| i + nn).collect();
         model.rebuild_terms(&partner);
     }
+    if params.added_mass > 0.0 {
+        model.scale_limiting_masses(params.added_mass);
+        if two {
+            let nn = n as u32;
+            let partner: Vec<u32> = (0..n as u32).map(|i| i + nn).collect();
+            model.rebuild_terms(&partner);
+        }
+    }
     Ok(model)
 }
 
@@ -350,6 +394,90 @@ impl SpringModel {
         let r = f.sqrt();
         self.c.iter_mut().for_each(|c| *c *= r);
         self.terms.scale_damping(r);
+    }
+
+    /// Selective mass scaling of the points that limit the stable step.
+    ///
+    /// Symplectic Euler is stable below 2 / omega_max, and Gershgorin bounds
+    /// omega_max^2 by max_i 2 K_i / m_i (K_i: the stiffness sum at point i,
+    /// N/m; m_i: its mass, kg). A shape-regular membrane element's springs
+    /// have a stiffness independent of its size while its mass goes with its
+    /// area, so the smallest elements of a mesh set the step of the whole
+    /// object: on the bundled scene the smallest per-point limit is 1.4-1.9x
+    /// below that of the 1% of points next to it. This raises the masses of
+    /// the points whose undamped limit sqrt(2 m_i / K_i) is below a common
+    /// target T to K_i T^2 / 2, with T the largest target whose added mass
+    /// is at most `budget` times the total (bisected; T is never above the
+    /// median point's limit), and then scales every mass by
+    /// total / (total + added), so the object weighs what the shell does.
+    /// Damping coefficients are rebuilt from the new masses (the damping
+    /// ratio stays). Momentum is still exact (a diagonal mass matrix); what
+    /// changes is that the few smallest elements carry waves more slowly,
+    /// as in explicit finite-element codes' mass scaling. Returns what it
+    /// did (also kept in `mass_scaling`). Call before simulating; terms
+    /// built from the old masses must be rebuilt (`rebuild_terms`).
+    pub fn scale_limiting_masses(&mut self, budget: f64) -> MassScaling {
+        let mut k = vec![0.0; self.points];
+        for s in 0..self.a.len() {
+            k[self.a[s] as usize] += self.k[s];
+            k[self.b[s] as usize] += self.k[s];
+        }
+        let mut dummy = vec![0.0; self.points];
+        self.terms.add_row_sums(&self.rest, &mut k, &mut dummy);
+        // Undamped per-point limits, s (infinite for a point no spring holds).
+        let lim: Vec<f64> = (0..self.points)
+            .map(|i| if k[i] > 0.0 { (2.0 * self.mass[i] / k[i]).sqrt() } else { f64::INFINITY })
+            .collect();
+        let mut sorted: Vec<f64> = lim.iter().copied().filter(|l| l.is_finite()).collect();
+        sorted.sort_unstable_by(f64::total_cmp);
+        let Some(&before) = sorted.first() else { return MassScaling::default() };
+        let total = self.total_mass();
+        let mass = &self.mass;
+        let added = |t: f64| -> f64 {
+            (0..lim.len()).filter(|&i| lim[i] < t).map(|i| k[i] * t * t / 2.0 - mass[i]).sum()
+        };
+        let (mut lo, mut hi) = (before, sorted[sorted.len() / 2]);
+        if !(budget > 0.0 && budget.is_finite() && total > 0.0) || hi <= lo {
+            return MassScaling { limit_before: before, limit_after: before, ..Default::default() };
+        }
+        if added(hi) <= budget * total {
+            lo = hi;
+        } else {
+            // 40 halvings: far below a part in 1e9 of the target.
+            for _ in 0..40 {
+                let mid = 0.5 * (lo + hi);
+                if added(mid) <= budget * total {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+        }
+        let target = lo;
+        let (mut points, mut extra) = (0, 0.0);
+        for i in 0..self.points {
+            if lim[i] < target {
+                let m = k[i] * target * target / 2.0;
+                extra += m - self.mass[i];
+                self.mass[i] = m;
+                points += 1;
+            }
+        }
+        let back = total / (total + extra);
+        for i in 0..self.points {
+            self.mass[i] *= back;
+            self.inv_mass[i] = 1.0 / self.mass[i];
+        }
+        for s in 0..self.a.len() {
+            self.c[s] = self.damping_for(self.k[s], self.a[s] as usize, self.b[s] as usize);
+        }
+        let after = (0..self.points)
+            .filter(|&i| k[i] > 0.0)
+            .map(|i| (2.0 * self.mass[i] / k[i]).sqrt())
+            .fold(f64::INFINITY, f64::min);
+        self.mass_scaling =
+            MassScaling { points, added: extra / total, limit_before: before, limit_after: after };
+        self.mass_scaling
     }
 
     /// Rebuilds the area and volume terms (if their parameters are on) from

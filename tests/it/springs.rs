@@ -28,6 +28,7 @@ fn dumbbell(m: f64, k: f64, c: f64) -> SpringModel {
         surface: vec![true, true],
         damping_ratio: 0.0,
         terms: Default::default(),
+        mass_scaling: Default::default(),
     }
 }
 
@@ -493,5 +494,84 @@ fn the_stability_limit_covers_the_terms_and_energy_stays_bounded() {
         let e = sim.kinetic_energy() + sim.elastic_energy();
         assert!(e <= last * (1.0 + 1e-9), "energy rose {last} -> {e}");
         last = e;
+    }
+}
+
+/// The ABS ball of `spot_like_model` with a few small elements: one vertex
+/// moved 60% of the way to a neighbour, so its edges and triangles shrink.
+fn ball_with_a_small_element(layers: Layers, added_mass: f64) -> SpringModel {
+    let cfg = Config::builtin();
+    let mut m = primitives::icosphere(2);
+    m.scale([0.1; 3]);
+    let [a, b, _] = m.triangles[0];
+    let (pa, pb) = (m.positions[a as usize], m.positions[b as usize]);
+    m.positions[a as usize] = pa + (pb - pa) * 0.6;
+    let s = shell::build(&m, &ShellParams { thickness: 0.005, ..Default::default() }).unwrap();
+    let mat = cfg.materials.get("abs_plastic", "").unwrap();
+    springs::build(&s, mat, &SpringParams { layers, damping_ratio: 0.05, added_mass, ..Default::default() })
+        .unwrap()
+}
+
+#[test]
+fn mass_scaling_raises_the_stable_step_within_its_budget_and_keeps_the_conservation_laws() {
+    for layers in [Layers::One, Layers::Two] {
+        let bare = ball_with_a_small_element(layers, 0.0);
+        assert_eq!(bare.mass_scaling.points, 0);
+        let mut last_dt = bare.critical_dt();
+        for budget in [0.001, 0.005, 0.02] {
+            let model = ball_with_a_small_element(layers, budget);
+            let ms = model.mass_scaling;
+            // Within the budget, the total exact, every mass positive.
+            assert!(
+                ms.points > 0 && ms.added > 0.0 && ms.added <= budget * (1.0 + 1e-9),
+                "{layers:?} {budget}: {ms:?}"
+            );
+            let (t0, t1) = (bare.total_mass(), model.total_mass());
+            assert!((t1 - t0).abs() <= 1e-12 * t0, "{layers:?} {budget}: total {t0} -> {t1} kg");
+            assert!(model.mass.iter().all(|&m| m > 0.0 && m.is_finite()));
+            // The step rises with the budget (the small element no longer
+            // sets it) until the target reaches the median point's limit.
+            let dt = model.critical_dt();
+            assert!(
+                dt > bare.critical_dt() && dt >= last_dt,
+                "{layers:?} {budget}: limit {last_dt} -> {dt} s"
+            );
+            assert!(ms.limit_after > ms.limit_before, "{ms:?}");
+            last_dt = dt;
+            // Only the few limiting points changed more than the common scale-back.
+            let back = t0 / (t0 * (1.0 + ms.added));
+            let changed = (0..model.points)
+                .filter(|&i| (model.mass[i] - bare.mass[i] * back).abs() > 1e-12 * bare.mass[i])
+                .count();
+            // (A raised point just under the target can change by less.)
+            assert!(changed > 0 && changed <= ms.points, "{layers:?} {budget}: {changed} changed, {ms:?}");
+            // Never more than half (the target is at most the median's limit).
+            assert!(
+                ms.points * 2 <= model.points,
+                "{layers:?} {budget}: {} of {} points raised",
+                ms.points,
+                model.points
+            );
+            // Momentum and angular momentum are kept, and at 0.9 of the new
+            // limit the undamped-in-bulk ball neither blows up nor gains energy.
+            let mut sim = Simulator::new(model, Integrator::SymplecticEuler);
+            for (i, (x, v)) in sim.state.x.iter().zip(sim.state.v.iter_mut()).enumerate() {
+                *v = V3::new(-x.y, x.x, 0.3) * 2.0
+                    + V3::new(((i * 7) % 5) as f64 - 2.0, 0.0, ((i * 3) % 7) as f64 - 3.0) * 0.05;
+            }
+            let (p0, l0) = (sim.momentum(), sim.angular_momentum());
+            let e0 = sim.kinetic_energy() + sim.elastic_energy();
+            for _ in 0..500 {
+                sim.step(0.9 * dt, &Loads::default()).unwrap();
+            }
+            let (p1, l1) = (sim.momentum(), sim.angular_momentum());
+            let e1 = sim.kinetic_energy() + sim.elastic_energy();
+            assert!((p1 - p0).norm() <= 1e-9 * p0.norm(), "{layers:?} {budget}: momentum {p0} -> {p1}");
+            assert!(
+                (l1 - l0).norm() <= 1e-9 * l0.norm(),
+                "{layers:?} {budget}: angular momentum {l0} -> {l1}"
+            );
+            assert!(e1.is_finite() && e1 <= e0 * (1.0 + 1e-9), "{layers:?} {budget}: energy {e0} -> {e1} J");
+        }
     }
 }
