@@ -320,7 +320,7 @@ pub fn demo(
     )?;
     bar.set_message("the experiment");
     let mut rec = render::Recorder::default();
-    let run = run::run(&mut session, &exp, &mut bag, &bar, &mut |s| rec.observe(&s.world))?;
+    let run = run::run(&mut session, &exp, &mut bag, &bar, &mut |s| rec.observe(&s.world), None)?;
     bag.finish()?;
     let mut files = vec![bag_path];
     bar.set_message("pictures: before.png, after.png, timeline.png");

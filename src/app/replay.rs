@@ -11,6 +11,8 @@
 //! would act on them again). OUT is optional then.
 
 use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use super::run::{self, Experiment};
 use crate::bag::{self, BagWriter, Layout, ReadOptions, WriterOptions};
@@ -98,6 +100,19 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
             return Err(Error::Usage(format!("--rate {}: must be a positive number", p.rate)));
         }
     }
+    // Ctrl-C or SIGTERM stops the simulation at the next step boundary
+    // (what was simulated is written) or the player between messages; a
+    // second one ends the process at once.
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || {
+            if stop.swap(true, Ordering::Relaxed) {
+                std::process::exit(130);
+            }
+        })
+        .map_err(|e| Error::Internal(format!("cannot install the Ctrl-C/SIGTERM handler: {e}")))?;
+    }
     let read = ReadOptions { lenient: opts.lenient, remap: opts.remap.clone(), only_types: None };
     let b = bag::read_bag(&opts.input, &read)?;
     let exp = Experiment::from_bag(&b, opts.settle);
@@ -133,11 +148,11 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
         kept: opts.publish.as_ref().map(|_| vec![]),
     };
     bar.set_message("replaying");
-    let run = run::run(&mut session, &exp, &mut sink, &bar, &mut |_| {})?;
+    let run = run::run(&mut session, &exp, &mut sink, &bar, &mut |_| {}, Some(&stop))?;
     let file = sink.bag.map(|w| w.finish()).transpose()?.map(|s| s.file);
     bar.finish_and_clear();
     let published = match (&opts.publish, sink.kept) {
-        (Some(p), Some(kept)) => {
+        (Some(p), Some(kept)) if !run.interrupted => {
             let mut p = p.clone();
             p.marker_history = params.marker_history;
             let bag_ns = kept
@@ -145,7 +160,7 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
                 .map_or(0, |m| m.log_time_ns)
                 .saturating_sub(kept.first().map_or(0, |m| m.log_time_ns));
             let bar = super::output::bar(progress, (bag_ns as f64 * 1e-6) as u64, "publishing (bag ms)");
-            let r = crate::ros::play::play(kept, &p, &|t| bar.set_position((t * 1e3) as u64))?;
+            let r = crate::ros::play::play(kept, &p, &stop, &|t| bar.set_position((t * 1e3) as u64))?;
             bar.finish_and_clear();
             Some(r)
         }
@@ -178,6 +193,12 @@ pub fn text(r: &ReplayReport) -> String {
         "replayed {} impacts, {} projectiles and {} contact reports on {}: {:.2} s simulated in {:.2} s ({:.2}x real time)\n",
         r.impacts, r.projectiles, r.contacts, r.scene, r.run.sim_time, r.run.wall_s, r.run.speed
     );
+    if r.run.interrupted {
+        s += &format!(
+            "  interrupted by a signal after {} steps: the output holds what was simulated until then\n",
+            r.run.steps
+        );
+    }
     for (o, h) in &r.run.hits {
         if h.broke {
             s += &format!("  t = {:.3} s: {o} broke into {} fragments\n", h.time, h.fragments);

@@ -9,6 +9,7 @@
 //! replayed bag's output lies on the input bag's own time axis.
 
 use std::collections::BTreeMap;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use crate::bag::{self, BagWriter, Encoded};
@@ -145,6 +146,9 @@ pub struct RunReport {
     pub rejected: Vec<(f64, String, String)>,
     /// Messages written to the bag per topic.
     pub written: BTreeMap<String, u64>,
+    /// Stopped by a signal (Ctrl-C, SIGTERM) at a step boundary before the
+    /// experiment's end; what was simulated until then was written.
+    pub interrupted: bool,
 }
 
 /// Where a run's messages go.
@@ -196,6 +200,7 @@ pub fn run(
     sink: &mut dyn Sink,
     bar: &indicatif::ProgressBar,
     observe: &mut dyn FnMut(&Session),
+    stop: Option<&AtomicBool>,
 ) -> Result<RunReport, Error> {
     let t0 = Instant::now();
     let mut rep = RunReport::default();
@@ -213,7 +218,12 @@ pub fn run(
     bar.set_length(steps);
     observe(session);
     let mut next = 0;
+    let mut done = 0;
     for _ in 0..steps {
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            rep.interrupted = true;
+            break;
+        }
         let now = session.time();
         while next < exp.events.len() && exp.events[next].at <= now + 1e-9 {
             let ev = &exp.events[next];
@@ -243,8 +253,9 @@ pub fn run(
         }
         observe(session);
         bar.inc(1);
+        done += 1;
     }
-    rep.steps = steps;
+    rep.steps = done;
     rep.sim_time = session.time();
     rep.wall_s = t0.elapsed().as_secs_f64();
     rep.speed = if rep.wall_s > 0.0 { rep.sim_time / rep.wall_s } else { 0.0 };

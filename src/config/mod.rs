@@ -306,12 +306,12 @@ mod tests {
         // switch the world to coarse.
         let c = Config::from_yaml(
             "t.yaml",
-            "session:\n  world:\n    setup:\n      springs:\n        added_mass: 0.0\n",
+            "session:\n  world:\n    setup:\n      springs:\n        added_mass: 0.003\n",
             ".".into(),
         )
         .unwrap();
         let mut want = Config::default();
-        want.session.world.setup.springs.added_mass = 0.0;
+        want.session.world.setup.springs.added_mass = 0.003;
         assert_eq!(c, want);
         assert_eq!(c.session.world.setup.fracture.mode, crate::fracture::Mode::Large);
         // Errors still name the line.

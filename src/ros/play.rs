@@ -155,8 +155,14 @@ type Pub = ros2_client::Publisher<RawCdr>;
 /// Plays `msgs` onto DDS in log-time order (ties in their order: a
 /// replay writes a fracture event stamped at its split, before the step's
 /// end, after messages of the step's end). `progress` sees the bag time
-/// played (s from the first message).
-pub fn play(mut msgs: Vec<Encoded>, opts: &PlayOptions, progress: &dyn Fn(f64)) -> Result<PlayReport, Error> {
+/// played (s from the first message). Setting `stop` (the caller's
+/// Ctrl-C/SIGTERM handler) ends it between two messages.
+pub fn play(
+    mut msgs: Vec<Encoded>,
+    opts: &PlayOptions,
+    stop: &Arc<AtomicBool>,
+    progress: &dyn Fn(f64),
+) -> Result<PlayReport, Error> {
     msgs.sort_by_key(|m| m.log_time_ns);
     if !(opts.rate.is_finite() && opts.rate > 0.0) {
         return Err(Error::Usage(format!("--rate {}: must be a positive number", opts.rate)));
@@ -189,12 +195,6 @@ pub fn play(mut msgs: Vec<Encoded>, opts: &PlayOptions, progress: &dyn Fn(f64)) 
             let p = super::publisher::<RawCdr>(&mut node, &m.topic, pkg, ty, profile(q))?;
             pubs.insert(m.topic.clone(), Arc::new(p));
         }
-    }
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || stop.store(true, Ordering::Relaxed))
-            .map_err(|e| RosError::Signal(e.to_string()))?;
     }
     let Some(t0_ns) = msgs.iter().find(|m| pubs.contains_key(&m.topic)).map(|m| m.log_time_ns) else {
         return Ok(rep);

@@ -882,6 +882,41 @@ fn messages(path: &Path) -> Vec<(String, u64, serde_json::Value)> {
 }
 
 #[test]
+fn ctrl_c_during_a_replay_keeps_what_was_simulated() {
+    // A push that breaks nothing and an hour of settling after it (about
+    // 20 s of wall time here): far more than the two seconds before the signal.
+    let dir = tempfile::tempdir().unwrap();
+    let input = crate::common::script_bag(
+        dir.path(),
+        "duration: 1\nevents:\n  - at: 0.02\n    impact: {object: tile, point: [0.0, 0.0, 0.008], \
+         impulse: [0.0, 0.0, -0.001], duration: 0.01, radius: 0.02}\n",
+    );
+    let out = dir.path().join("out.mcap");
+    let mut c = shatter();
+    c.args(["replay", input.to_str().unwrap(), "--scene", tile_scene().to_str().unwrap()]);
+    c.args(["--out", out.to_str().unwrap(), "--settle", "3600", "--json"]);
+    c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    let child = c.spawn().expect("start shatter replay");
+    std::thread::sleep(std::time::Duration::from_secs(2));
+    let kill = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    let rep: serde_json::Value = serde_json::from_str(&stdout).expect("replay --json");
+    assert_eq!(rep["run"]["interrupted"], true, "{rep}");
+    let steps = rep["run"]["steps"].as_u64().unwrap();
+    assert!(steps > 0 && steps < 3600 * 60, "{steps} steps");
+    // The bag is complete (summary and index) and holds those steps.
+    let msgs = messages(&out);
+    let clocks = msgs.iter().filter(|m| m.0 == "/clock").count() as u64;
+    assert!(clocks >= steps && clocks <= steps + 2, "{clocks} /clock messages for {steps} steps");
+    let last = msgs.iter().map(|m| m.1).max().unwrap();
+    assert!(last < 3_600_000_000_000, "the bag reaches {last} ns");
+    assert!(msgs.iter().any(|m| m.0 == "/impacts"), "the input was recorded");
+}
+
+#[test]
 fn replay_of_a_script_bag_is_deterministic_and_holds_what_the_node_publishes() {
     let dir = tempfile::tempdir().unwrap();
     let input = crate::common::script_bag(
