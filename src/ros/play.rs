@@ -249,7 +249,7 @@ pub fn play(
             let _ = mtx.send((at, p.clone(), payload));
             continue;
         }
-        if !sleep_until(at, &stop) {
+        if !sleep_until(at, stop) {
             rep.stopped_by = "signal".into();
             break;
         }
@@ -293,7 +293,7 @@ pub fn play(
     rep.late_p99_ms = super::latency::quantile(&late, 0.99);
     rep.late_max_ms = late.last().copied().unwrap_or(0.0);
     if rep.stopped_by == "end" {
-        sleep_until(Instant::now() + Duration::from_secs_f64(opts.linger.max(0.0)), &stop);
+        sleep_until(Instant::now() + Duration::from_secs_f64(opts.linger.max(0.0)), stop);
     }
     drop(pubs);
     drop(node);
