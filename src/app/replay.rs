@@ -103,16 +103,7 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
     // Ctrl-C or SIGTERM stops the simulation at the next step boundary
     // (what was simulated is written) or the player between messages; a
     // second one ends the process at once.
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::Relaxed) {
-                std::process::exit(130);
-            }
-        })
-        .map_err(|e| Error::Internal(format!("cannot install the Ctrl-C/SIGTERM handler: {e}")))?;
-    }
+    let stop = stop_flag()?;
     let read = ReadOptions { lenient: opts.lenient, remap: opts.remap.clone(), only_types: None };
     let b = bag::read_bag(&opts.input, &read)?;
     let exp = Experiment::from_bag(&b, opts.settle);
@@ -185,6 +176,26 @@ pub fn replay(opts: &ReplayOptions, config: &Config, progress: bool) -> Result<R
         run,
         published,
     })
+}
+
+/// The process's Ctrl-C/SIGTERM flag for replays: the handler is installed
+/// on the first call (a process can have only one) and the flag cleared on
+/// every call. A signal while the flag is set ends the process (exit 130).
+fn stop_flag() -> Result<Arc<AtomicBool>, Error> {
+    static FLAG: std::sync::OnceLock<Arc<AtomicBool>> = std::sync::OnceLock::new();
+    if let Some(f) = FLAG.get() {
+        f.store(false, Ordering::Relaxed);
+        return Ok(f.clone());
+    }
+    let f = Arc::new(AtomicBool::new(false));
+    let h = f.clone();
+    ctrlc::set_handler(move || {
+        if h.swap(true, Ordering::Relaxed) {
+            std::process::exit(130);
+        }
+    })
+    .map_err(|e| Error::Internal(format!("cannot install the Ctrl-C/SIGTERM handler: {e}")))?;
+    Ok(FLAG.get_or_init(|| f).clone())
 }
 
 /// One line per fact of a replay, for the terminal.

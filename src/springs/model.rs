@@ -419,13 +419,7 @@ impl SpringModel {
     /// did (also kept in `mass_scaling`). Call before simulating; terms
     /// built from the old masses must be rebuilt (`rebuild_terms`).
     pub fn scale_limiting_masses(&mut self, budget: f64) -> MassScaling {
-        let mut k = vec![0.0; self.points];
-        for s in 0..self.a.len() {
-            k[self.a[s] as usize] += self.k[s];
-            k[self.b[s] as usize] += self.k[s];
-        }
-        let mut dummy = vec![0.0; self.points];
-        self.terms.add_row_sums(&self.rest, &mut k, &mut dummy);
+        let (k, _) = self.row_sums();
         // Undamped per-point limits, s (infinite for a point no spring holds).
         let lim: Vec<f64> = (0..self.points)
             .map(|i| if k[i] > 0.0 { (2.0 * self.mass[i] / k[i]).sqrt() } else { f64::INFINITY })
@@ -506,16 +500,25 @@ impl SpringModel {
         self.mass.iter().sum()
     }
 
+    /// Per point: the stiffness (N/m) and damping (N*s/m) of every spring
+    /// and term at it, summed (the rows of K and D in Gershgorin's bound).
+    fn row_sums(&self) -> (Vec<f64>, Vec<f64>) {
+        let mut k = vec![0.0; self.points];
+        let mut c = vec![0.0; self.points];
+        for s in 0..self.a.len() {
+            for p in [self.a[s] as usize, self.b[s] as usize] {
+                k[p] += self.k[s];
+                c[p] += self.c[s];
+            }
+        }
+        self.terms.add_row_sums(&self.rest, &mut k, &mut c);
+        (k, c)
+    }
+
     /// Upper bound on the highest angular frequency of the undamped system,
     /// rad/s (Gershgorin on M^-1 K: omega^2 <= max_i 2 sum_{s at i} k_s / m_i).
     pub fn omega_max(&self) -> f64 {
-        let mut sum = vec![0.0; self.points];
-        for s in 0..self.a.len() {
-            sum[self.a[s] as usize] += self.k[s];
-            sum[self.b[s] as usize] += self.k[s];
-        }
-        let mut unused = vec![0.0; self.points];
-        self.terms.add_row_sums(&self.rest, &mut sum, &mut unused);
+        let (sum, _) = self.row_sums();
         sum.iter().zip(&self.inv_mass).map(|(k, im)| 2.0 * k * im).fold(0.0, f64::max).sqrt()
     }
 
@@ -526,15 +529,7 @@ impl SpringModel {
     /// 2 zeta_i omega_i = 2 sum c / m_i (Gershgorin bounds of M^-1 K and
     /// M^-1 C); the smallest step over the points.
     pub fn critical_dt(&self) -> f64 {
-        let mut k = vec![0.0; self.points];
-        let mut c = vec![0.0; self.points];
-        for s in 0..self.a.len() {
-            for p in [self.a[s] as usize, self.b[s] as usize] {
-                k[p] += self.k[s];
-                c[p] += self.c[s];
-            }
-        }
-        self.terms.add_row_sums(&self.rest, &mut k, &mut c);
+        let (k, c) = self.row_sums();
         (0..self.points)
             .filter(|&i| k[i] > 0.0)
             .map(|i| {
