@@ -218,7 +218,6 @@ pub fn run(
     bar.set_length(steps);
     observe(session);
     let mut next = 0;
-    let mut done = 0;
     for _ in 0..steps {
         if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             rep.interrupted = true;
@@ -253,9 +252,8 @@ pub fn run(
         }
         observe(session);
         bar.inc(1);
-        done += 1;
+        rep.steps += 1;
     }
-    rep.steps = done;
     rep.sim_time = session.time();
     rep.wall_s = t0.elapsed().as_secs_f64();
     rep.speed = if rep.wall_s > 0.0 { rep.sim_time / rep.wall_s } else { 0.0 };

@@ -190,24 +190,22 @@ impl Config {
     /// Parses `text` (named `file` in errors); omitted keys keep their
     /// defaults, unknown keys are errors with their line and column.
     pub fn from_yaml(file: &str, text: &str, base_dir: PathBuf) -> Result<Config, ConfigError> {
-        let value: serde_yaml_ng::Value = serde_yaml_ng::from_str(text)
-            .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
+        let parse =
+            |e: serde_yaml_ng::Error| ConfigError::Parse { file: file.into(), message: e.to_string() };
+        let value: serde_yaml_ng::Value = serde_yaml_ng::from_str(text).map_err(parse)?;
         let mut cfg: Config = if value.is_null() {
             Config::default()
         } else {
             // Parsed from the text first, for errors with their line and column.
-            let _: Config = serde_yaml_ng::from_str(text)
-                .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
+            let _: Config = serde_yaml_ng::from_str(text).map_err(parse)?;
             // Then laid over the defaults key by key, so an omitted key keeps
             // the default of the struct it is in, at every depth (a section's
             // own `Default` can differ from its enclosing struct's: the
             // world's setup breaks in large-fragment mode, a bare `Setup` in
             // coarse mode).
-            let mut merged = serde_yaml_ng::to_value(Config::default())
-                .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?;
+            let mut merged = serde_yaml_ng::to_value(Config::default()).map_err(parse)?;
             overlay(&mut merged, value);
-            serde_yaml_ng::from_value(merged)
-                .map_err(|e| ConfigError::Parse { file: file.into(), message: e.to_string() })?
+            serde_yaml_ng::from_value(merged).map_err(parse)?
         };
         cfg.base_dir = base_dir;
         cfg.materials = Materials::builtin();

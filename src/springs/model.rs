@@ -210,6 +210,12 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         return Err(SpringError::Model(format!("damping ratio must be >= 0, got {}", params.damping_ratio)));
     }
     params.terms().validate().map_err(SpringError::Model)?;
+    if !(params.added_mass.is_finite() && (0.0..1.0).contains(&params.added_mass)) {
+        return Err(SpringError::Model(format!(
+            "added_mass = {}: must be a fraction of the object's mass in [0, 1)",
+            params.added_mass
+        )));
+    }
     let m = &shell.outer;
     let n = m.positions.len();
     if n == 0 || m.triangles.is_empty() {
@@ -364,14 +370,14 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
         }
         let partner: Vec<u32> = (0..n as u32).map(|i| i + nn).collect();
         model.rebuild_terms(&partner);
-    }
-    if params.added_mass > 0.0 {
-        model.scale_limiting_masses(params.added_mass);
-        if two {
-            let nn = n as u32;
-            let partner: Vec<u32> = (0..n as u32).map(|i| i + nn).collect();
+        if params.added_mass > 0.0 {
+            // The terms' stiffness enters the limits; their damping is
+            // rebuilt from the new masses.
+            model.scale_limiting_masses(params.added_mass);
             model.rebuild_terms(&partner);
         }
+    } else if params.added_mass > 0.0 {
+        model.scale_limiting_masses(params.added_mass);
     }
     Ok(model)
 }
@@ -426,7 +432,10 @@ impl SpringModel {
             .collect();
         let mut sorted: Vec<f64> = lim.iter().copied().filter(|l| l.is_finite()).collect();
         sorted.sort_unstable_by(f64::total_cmp);
-        let Some(&before) = sorted.first() else { return MassScaling::default() };
+        let Some(&before) = sorted.first() else {
+            self.mass_scaling = MassScaling::default();
+            return self.mass_scaling;
+        };
         let total = self.total_mass();
         let mass = &self.mass;
         let added = |t: f64| -> f64 {
@@ -434,7 +443,9 @@ impl SpringModel {
         };
         let (mut lo, mut hi) = (before, sorted[sorted.len() / 2]);
         if !(budget > 0.0 && budget.is_finite() && total > 0.0) || hi <= lo {
-            return MassScaling { limit_before: before, limit_after: before, ..Default::default() };
+            self.mass_scaling =
+                MassScaling { limit_before: before, limit_after: before, ..Default::default() };
+            return self.mass_scaling;
         }
         if added(hi) <= budget * total {
             lo = hi;

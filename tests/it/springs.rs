@@ -514,6 +514,16 @@ fn ball_with_a_small_element(layers: Layers, added_mass: f64) -> SpringModel {
 
 #[test]
 fn mass_scaling_raises_the_stable_step_within_its_budget_and_keeps_the_conservation_laws() {
+    // A budget that is not a fraction of the mass is refused, with its value.
+    let cfg = Config::builtin();
+    let mut m = primitives::icosphere(1);
+    m.scale([0.1; 3]);
+    let s = shell::build(&m, &ShellParams { thickness: 0.005, ..Default::default() }).unwrap();
+    let mat = cfg.materials.get("abs_plastic", "").unwrap();
+    for bad in [-0.1, f64::NAN, 1.0] {
+        let e = springs::build(&s, mat, &SpringParams { added_mass: bad, ..Default::default() }).unwrap_err();
+        assert!(e.to_string().contains("added_mass"), "{e}");
+    }
     for layers in [Layers::One, Layers::Two] {
         let bare = ball_with_a_small_element(layers, 0.0);
         assert_eq!(bare.mass_scaling.points, 0);
