@@ -20,6 +20,11 @@
 //!   decomposition above [`RigidParams::decomposition_size`] when the hull
 //!   overestimates the volume by more than [`RigidParams::concavity`].
 //!   Triangle meshes are only used for the fixed scene.
+//! * Fragments of one hit born inside each other (their convex colliders
+//!   fill the notches of the interlocking crack between them) do not collide
+//!   with each other until their bounding boxes come apart
+//!   ([`RigidParams::sibling_overlap`], `rigid/siblings.rs`): otherwise the
+//!   solver pushes the thinner one out through its face, into the table.
 //! * Debris budget: at most [`RigidParams::max_fragments_per_object`] fragment
 //!   bodies per object and [`RigidParams::max_fragments`] in the scene; the
 //!   smallest beyond the budget are removed and reported with their mass.
@@ -35,6 +40,7 @@
 pub mod bench;
 mod convert;
 mod shapes;
+mod siblings;
 pub mod soft;
 
 use std::{
@@ -47,8 +53,8 @@ use rapier3d::{
     math::{Pose, Vector},
     parry::mass_properties::MassProperties as RapierMass,
     prelude::{
-        ColliderBuilder, ColliderHandle, PhysicsWorld, RigidBody, RigidBodyBuilder, RigidBodyHandle,
-        SharedShape, TriMeshFlags, NEW_CONTACT_BIT,
+        ActiveHooks, ColliderBuilder, ColliderHandle, PhysicsWorld, RigidBody, RigidBodyBuilder,
+        RigidBodyHandle, SharedShape, TriMeshFlags, NEW_CONTACT_BIT,
     },
 };
 use serde::{Deserialize, Serialize};
@@ -117,6 +123,12 @@ pub struct RigidParams {
     pub length_unit: f64,
     /// Solver iterations (substeps) per step (default 4).
     pub solver_iterations: usize,
+    /// Penetration depth, m, above which two fragments of one hit that
+    /// start inside each other (their convex colliders fill each other's
+    /// notches along the crack) do not collide with each other until their
+    /// bounding boxes have come apart (default 0.0005; infinite: never
+    /// grace a pair). See `rigid/siblings.rs`.
+    pub sibling_overlap: f64,
 }
 
 impl Default for RigidParams {
@@ -144,6 +156,7 @@ impl Default for RigidParams {
             impact_speed: 0.5,
             length_unit: 0.1,
             solver_iterations: 4,
+            sibling_overlap: 0.0005,
         }
     }
 }
@@ -184,6 +197,9 @@ impl RigidParams {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, v, "must be finite and >= 0");
             }
+        }
+        if self.sibling_overlap.is_nan() || self.sibling_overlap < 0.0 {
+            return bad("sibling_overlap", self.sibling_overlap, "must be >= 0 (m; infinite: off)");
         }
         if !(0.0..=1.0).contains(&self.concavity) {
             return bad("concavity", self.concavity, "must be in [0, 1]");
@@ -402,6 +418,10 @@ pub struct RigidStepReport {
     pub removed_mass: f64,
     /// Bodies asleep after the step.
     pub sleeping: usize,
+    /// Pairs of fragments of one hit found inside each other this step
+    /// (their first), and released from colliding until apart
+    /// ([`RigidParams::sibling_overlap`]).
+    pub sibling_overlaps: usize,
     /// Time per phase.
     pub times: StepTimes,
 }
@@ -503,6 +523,8 @@ pub struct RigidWorld {
     steps: u64,
     /// Bodies inserted or given a velocity since the last step.
     touched: Vec<RigidBodyHandle>,
+    /// Fragments of one hit born inside each other, released from colliding.
+    siblings: siblings::Siblings,
 }
 
 impl RigidWorld {
@@ -535,6 +557,7 @@ impl RigidWorld {
             slots: Vec::new(),
             steps: 0,
             touched: Vec::new(),
+            siblings: siblings::Siblings::new(params.sibling_overlap),
         };
         if let Some(h) = params.ground_height {
             w.add_ground(h)?;
@@ -674,13 +697,18 @@ impl RigidWorld {
         act.normalized_linear_threshold = p.sleep_linear / p.length_unit;
         act.angular_threshold = p.sleep_angular;
         act.time_until_sleep = p.sleep_time;
+        let grace = matches!(kind, Kind::Fragment(_)) && p.sibling_overlap.is_finite();
         let collider = ColliderBuilder::new(prep.shape)
             .position(prep.shape_pose)
             .density(0.0)
             .friction(p.friction)
             .restitution(p.restitution)
             .contact_skin(prep.skin)
+            .active_hooks(if grace { siblings::Siblings::newborn_hooks() } else { ActiveHooks::empty() })
             .user_data(id.0 as u128);
+        if grace {
+            self.siblings.born(id.0 as u128, object);
+        }
         let (handle, _) = self.world.insert(rb, collider);
         // rapier folds the additional mass properties in at the next step;
         // do it now so that the body reports them (and its momentum) at once.
@@ -916,6 +944,7 @@ impl RigidWorld {
             *slot = None;
         }
         self.world.remove_body(rec.handle);
+        self.siblings.forget(id.0 as u128);
         true
     }
 
@@ -973,11 +1002,18 @@ impl RigidWorld {
         fast.sort_unstable_by_key(|f| f.0);
         fast.dedup_by_key(|f| f.0);
         let t1 = Instant::now();
-        self.world.step();
+        let before = self.siblings.len();
+        self.world.step_with_events(&self.siblings, &());
+        let (records, bodies) = (&self.records, &self.world.bodies);
+        let collider_of = |id: u128| {
+            let rec = records.get(&(id as u64))?;
+            bodies.get(rec.handle)?.colliders().first().copied()
+        };
+        let graced = self.siblings.after_step(bodies, &mut self.world.colliders, collider_of, before);
         let t2 = Instant::now();
         self.steps += 1;
         self.time += self.params.dt;
-        let mut rep = RigidStepReport { time: self.time, ..Default::default() };
+        let mut rep = RigidStepReport { time: self.time, sibling_overlaps: graced, ..Default::default() };
 
         // Quarantine: rapier's own detection (it disabled and rolled back the
         // body), then our scan of the bodies that moved.
@@ -1036,6 +1072,7 @@ impl RigidWorld {
             return;
         }
         rec.quarantined = true;
+        self.siblings.forget(id.0 as u128);
         let slot = self.slots.get_mut(slot_index(rec.handle)).and_then(Option::as_mut);
         let last = slot.as_ref().map(|s| s.prev.pose).filter(|p| p.is_finite());
         if let Some(slot) = slot {
@@ -1276,6 +1313,13 @@ impl RigidWorld {
     /// Fragment mass removed by the debris budget so far, kg.
     pub fn removed_mass(&self) -> f64 {
         self.removed_total
+    }
+
+    /// Pairs of fragments released from colliding with each other because
+    /// they were born inside each other and have not come apart yet
+    /// ([`RigidParams::sibling_overlap`]).
+    pub fn graced_pairs(&self) -> usize {
+        self.siblings.len()
     }
 
     /// Dynamic, enabled bodies.

@@ -561,3 +561,76 @@ fn a_spinning_chip_stays_on_a_mesh_table() {
         );
     }
 }
+
+/// Two fragments of one hit whose convex colliders start inside each other
+/// (a square chip lying in the notch of an L-shaped piece, both 4 mm thick,
+/// on the ground: the L's hull covers the notch) do not collide until they
+/// have come apart: both stay on the ground instead of one being pushed
+/// through the other's face. Then they collide again; and bodies added in
+/// different steps, or with `sibling_overlap` infinite, are never graced.
+#[test]
+fn fragments_born_inside_each_other_are_graced_until_apart() {
+    let t = 0.004;
+    let s = 0.015;
+    let run = |overlap: f64, separate_steps: bool| {
+        let mut world = RigidWorld::new(&RigidParams { sibling_overlap: overlap, ..params() }).unwrap();
+        let l = resting_fragment(0, l_prism(s, t, V3::zeros()), 2300.0).unwrap();
+        let mut chip = primitives::cuboid([0.01, 0.01, t], &Default::default()).unwrap();
+        chip.transform(&Isometry3::translation(1.5 * s, 1.75 * s, t / 2.0));
+        let chip = resting_fragment(1, chip, 2300.0).unwrap();
+        let (a, b, first);
+        if separate_steps {
+            a = world.add_fragments(0, &[l], 2300.0).unwrap().bodies[0].unwrap();
+            world.step();
+            b = world.add_fragments(0, &[chip], 2300.0).unwrap().bodies[0].unwrap();
+            first = world.step();
+        } else {
+            let ids = world.add_fragments(0, &[l, chip], 2300.0).unwrap().bodies;
+            (a, b) = (ids[0].unwrap(), ids[1].unwrap());
+            first = world.step();
+        }
+        for _ in 0..240 {
+            world.step();
+        }
+        let za = world.center_of_mass(a).unwrap().z;
+        let zb = world.center_of_mass(b).unwrap().z;
+        (world, a, b, first.sibling_overlaps, za, zb)
+    };
+    let (mut world, a, b, found, za, zb) = run(RigidParams::default().sibling_overlap, false);
+    let hull = Some(ColliderKind::Hull);
+    assert_eq!((world.collider_kind(a), world.collider_kind(b)), (hull, hull));
+    assert_eq!(found, 1, "the chip starts inside the L's hull");
+    assert_eq!(world.graced_pairs(), 1);
+    for (what, z) in [("L", za), ("chip", zb)] {
+        assert!((z - t / 2.0).abs() < 5e-4, "the {what} rests on the ground: centre at z = {z} m");
+    }
+    // Thrown up, out of the L's box: released; it lands on the L's hull.
+    world.set_velocity(b, V3::new(0.0, 0.0, 1.5), V3::zeros());
+    for _ in 0..10 {
+        world.step();
+    }
+    assert_eq!(world.graced_pairs(), 0, "apart: released");
+    for _ in 0..480 {
+        world.step();
+    }
+    let z = world.center_of_mass(b).unwrap().z;
+    // It lands on the L's hull over the notch (tilted, one edge on the
+    // ground: measured 4.9 mm), not through it (2 mm).
+    assert!(z > t / 2.0 + 1e-3, "released, the chip collides with the L again: centre at z = {z} m");
+
+    for bad in [-1e-3, f64::NAN] {
+        let msg =
+            RigidWorld::new(&RigidParams { sibling_overlap: bad, ..params() }).err().unwrap().to_string();
+        assert!(msg.contains("sibling_overlap"), "{msg}");
+    }
+    for (overlap, separate) in [(f64::INFINITY, false), (RigidParams::default().sibling_overlap, true)] {
+        let (world, _, _, found, _, zb) = run(overlap, separate);
+        assert_eq!((found, world.graced_pairs()), (0, 0), "overlap {overlap}, separate steps {separate}");
+        // Not graced, the solver pushes the chip out through a face: down
+        // into the ground (measured 1.4 mm) or up onto the L (5.5 mm).
+        assert!(
+            (zb - t / 2.0).abs() > 4e-4,
+            "overlap {overlap}, separate steps {separate}: chip at z = {zb} m"
+        );
+    }
+}
