@@ -5,7 +5,11 @@
 #   launch_scripts/run_node.sh --localhost --scene my_robot.urdf --ros-args -r __ns:=/lab
 set -euo pipefail
 repo="$(cd "$(dirname "$0")/.." && pwd)"
-bin="$repo/target/release/shatter"
+# Cargo's own target directory: $CARGO_TARGET_DIR when set (a relative one
+# from the current directory, as cargo takes it), else target/.
+target="${CARGO_TARGET_DIR:-$repo/target}"
+[[ "$target" = /* ]] || target="$PWD/$target"
+bin="$target/release/shatter"
 if [[ ! -x "$bin" ]] || [[ -n "$(find "$repo/src" "$repo/Cargo.toml" "$repo/msg" -newer "$bin" -print -quit)" ]]; then
   echo "run_node.sh: building $bin" >&2
   cargo build --release --manifest-path "$repo/Cargo.toml" >&2
