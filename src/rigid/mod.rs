@@ -25,9 +25,19 @@
 //!   with each other until their bounding boxes come apart
 //!   ([`RigidParams::sibling_overlap`], `rigid/siblings.rs`): otherwise the
 //!   solver pushes the thinner one out through its face, into the table.
+//! * Debris: a fragment lighter than 1 / [`RigidParams::debris_mass_ratio`]
+//!   of a dynamic body it meets does not collide with it (`rigid/hooks.rs`):
+//!   the solver cannot hold a crumb between a far heavier piece and the
+//!   table, and presses it into the table.
 //! * Debris budget: at most [`RigidParams::max_fragments_per_object`] fragment
 //!   bodies per object and [`RigidParams::max_fragments`] in the scene; the
 //!   smallest beyond the budget are removed and reported with their mass.
+//! * Energy guard: a body touching only the fixed scene never leaves a step
+//!   with more energy (kinetic plus gravitational) than it entered it,
+//!   beyond rapier's allowed penetration times its weight; its velocity is
+//!   scaled down if it would ([`RigidParams::energy_guard`]). rapier's
+//!   per-point restitution made 18 of 20 tumbling pebbles gain energy at
+//!   restitution 0.9.
 //! * Non-finite state (NaN velocities, poses) is caught at each step: the body
 //!   is frozen (disabled, rolled back to its last finite pose) and reported;
 //!   it never reaches other bodies.
@@ -39,6 +49,7 @@
 
 pub mod bench;
 mod convert;
+mod hooks;
 mod shapes;
 mod siblings;
 pub mod soft;
@@ -129,6 +140,38 @@ pub struct RigidParams {
     /// bounding boxes have come apart (default 0.0005; infinite: never
     /// grace a pair). See `rigid/siblings.rs`.
     pub sibling_overlap: f64,
+    /// A fragment lighter than 1 / this of a dynamic body it meets does not
+    /// collide with that body (it still collides with the fixed scene and
+    /// with bodies of comparable mass): the solver cannot hold a crumb
+    /// pressed between a far heavier piece and the table, and pushes it
+    /// into the table. Unitless, at least 1 (default `None`: always
+    /// collide). Over four tile hits, 100 cut the fragment-steps inside the
+    /// table by 8% at rapier's own contact settings, and raised them by
+    /// 57% at this module's defaults (`static_contact_frequency`,
+    /// `contact_recycle_distance`), which remove most of the sinking for
+    /// every body. See `rigid/hooks.rs`.
+    pub debris_mass_ratio: Option<f64>,
+    /// Energy guard (default true): after each step, a dynamic body whose
+    /// contacts are all with the fixed scene, and whose energy (kinetic
+    /// plus gravitational) rose by more than m |g| times rapier's allowed
+    /// penetration, has its velocity scaled back to its energy before the
+    /// step. rapier's end-of-step restitution, applied per contact point,
+    /// adds energy to tumbling bodies at high restitution (see
+    /// [`RigidStepReport::energy_clamped`]).
+    pub energy_guard: bool,
+    /// Natural frequency of contacts with the fixed scene, Hz (default 120;
+    /// rapier's is 60). rapier's contacts are soft: a spring of stiffness
+    /// m omega^2 on the lighter body's mass m, so a body under a load L
+    /// times its weight gives way by about L g / omega^2 (0.07 mm per
+    /// weight at 60 Hz, 0.017 mm at 120 Hz), and a crumb under a heavy
+    /// piece sinks into the table. Damping stays rapier's (ratio 10).
+    pub static_contact_frequency: f64,
+    /// Largest drift of a contact pair since its last full update, m,
+    /// below which rapier keeps the pair's contact points instead of
+    /// recomputing them (default 0: always recomputed). rapier's own
+    /// default, 5 mm at this length unit, let a resting 10 g tile piece
+    /// sink 4-5 mm into the table on stale contact points.
+    pub contact_recycle_distance: f64,
 }
 
 impl Default for RigidParams {
@@ -157,6 +200,10 @@ impl Default for RigidParams {
             length_unit: 0.1,
             solver_iterations: 4,
             sibling_overlap: 0.0005,
+            debris_mass_ratio: None,
+            energy_guard: true,
+            static_contact_frequency: 120.0,
+            contact_recycle_distance: 0.0,
         }
     }
 }
@@ -193,6 +240,7 @@ impl RigidParams {
             ("margin_fraction", self.margin_fraction),
             ("max_margin", self.max_margin),
             ("impact_speed", self.impact_speed),
+            ("contact_recycle_distance", self.contact_recycle_distance),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, v, "must be finite and >= 0");
@@ -200,6 +248,18 @@ impl RigidParams {
         }
         if self.sibling_overlap.is_nan() || self.sibling_overlap < 0.0 {
             return bad("sibling_overlap", self.sibling_overlap, "must be >= 0 (m; infinite: off)");
+        }
+        if let Some(r) = self.debris_mass_ratio {
+            if !(r.is_finite() && r >= 1.0) {
+                return bad("debris_mass_ratio", r, "must be finite and >= 1 (null: off)");
+            }
+        }
+        if !(self.static_contact_frequency.is_finite() && self.static_contact_frequency > 0.0) {
+            return bad(
+                "static_contact_frequency",
+                self.static_contact_frequency,
+                "must be finite and positive (Hz)",
+            );
         }
         if !(0.0..=1.0).contains(&self.concavity) {
             return bad("concavity", self.concavity, "must be in [0, 1]");
@@ -422,6 +482,11 @@ pub struct RigidStepReport {
     /// (their first), and released from colliding until apart
     /// ([`RigidParams::sibling_overlap`]).
     pub sibling_overlaps: usize,
+    /// Bodies whose velocity the energy guard scaled down this step
+    /// ([`RigidParams::energy_guard`]).
+    pub energy_clamped: usize,
+    /// Energy the guard took out this step, J.
+    pub energy_removed: f64,
     /// Time per phase.
     pub times: StepTimes,
 }
@@ -538,6 +603,9 @@ impl RigidWorld {
         ip.dt = params.dt;
         ip.length_unit = params.length_unit;
         ip.num_solver_iterations = params.solver_iterations;
+        ip.static_contact_softness.natural_frequency = params.static_contact_frequency;
+        ip.contact_recycling = params.contact_recycle_distance > 0.0;
+        ip.normalized_contact_recycle_distance = params.contact_recycle_distance / params.length_unit;
         // Keep the absolute speed cap at rapier's 400 m/s whatever the length unit.
         ip.normalized_max_linear_velocity = 400.0 / params.length_unit;
         if !params.ccd {
@@ -697,17 +765,24 @@ impl RigidWorld {
         act.normalized_linear_threshold = p.sleep_linear / p.length_unit;
         act.angular_threshold = p.sleep_angular;
         act.time_until_sleep = p.sleep_time;
-        let grace = matches!(kind, Kind::Fragment(_)) && p.sibling_overlap.is_finite();
+        let fragment = matches!(kind, Kind::Fragment(_));
+        let grace = fragment && p.sibling_overlap.is_finite();
+        let mut hooks = if grace { siblings::Siblings::newborn_hooks() } else { ActiveHooks::empty() };
+        let mut tag = id.0 as u128;
+        if fragment {
+            hooks |= hooks::Hooks::debris_hooks(p.debris_mass_ratio);
+            tag |= hooks::FRAGMENT_TAG;
+        }
         let collider = ColliderBuilder::new(prep.shape)
             .position(prep.shape_pose)
             .density(0.0)
             .friction(p.friction)
             .restitution(p.restitution)
             .contact_skin(prep.skin)
-            .active_hooks(if grace { siblings::Siblings::newborn_hooks() } else { ActiveHooks::empty() })
-            .user_data(id.0 as u128);
+            .active_hooks(hooks)
+            .user_data(tag);
         if grace {
-            self.siblings.born(id.0 as u128, object);
+            self.siblings.born(tag, object);
         }
         let (handle, _) = self.world.insert(rb, collider);
         // rapier folds the additional mass properties in at the next step;
@@ -944,7 +1019,7 @@ impl RigidWorld {
             *slot = None;
         }
         self.world.remove_body(rec.handle);
-        self.siblings.forget(id.0 as u128);
+        self.siblings.forget(id.0 as u128 | hooks::FRAGMENT_TAG);
         true
     }
 
@@ -1003,13 +1078,18 @@ impl RigidWorld {
         fast.dedup_by_key(|f| f.0);
         let t1 = Instant::now();
         let before = self.siblings.len();
-        self.world.step_with_events(&self.siblings, &());
+        let hooks = hooks::Hooks {
+            siblings: &self.siblings,
+            debris_mass_ratio: self.params.debris_mass_ratio.unwrap_or(f64::INFINITY),
+        };
+        self.world.step_with_events(&hooks, &());
         let (records, bodies) = (&self.records, &self.world.bodies);
         let collider_of = |id: u128| {
             let rec = records.get(&(id as u64))?;
             bodies.get(rec.handle)?.colliders().first().copied()
         };
-        let graced = self.siblings.after_step(bodies, &mut self.world.colliders, collider_of, before);
+        let base = hooks::Hooks::debris_hooks(self.params.debris_mass_ratio);
+        let graced = self.siblings.after_step(bodies, &mut self.world.colliders, collider_of, before, base);
         let t2 = Instant::now();
         self.steps += 1;
         self.time += self.params.dt;
@@ -1034,6 +1114,9 @@ impl RigidWorld {
         }
         for (id, what) in bad {
             self.freeze(id, what, &mut rep);
+        }
+        if self.params.energy_guard {
+            self.guard_energy(&moving, stamp, &mut rep);
         }
         self.impacts(&fast, stamp, &mut rep.impacts);
         rep.sleeping = self
@@ -1072,7 +1155,7 @@ impl RigidWorld {
             return;
         }
         rec.quarantined = true;
-        self.siblings.forget(id.0 as u128);
+        self.siblings.forget(id.0 as u128 | hooks::FRAGMENT_TAG);
         let slot = self.slots.get_mut(slot_index(rec.handle)).and_then(Option::as_mut);
         let last = slot.as_ref().map(|s| s.prev.pose).filter(|p| p.is_finite());
         if let Some(slot) = slot {
@@ -1089,6 +1172,62 @@ impl RigidWorld {
         }
         rep.quarantined.push(id);
         rep.errors.push(RigidError::NonFinite { body: id, what: what.to_string() });
+    }
+
+    /// The energy guard ([`RigidParams::energy_guard`]) over the bodies
+    /// that could move this step.
+    fn guard_energy(&mut self, moving: &[RigidBodyHandle], stamp: u64, rep: &mut RigidStepReport) {
+        let g = self.params.gravity;
+        let slop = self.world.integration_parameters.allowed_linear_error();
+        for &h in moving {
+            let (Some(Some(slot)), Some(rb)) = (self.slots.get(slot_index(h)), self.world.bodies.get(h))
+            else {
+                continue;
+            };
+            if !slot.dynamic
+                || slot.quarantined
+                || slot.stamp != stamp
+                || !rb.is_dynamic()
+                || !rb.is_enabled()
+            {
+                continue;
+            }
+            let m = rb.mass();
+            let prev = &slot.prev;
+            let before = energy(rb, prev.pose.rotation, prev.linvel, prev.angvel, prev.com, g);
+            let after = energy(rb, rb.position().rotation, rb.linvel(), rb.angvel(), rb.center_of_mass(), g);
+            let gain = after.0 + after.1 - before.0 - before.1;
+            let gained = gain > m * V3::from(g).norm() * slop;
+            if !gained || !self.touches_only_fixed(rb) {
+                continue;
+            }
+            // Kinetic energy that keeps the total at its value before the step.
+            let kinetic = (before.0 + before.1 - after.1).max(0.0);
+            let scale = if after.0 > 0.0 { (kinetic / after.0).sqrt() } else { 0.0 };
+            let (v, w) = (rb.linvel() * scale, rb.angvel() * scale);
+            if let Some(rb) = self.world.bodies.get_mut(h) {
+                rb.set_linvel(v, false);
+                rb.set_angvel(w, false);
+            }
+            rep.energy_clamped += 1;
+            rep.energy_removed += after.0 - kinetic;
+        }
+    }
+
+    /// True if every active contact of the body's colliders is with a
+    /// fixed collider (the static scene, the ground) or a fixed body.
+    fn touches_only_fixed(&self, rb: &RigidBody) -> bool {
+        let w = &self.world;
+        rb.colliders().iter().all(|&c| {
+            w.narrow_phase.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).all(|p| {
+                let other = if p.collider1 == c { p.collider2 } else { p.collider1 };
+                w.colliders
+                    .get(other)
+                    .and_then(|o| o.parent())
+                    .and_then(|b| w.bodies.get(b))
+                    .is_none_or(|b| b.is_fixed())
+            })
+        })
     }
 
     fn other_of(&self, collider: ColliderHandle) -> Option<Other> {
@@ -1363,6 +1502,24 @@ impl RigidWorld {
             })
             .sum()
     }
+}
+
+/// Kinetic and gravitational energy of body `rb` (its mass properties) at
+/// rotation `rotation`, velocities `linvel` (m/s), `angvel` (rad/s) and
+/// centre of mass `com` (m) under gravity `g` (m/s^2), J.
+fn energy(
+    rb: &RigidBody,
+    rotation: rapier3d::math::Rotation,
+    linvel: Vector,
+    angvel: Vector,
+    com: Vector,
+    g: [f64; 3],
+) -> (f64, f64) {
+    let m = rb.mass();
+    let local = convert::to_matrix3(&rb.mass_properties().local_mprops.reconstruct_inertia_matrix());
+    let w = convert::to_unit_quaternion(rotation).inverse_transform_vector(&convert::to_v3(angvel));
+    let kinetic = 0.5 * m * convert::to_v3(linvel).norm_squared() + 0.5 * w.dot(&(local * w));
+    (kinetic, -m * V3::from(g).dot(&convert::to_v3(com)))
 }
 
 /// World-frame inertia about the centre of mass of a rapier body, kg m^2.

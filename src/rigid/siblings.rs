@@ -32,11 +32,12 @@ use rapier3d::{
     parry::bounding_volume::{Aabb, BoundingVolume},
     prelude::{
         ActiveHooks, ColliderHandle, ColliderSet, ContactModificationContext, PairFilterContext,
-        PhysicsHooks, RigidBodySet, SolverFlags,
+        RigidBodySet, SolverFlags,
     },
 };
 
-/// A pair of body ids (collider `user_data`), smaller first.
+/// A pair of fragment colliders' `user_data` (body id and fragment tag,
+/// distinct from the fixed scene's), smaller first.
 type Pair = (u128, u128);
 
 fn pair(a: u128, b: u128) -> Pair {
@@ -66,7 +67,7 @@ impl Siblings {
         ActiveHooks::FILTER_CONTACT_PAIRS | ActiveHooks::MODIFY_SOLVER_CONTACTS
     }
 
-    /// Body `id` of object `object` was added.
+    /// Body `id` (its collider's `user_data`) of object `object` was added.
     pub fn born(&mut self, id: u128, object: u32) {
         self.newborn.insert(id, object);
     }
@@ -80,7 +81,8 @@ impl Siblings {
         self.graced.lock().map_or(0, |g| g.len())
     }
 
-    /// Body `id` left the world (or was frozen): its pairs go.
+    /// Body `id` (its collider's `user_data`) left the world (or was
+    /// frozen): its pairs go.
     pub fn forget(&mut self, id: u128) {
         self.newborn.remove(&id);
         self.graced().retain(|&(a, b)| a != id && b != id);
@@ -88,14 +90,16 @@ impl Siblings {
 
     /// After a step: the newborn are grown up, pairs whose loosened boxes
     /// no longer meet are released, and each collider keeps only the hooks
-    /// it still needs. `collider_of` maps a body id to its collider.
-    /// Returns how many pairs were graced during the step.
+    /// it still needs, on top of `base` (what other rules need of every
+    /// fragment). `collider_of` maps a `user_data` to its collider. Returns how
+    /// many pairs were graced during the step.
     pub fn after_step(
         &mut self,
         bodies: &RigidBodySet,
         colliders: &mut ColliderSet,
         collider_of: impl Fn(u128) -> Option<ColliderHandle>,
         before: usize,
+        base: ActiveHooks,
     ) -> usize {
         let newborn = std::mem::take(&mut self.newborn);
         let depth = if self.depth.is_finite() { self.depth } else { 0.0 };
@@ -131,8 +135,8 @@ impl Siblings {
         // graced pair loses the filter too.
         let still: BTreeSet<u128> = graced.iter().flat_map(|&(a, b)| [a, b]).collect();
         for id in involved {
-            let hooks =
-                if still.contains(&id) { ActiveHooks::FILTER_CONTACT_PAIRS } else { ActiveHooks::empty() };
+            let hooks = base
+                | if still.contains(&id) { ActiveHooks::FILTER_CONTACT_PAIRS } else { ActiveHooks::empty() };
             let Some(h) = collider_of(id) else { continue };
             // `get_mut` marks a collider modified: only when the hooks change.
             if colliders.get(h).is_some_and(|c| c.active_hooks() != hooks) {
@@ -146,14 +150,18 @@ impl Siblings {
     }
 }
 
-impl PhysicsHooks for Siblings {
-    fn filter_contact_pair(&self, cx: &PairFilterContext) -> Option<SolverFlags> {
+/// The rapier hooks of the rule (called by `rigid/hooks.rs`).
+impl Siblings {
+    /// `None` (no contact) for a graced pair.
+    pub fn filter_contact_pair(&self, cx: &PairFilterContext) -> Option<SolverFlags> {
         let (a, b) = (cx.colliders[cx.collider1].user_data, cx.colliders[cx.collider2].user_data);
         let graced = self.graced.lock().is_ok_and(|g| g.contains(&pair(a, b)));
         (!graced).then(SolverFlags::default)
     }
 
-    fn modify_solver_contacts(&self, cx: &mut ContactModificationContext) {
+    /// Graces a newborn sibling pair found deeper than the depth, and drops
+    /// a graced pair's contacts.
+    pub fn modify_solver_contacts(&self, cx: &mut ContactModificationContext) {
         let (a, b) = (cx.colliders[cx.collider1].user_data, cx.colliders[cx.collider2].user_data);
         let siblings = matches!((self.newborn.get(&a), self.newborn.get(&b)), (Some(x), Some(y)) if x == y);
         if !siblings {

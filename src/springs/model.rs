@@ -98,13 +98,11 @@ impl SpringParams {
     }
 }
 
-/// The default [`SpringParams::added_mass`]: none. On the bundled scene 0.2%
-/// of an object's mass lengthens the stable step by 6-15% and moves the
-/// crack impulse by at most 1.6% (the glass), 1% by 16-24% and 7% (the
-/// glass); BENCHMARKS.md, "Selective mass scaling". It stays off until the
-/// rigid stage holds every fragment it gives (a thin chip of the bundled
-/// tile at 0.2% sinks into the table: `world::a_blow_onto_a_table...`).
-pub const DEFAULT_ADDED_MASS: f64 = 0.0;
+/// The default [`SpringParams::added_mass`]: 0.2% of the object's mass. On
+/// the bundled scene it lengthens the stable step by 6-15% and moves the
+/// crack impulse by at most 1.6% (the glass); 1% would give 16-24% and 7%
+/// (the glass); BENCHMARKS.md, "Selective mass scaling".
+pub const DEFAULT_ADDED_MASS: f64 = 0.002;
 
 impl Default for SpringParams {
     fn default() -> Self {

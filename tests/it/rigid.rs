@@ -206,35 +206,39 @@ fn fragments_on_a_table_settle_and_sleep() {
     assert!(phases > 0.0, "rapier's phase timers read nothing");
 }
 
-/// A fragment bouncing on the floor: kinetic plus potential energy never
+/// Fragments bouncing on the floor (20 tumbling pebbles, one at a time, at
+/// restitution 0, 0.2, 0.5 and 0.9): kinetic plus potential energy never
 /// increases from one step to the next, beyond a tolerance of
 /// m |g| * 2 * slop per step (slop: rapier's allowed penetration,
 /// 0.005 * length_unit). The position solve may push a body out of a
 /// penetration it is allowed to keep, by at most the slop from each side of
 /// the contact, which lifts the centre of mass without a matching velocity.
+///
+/// Without the energy guard, rapier's per-point end-of-step restitution
+/// makes most tumbling pebbles gain energy at restitution 0.9 (measured:
+/// 17 of 20 at the default 120 Hz ground contacts, 18 at rapier's 60 Hz,
+/// by 0.07 to 4 mJ in one step).
 #[test]
 fn bouncing_energy_never_increases() {
-    for restitution in [0.0, 0.5, 0.9] {
-        let p = RigidParams { restitution, ..params() };
+    // The largest gain over tolerance of any step, and the guard's count.
+    let bounce = |seed: u64, restitution: f64, guard: bool| {
+        let p = RigidParams { restitution, energy_guard: guard, ..params() };
         let mut world = RigidWorld::new(&p).unwrap();
-        let mut frag = pebbles(1, 0.3, 11).remove(0);
+        let mut frag = pebbles(1, 0.3, seed).remove(0);
         // Tumbling: some rotational energy too.
         frag.motion.angular_momentum = V3::new(2e-6, -1e-6, 3e-6);
         let id = world.add_fragment(0, &frag, 2400.0).unwrap().bodies[0].unwrap();
         let (m, _, _) = world.mass_properties(id).unwrap();
-        let slop = 0.005 * p.length_unit;
-        let tol = m * 9.81 * 2.0 * slop;
+        let tol = m * 9.81 * 2.0 * 0.005 * p.length_unit;
         let mut e = world.kinetic_energy() + world.potential_energy();
-        let (mut worst, mut bounces, mut falling) = (f64::NEG_INFINITY, 0, true);
+        let (mut worst, mut bounces, mut falling, mut clamped, mut removed) =
+            (f64::NEG_INFINITY, 0, true, 0, 0.0);
         for _ in 0..480 {
-            world.step();
+            let r = world.step();
+            clamped += r.energy_clamped;
+            removed += r.energy_removed;
             let e1 = world.kinetic_energy() + world.potential_energy();
-            worst = worst.max(e1 - e);
-            assert!(
-                e1 <= e + tol,
-                "restitution {restitution}: energy rose by {:e} J (tolerance {tol:e})",
-                e1 - e
-            );
+            worst = worst.max((e1 - e) / tol);
             e = e1;
             let vz = world.velocity(id).unwrap().0.z;
             if falling && vz > 0.05 {
@@ -242,12 +246,29 @@ fn bouncing_energy_never_increases() {
             }
             falling = vz < 0.0;
         }
-        if restitution >= 0.5 {
-            assert!(bounces >= 1, "restitution {restitution}: no bounce");
-        }
         assert!(world.center_of_mass(id).unwrap().z > 0.0);
-        eprintln!("restitution {restitution}: {bounces} bounces, worst step gain {worst:e} J, tol {tol:e} J");
+        (worst, bounces, clamped, removed)
+    };
+    let mut gained_without = 0;
+    for seed in 1..=20 {
+        for restitution in [0.0, 0.2, 0.5, 0.9] {
+            let (worst, bounces, clamped, removed) = bounce(seed, restitution, true);
+            assert!(
+                worst <= 1.0,
+                "seed {seed}, restitution {restitution}: energy rose by {worst} tolerances in a step"
+            );
+            if restitution >= 0.5 {
+                assert!(bounces >= 1, "seed {seed}, restitution {restitution}: no bounce");
+            }
+            if clamped > 0 {
+                eprintln!("seed {seed}, restitution {restitution}: guard scaled {clamped} steps, took {removed:e} J");
+            }
+        }
+        if bounce(seed, 0.9, false).0 > 1.0 {
+            gained_without += 1;
+        }
     }
+    assert!(gained_without >= 10, "without the guard {gained_without} of 20 gain energy at restitution 0.9");
 }
 
 /// Colliders by size: tiny debris gets a box, a pebble its hull, a large
@@ -624,13 +645,106 @@ fn fragments_born_inside_each_other_are_graced_until_apart() {
         assert!(msg.contains("sibling_overlap"), "{msg}");
     }
     for (overlap, separate) in [(f64::INFINITY, false), (RigidParams::default().sibling_overlap, true)] {
-        let (world, _, _, found, _, zb) = run(overlap, separate);
+        let (world, _, _, found, za, zb) = run(overlap, separate);
         assert_eq!((found, world.graced_pairs()), (0, 0), "overlap {overlap}, separate steps {separate}");
-        // Not graced, the solver pushes the chip out through a face: down
-        // into the ground (measured 1.4 mm) or up onto the L (5.5 mm).
+        // Not graced, the solver pushes the two apart through a face: the
+        // L up onto the chip (measured: 1.1 mm), or the chip up onto the L
+        // (5.5 mm); at rapier's softer ground contacts (60 Hz), the chip
+        // down into the ground (1.4 mm).
         assert!(
-            (zb - t / 2.0).abs() > 4e-4,
-            "overlap {overlap}, separate steps {separate}: chip at z = {zb} m"
+            (za - t / 2.0).abs() > 4e-4 || (zb - t / 2.0).abs() > 4e-4,
+            "overlap {overlap}, separate steps {separate}: L at z = {za} m, chip at z = {zb} m"
         );
+    }
+}
+
+/// With `debris_mass_ratio` 100, a heavy piece landing on a crumb of its
+/// object (mass ratio over 1,000) settles through it onto the ground, and
+/// the crumb stays where it lay. Always colliding, the crumb is pressed
+/// into the ground: rapier's soft contacts are springs of stiffness
+/// proportional to the lighter body's mass, so a light body under a heavy
+/// one gives way in proportion to the mass ratio; by 1.1 mm at rapier's
+/// 60 Hz ground contacts, less at the default 120 Hz. A block of
+/// comparable mass still holds the slab up, and so does an intact object
+/// whatever its mass.
+#[test]
+fn crumbs_far_lighter_than_a_piece_do_not_collide_with_it() {
+    let density = 2300.0;
+    // Drops an 8 x 8 x 2.5 cm slab (368 g) from 1 cm onto a box of `under`
+    // (m) resting on the ground; returns, after 2 s, the centre heights of
+    // the slab and of the box, and the lowest the box's bottom went.
+    let run_at = |hz: f64, ratio: f64, under: [f64; 3], as_object: bool| {
+        let debris_mass_ratio = ratio.is_finite().then_some(ratio);
+        let p = RigidParams { debris_mass_ratio, static_contact_frequency: hz, ..params() };
+        let mut world = RigidWorld::new(&p).unwrap();
+        let mut low = primitives::cuboid(under, &Default::default()).unwrap();
+        low.transform(&Isometry3::translation(0.0, 0.0, under[2] / 2.0));
+        let b = if as_object {
+            world.add_object(0, &low, density, true).unwrap()
+        } else {
+            let f = resting_fragment(1, low, density).unwrap();
+            world.add_fragments(0, &[f], density).unwrap().bodies[0].unwrap()
+        };
+        for _ in 0..10 {
+            world.step();
+        }
+        let mut slab = primitives::cuboid([0.08, 0.08, 0.025], &Default::default()).unwrap();
+        slab.transform(&Isometry3::translation(0.0, 0.0, under[2] + 0.01 + 0.0125));
+        let slab = resting_fragment(0, slab, density).unwrap();
+        let a = world.add_fragments(0, &[slab], density).unwrap().bodies[0].unwrap();
+        let mut bottom = f64::INFINITY;
+        for _ in 0..480 {
+            world.step();
+            bottom = bottom.min(world.center_of_mass(b).unwrap().z - under[2] / 2.0);
+        }
+        (world.center_of_mass(a).unwrap().z, world.center_of_mass(b).unwrap().z, bottom)
+    };
+    let run = |ratio, under, as_object| {
+        run_at(RigidParams::default().static_contact_frequency, ratio, under, as_object)
+    };
+    let crumb = [0.006, 0.006, 0.004];
+    assert_eq!(RigidParams::default().debris_mass_ratio, None, "off by default");
+    let ratio = 100.0;
+    assert!(0.08 * 0.08 * 0.025 / crumb.iter().product::<f64>() > 10.0 * ratio, "a crumb by the ratio");
+    let (za, zb, bottom) = run(ratio, crumb, false);
+    assert!((za - 0.0125).abs() < 5e-4, "the slab rests on the ground through the crumb: centre at {za} m");
+    assert!(
+        (zb - 0.002).abs() < 2e-4 && bottom > -2e-4,
+        "the crumb stays on the ground: centre at {zb} m, its bottom down to {bottom} m"
+    );
+    // Always colliding, the crumb is pressed into the ground: at rapier's
+    // 60 Hz (measured: its bottom down to -1.1 mm, ending 0.8 mm deep), and
+    // about half of that at the default 120 Hz (down to -0.6 mm, ending
+    // 0.2 mm deep).
+    let (_, zb, bottom) = run_at(60.0, f64::INFINITY, crumb, false);
+    assert!(
+        bottom < -5e-4 && zb < 0.002 - 5e-4,
+        "always colliding: crumb at {zb} m, bottom down to {bottom} m"
+    );
+    let (_, zb, bottom) = run(f64::INFINITY, crumb, false);
+    assert!(
+        bottom > -8e-4 && zb > 0.002 - 3e-4,
+        "default contacts: crumb at {zb} m, bottom down to {bottom} m"
+    );
+    // A block of a tenth of the slab's mass holds it up (sunk into it by a
+    // few millimetres: the same softness); so does an intact object, even
+    // where a fragment of its mass would be debris (ratio 5).
+    let block = [0.04, 0.04, 0.01];
+    for (ratio, as_object) in [(ratio, false), (5.0, true)] {
+        let (za, _, _) = run(ratio, block, as_object);
+        assert!(
+            za > 0.0125 + 0.004,
+            "ratio {ratio}, object {as_object}: the slab lies on the block: at {za} m"
+        );
+    }
+    let (za, zb, _) = run(5.0, block, false);
+    assert!(
+        (za - 0.0125).abs() < 5e-4 && (zb - 0.005).abs() < 2e-4,
+        "ratio 5: the block is debris to the slab: slab at {za} m, block at {zb} m"
+    );
+    for bad in [0.5, f64::NAN, f64::INFINITY] {
+        let p = RigidParams { debris_mass_ratio: Some(bad), ..params() };
+        let msg = RigidWorld::new(&p).err().unwrap().to_string();
+        assert!(msg.contains("debris_mass_ratio"), "{msg}");
     }
 }

@@ -172,8 +172,14 @@ fn a_blow_onto_a_table_leaves_no_fragment_inside_it() {
         panic!("the table top is a box: {top:?}")
     };
     let to_top = (table.world_pose * top.origin).inverse();
+    // Nor does any lie with a corner more than 1 mm inside the top for a
+    // quarter of a second (60 steps): rapier's soft contacts let a body
+    // under load give way, and stale contact points let one sink (measured
+    // at rapier's contact settings, 60 Hz and 5 mm recycling, with 0.2%
+    // added mass: a 0.08 g crumb 1.8 mm deep for 215 steps; now 17 steps).
     let mut inside_for = std::collections::BTreeMap::<u32, u32>::new();
-    for step in 1..=120 {
+    let mut corner_for = std::collections::BTreeMap::<u32, u32>::new();
+    for step in 1..=240 {
         w.step().unwrap();
         for f in &w.objects[t].fragments {
             let Some(c) = w.rigid.center_of_mass(f.body) else { continue };
@@ -185,6 +191,24 @@ fn a_blow_onto_a_table_leaves_no_fragment_inside_it() {
                 *n < 10 && !(inside && q.z < 0.0),
                 "step {step}: fragment {} has had its centre of mass inside the table top for {n} steps, at {c}",
                 f.id
+            );
+            let placed = to_top * w.rigid.pose(f.body).unwrap() * f.frame;
+            let depth = f
+                .surface
+                .positions
+                .iter()
+                .map(|v| placed * v)
+                .filter(|q| q.x.abs() < size[0] / 2.0 && q.y.abs() < size[1] / 2.0)
+                .map(|q| size[2] / 2.0 - q.z)
+                .filter(|d| *d < size[2])
+                .fold(0.0, f64::max);
+            let n = corner_for.entry(f.id).or_default();
+            *n = if depth > 1e-3 { *n + 1 } else { 0 };
+            assert!(
+                *n < 60,
+                "step {step}: fragment {} ({} kg) has had a vertex more than 1 mm inside the table top for {n} steps ({depth} m deep)",
+                f.id,
+                f.mass
             );
         }
     }
