@@ -4,24 +4,24 @@
 //! Debris mass ratio ([`RigidParams::debris_mass_ratio`]): a fragment
 //! lighter than 1 / ratio of a dynamic body it meets does not collide with
 //! that body; it still collides with the fixed scene and with bodies of
-//! comparable mass. rapier's solver (projected Gauss-Seidel, a few
-//! iterations) cannot hold a crumb pressed between a body thousands of
-//! times heavier and the table: it pushes the crumb into the table, where
-//! it stays (measured on the bundled scene: a 0.08 g tile crumb under a
-//! 382 g piece, 2-4 mm into the top for 215 steps; every long stay in the
-//! table after a tile hit was a crumb of 0.1-1.5 g under a piece of
-//! 100-400 g). Treated this way, dust lies where it fell while heavy
-//! pieces settle through it, as engines treat debris. Only fragments are
-//! debris: an intact object or a projectile always collides. Off by
-//! default: the stiffer ground contacts and fresh contact points
+//! comparable mass. rapier's contacts are soft, springs of stiffness
+//! proportional to the lighter body's mass, so a crumb under a body
+//! thousands of times heavier is pressed into the table (measured on the
+//! bundled scene at rapier's contact settings: a 0.08 g tile crumb under
+//! a 382 g piece, 2-4 mm into the top for 215 steps). Treated as debris,
+//! dust lies where it fell while heavy pieces settle through it, as
+//! engines treat debris. Only fragments are debris: an intact object or a
+//! projectile always collides. Off by default: the stiffer ground
+//! contacts and fresh contact points
 //! ([`RigidParams::static_contact_frequency`],
-//! [`RigidParams::contact_recycle_distance`]) remove most of that sinking
-//! for every body, and the rule then changed little (BENCHMARKS.md).
-//!
-//! [`RigidParams::static_contact_frequency`]: super::RigidParams::static_contact_frequency
-//! [`RigidParams::contact_recycle_distance`]: super::RigidParams::contact_recycle_distance
+//! [`RigidParams::contact_recycle_distance`]) remove most of the sinking
+//! for every body, and with them the rule made it worse over four tile
+//! hits (716 fragment-steps inside the table against 1,127;
+//! BENCHMARKS.md, "Fragments inside the table").
 //!
 //! [`RigidParams::debris_mass_ratio`]: super::RigidParams::debris_mass_ratio
+//! [`RigidParams::static_contact_frequency`]: super::RigidParams::static_contact_frequency
+//! [`RigidParams::contact_recycle_distance`]: super::RigidParams::contact_recycle_distance
 
 use rapier3d::prelude::{
     ActiveHooks, ContactModificationContext, PairFilterContext, PhysicsHooks, SolverFlags,
