@@ -37,8 +37,8 @@ pub(crate) struct Hooks<'a> {
     /// Sibling grace.
     pub siblings: &'a Siblings,
     /// Mass ratio beyond which the lighter fragment is debris to the
-    /// heavier body, unitless (infinite: off).
-    pub debris_mass_ratio: f64,
+    /// heavier body, unitless (`None`: off).
+    pub debris_mass_ratio: Option<f64>,
 }
 
 impl Hooks<'_> {
@@ -55,6 +55,7 @@ impl Hooks<'_> {
     /// True if one of the pair is a fragment lighter than 1 / ratio of the
     /// other, both dynamic.
     fn is_debris_pair(&self, cx: &PairFilterContext) -> bool {
+        let Some(limit) = self.debris_mass_ratio else { return false };
         let (Some(h1), Some(h2)) = (cx.rigid_body1, cx.rigid_body2) else { return false };
         let (Some(b1), Some(b2)) = (cx.bodies.get(h1), cx.bodies.get(h2)) else { return false };
         if !(b1.is_dynamic() && b2.is_dynamic()) {
@@ -62,7 +63,7 @@ impl Hooks<'_> {
         }
         let (m1, m2) = (b1.mass(), b2.mass());
         let (light, ratio) = if m1 <= m2 { (cx.collider1, m2 / m1) } else { (cx.collider2, m1 / m2) };
-        cx.colliders[light].user_data & FRAGMENT_TAG != 0 && ratio > self.debris_mass_ratio
+        cx.colliders[light].user_data & FRAGMENT_TAG != 0 && ratio > limit
     }
 }
 

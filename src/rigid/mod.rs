@@ -1078,10 +1078,8 @@ impl RigidWorld {
         fast.dedup_by_key(|f| f.0);
         let t1 = Instant::now();
         let before = self.siblings.len();
-        let hooks = hooks::Hooks {
-            siblings: &self.siblings,
-            debris_mass_ratio: self.params.debris_mass_ratio.unwrap_or(f64::INFINITY),
-        };
+        let hooks =
+            hooks::Hooks { siblings: &self.siblings, debris_mass_ratio: self.params.debris_mass_ratio };
         self.world.step_with_events(&hooks, &());
         let (records, bodies) = (&self.records, &self.world.bodies);
         let collider_of = |id: u128| {
@@ -1193,9 +1191,8 @@ impl RigidWorld {
                 continue;
             }
             let m = rb.mass();
-            let prev = &slot.prev;
-            let before = energy(rb, prev.pose.rotation, prev.linvel, prev.angvel, prev.com, g);
-            let after = energy(rb, rb.position().rotation, rb.linvel(), rb.angvel(), rb.center_of_mass(), g);
+            let before = energy(rb, BodyState::of(&slot.prev), g);
+            let after = energy(rb, BodyState::now(rb), g);
             let gain = after.0 + after.1 - before.0 - before.1;
             let gained = gain > m * V3::from(g).norm() * slop;
             if !gained || !self.touches_only_fixed(rb) {
@@ -1471,19 +1468,12 @@ impl RigidWorld {
 
     /// Kinetic energy of the dynamic bodies, J.
     pub fn kinetic_energy(&self) -> f64 {
-        self.live()
-            .map(|(_, rb)| {
-                let v = convert::to_v3(rb.linvel());
-                let w = convert::to_v3(rb.angvel());
-                0.5 * rb.mass() * v.norm_squared() + 0.5 * w.dot(&(world_inertia(rb) * w))
-            })
-            .sum()
+        self.live().map(|(_, rb)| energy(rb, BodyState::now(rb), self.params.gravity).0).sum()
     }
 
     /// Gravitational potential energy of the dynamic bodies, -sum m g . c, J.
     pub fn potential_energy(&self) -> f64 {
-        let g = V3::from(self.params.gravity);
-        self.live().map(|(_, rb)| -rb.mass() * g.dot(&convert::to_v3(rb.center_of_mass()))).sum()
+        self.live().map(|(_, rb)| energy(rb, BodyState::now(rb), self.params.gravity).1).sum()
     }
 
     /// Total linear momentum of the dynamic bodies, N s.
@@ -1504,28 +1494,49 @@ impl RigidWorld {
     }
 }
 
-/// Kinetic and gravitational energy of body `rb` (its mass properties) at
-/// rotation `rotation`, velocities `linvel` (m/s), `angvel` (rad/s) and
-/// centre of mass `com` (m) under gravity `g` (m/s^2), J.
-fn energy(
-    rb: &RigidBody,
+/// Where a body is and how it moves: rotation, velocities (m/s, rad/s)
+/// and centre of mass (m), now or as a step's snapshot had them.
+#[derive(Clone, Copy)]
+struct BodyState {
     rotation: rapier3d::math::Rotation,
     linvel: Vector,
     angvel: Vector,
     com: Vector,
-    g: [f64; 3],
-) -> (f64, f64) {
+}
+
+impl BodyState {
+    fn now(rb: &RigidBody) -> BodyState {
+        BodyState {
+            rotation: rb.position().rotation,
+            linvel: rb.linvel(),
+            angvel: rb.angvel(),
+            com: rb.center_of_mass(),
+        }
+    }
+
+    fn of(s: &Snapshot) -> BodyState {
+        BodyState { rotation: s.pose.rotation, linvel: s.linvel, angvel: s.angvel, com: s.com }
+    }
+}
+
+/// Kinetic and gravitational energy of body `rb` (its mass properties) in
+/// state `at`, under gravity `g` (m/s^2), J.
+fn energy(rb: &RigidBody, at: BodyState, g: [f64; 3]) -> (f64, f64) {
     let m = rb.mass();
-    let local = convert::to_matrix3(&rb.mass_properties().local_mprops.reconstruct_inertia_matrix());
-    let w = convert::to_unit_quaternion(rotation).inverse_transform_vector(&convert::to_v3(angvel));
-    let kinetic = 0.5 * m * convert::to_v3(linvel).norm_squared() + 0.5 * w.dot(&(local * w));
-    (kinetic, -m * V3::from(g).dot(&convert::to_v3(com)))
+    let (v, w) = (convert::to_v3(at.linvel), convert::to_v3(at.angvel));
+    let kinetic = 0.5 * m * v.norm_squared() + 0.5 * w.dot(&(inertia_at(rb, at.rotation) * w));
+    (kinetic, -m * V3::from(g).dot(&convert::to_v3(at.com)))
 }
 
 /// World-frame inertia about the centre of mass of a rapier body, kg m^2.
 fn world_inertia(rb: &RigidBody) -> Matrix3<f64> {
+    inertia_at(rb, rb.position().rotation)
+}
+
+/// The same with the body turned to `rotation`, kg m^2.
+fn inertia_at(rb: &RigidBody, rotation: rapier3d::math::Rotation) -> Matrix3<f64> {
     let local = convert::to_matrix3(&rb.mass_properties().local_mprops.reconstruct_inertia_matrix());
-    let r = convert::to_unit_quaternion(rb.position().rotation).to_rotation_matrix().into_inner();
+    let r = convert::to_unit_quaternion(rotation).to_rotation_matrix().into_inner();
     r * local * r.transpose()
 }
 
