@@ -390,6 +390,7 @@ const SOURCES: &[(&str, &str)] = &[
     ("mesh/subdivide.rs", include_str!("mesh/subdivide.rs")),
     ("pipeline/mod.rs", include_str!("pipeline/mod.rs")),
     ("shell/collide.rs", include_str!("shell/collide.rs")),
+    ("shell/fans.rs", include_str!("shell/fans.rs")),
     ("shell/mod.rs", include_str!("shell/mod.rs")),
     ("shell/normals.rs", include_str!("shell/normals.rs")),
     ("shell/steps.rs", include_str!("shell/steps.rs")),

@@ -355,6 +355,61 @@ impl Bvh {
     }
 }
 
+impl Bvh {
+    /// As [`Bvh::query_segment`] for up to 32 segments from one origin `a`
+    /// to `a + d[r]` at once: calls `f(i, mask)` for every box `i` that the
+    /// slab test passes for at least one segment, with bit r of `mask` set
+    /// for each segment r that passes it. A node is entered once for all the
+    /// segments that may reach it, so segments sharing an origin share the
+    /// traversal of the boxes around it.
+    pub fn query_segments(&self, a: &P3, d: &[super::V3], mut f: impl FnMut(u32, u32)) {
+        assert!(d.len() <= 32, "at most 32 segments per query");
+        if self.nodes.is_empty() || d.is_empty() {
+            return;
+        }
+        let inv: Vec<[f64; 3]> = d.iter().map(|d| [1.0 / d.x, 1.0 / d.y, 1.0 / d.z]).collect();
+        let all = if d.len() == 32 { u32::MAX } else { (1u32 << d.len()) - 1 };
+        // Each stack entry carries the segments that passed its parent.
+        let mut stack: Vec<(u32, u32)> = Vec::with_capacity(64);
+        stack.push((0, all));
+        while let Some((n, live)) = stack.pop() {
+            let node = &self.nodes[n as usize];
+            let mut pass = 0u32;
+            let mut m = live;
+            while m != 0 {
+                let r = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if slab_hit(&node.bounds, a, &inv[r]) {
+                    pass |= 1 << r;
+                }
+            }
+            if pass == 0 {
+                continue;
+            }
+            if node.count > 0 {
+                let s = node.start_or_right as usize;
+                for k in s..s + node.count as usize {
+                    let mut hit = 0u32;
+                    let mut m = pass;
+                    while m != 0 {
+                        let r = m.trailing_zeros() as usize;
+                        m &= m - 1;
+                        if slab_hit(&self.leaf_boxes[k], a, &inv[r]) {
+                            hit |= 1 << r;
+                        }
+                    }
+                    if hit != 0 {
+                        f(self.items[k], hit);
+                    }
+                }
+            } else {
+                stack.push((node.start_or_right, pass));
+                stack.push((n + 1, pass));
+            }
+        }
+    }
+}
+
 /// A traversal stack on the call stack; spills to the heap only for trees
 /// deeper than any median-split tree of fewer than 2^60 boxes.
 struct Stack {
@@ -526,6 +581,35 @@ mod tests {
             .filter(|&(i, j)| boxes[i as usize].overlaps(&others[j as usize]))
             .collect();
         assert_eq!(got, want);
+    }
+
+    /// The batched segment query reports, per box, exactly the segments the
+    /// single query reports it for.
+    #[test]
+    fn batched_segment_query_matches_single_queries() {
+        let boxes: Vec<Aabb> =
+            (0..400).map(|i| unit_box(((i * 37) % 101) as f64 * 0.3 - 12.0).inflated(0.2)).collect();
+        let bvh = Bvh::build(&boxes);
+        let a = P3::new(0.3, 0.5, 0.4);
+        let d: Vec<super::super::V3> = (0..7)
+            .map(|r| {
+                let t = r as f64 * 0.9;
+                super::super::V3::new(6.0 * t.cos(), 0.7 * (r as f64 - 3.0), 4.0 * t.sin())
+            })
+            .collect();
+        let mut got: Vec<(u32, u32)> = vec![];
+        bvh.query_segments(&a, &d, |i, m| got.push((i, m)));
+        got.sort();
+        let mut want: Vec<(u32, u32)> = vec![];
+        for (r, dr) in d.iter().enumerate() {
+            bvh.query_segment(&a, &(a + dr), |i| match want.iter_mut().find(|w| w.0 == i) {
+                Some(w) => w.1 |= 1 << r,
+                None => want.push((i, 1 << r)),
+            });
+        }
+        want.sort();
+        assert_eq!(got, want);
+        assert!(got.iter().any(|g| g.1.count_ones() > 1) && got.len() > 10, "{got:?}");
     }
 
     #[test]

@@ -13,7 +13,7 @@ mod predicates;
 pub use bvh::{Aabb, Bvh};
 pub use ccd::triangles_toi;
 pub use grid::{Grid, Stamps};
-pub use plane::{certainly_apart, certainly_opposite_in_plane, Plane};
+pub use plane::{certainly_apart, certainly_opposite_in_plane, orient2d_sign, Plane};
 pub use predicates::{segment_triangle_intersect, triangle_pair_intersects, triangles_intersect, Shared};
 
 /// A point or vector in metres, double precision.

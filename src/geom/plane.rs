@@ -158,7 +158,7 @@ const ERR2: f64 = (3.0 + 16.0 * f64::EPSILON) * f64::EPSILON;
 /// Certified sign of orient2d(a, b, c), or 0 when the floating-point value
 /// does not settle it (Shewchuk's filter).
 #[inline]
-fn orient2d_sign(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> i8 {
+pub fn orient2d_sign(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> i8 {
     let l = (a[0] - c[0]) * (b[1] - c[1]);
     let r = (a[1] - c[1]) * (b[0] - c[0]);
     let det = l - r;

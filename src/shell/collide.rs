@@ -50,6 +50,11 @@ pub(crate) struct Broad {
     /// Candidate lists over horizon boxes ([`Broad::set_horizons`]): when
     /// set, they replace the per-test queries of the BVHs.
     lists: Option<Lists>,
+    /// Fan certificates ([`Broad::enable_fans`]): when set, neighbouring
+    /// elements (sharing a vertex) are left out of the candidate lists and
+    /// tested from the fans' neighbour lists instead, only where no fan
+    /// certifies them.
+    fans: Option<super::fans::Fans>,
 }
 
 /// Candidate lists of front propagation (BVH mode).
@@ -85,8 +90,9 @@ struct Lists {
 }
 
 impl Broad {
-    /// Over the elements' current triangles.
-    pub(crate) fn new(elems: &Elements, kind: BroadPhase) -> Broad {
+    /// Over the elements' current triangles, all at depth 0; `surface` is the
+    /// BVH over their (outer, and so also inner) boxes.
+    pub(crate) fn new(elems: &Elements, kind: BroadPhase, surface: Bvh) -> Broad {
         let n = elems.len().max(1) as f64;
         let cell = elems
             .outer_box
@@ -98,13 +104,31 @@ impl Broad {
         let grid = kind == BroadPhase::Grid;
         Broad {
             kind,
-            outer_bvh: Bvh::build(&elems.outer_box),
-            inner_bvh: Bvh::build(&elems.inner_box),
+            inner_bvh: surface.clone(),
+            outer_bvh: surface,
             outer_grid: grid.then(|| Grid::build(&elems.outer_box, cell)),
             inner_grid: None,
             accepted: elems.inner_box.clone(),
             cell,
             lists: None,
+            fans: None,
+        }
+    }
+
+    /// Turns on fan certificates (before the first [`Broad::set_horizons`]:
+    /// the lists then leave neighbours out), at the elements' current inner
+    /// triangles.
+    pub(crate) fn enable_fans(&mut self, mut fans: super::fans::Fans, elems: &Elements) {
+        debug_assert!(self.lists.is_none());
+        fans.update_all(|e| elems.inner_tri(e));
+        self.fans = Some(fans);
+    }
+
+    /// After the inner triangles of `changed` elements moved: their vertices'
+    /// fan certificates.
+    pub(crate) fn update_fans(&mut self, mesh: &TriMesh, changed: &[u32], elems: &Elements) {
+        if let Some(f) = &mut self.fans {
+            f.update(mesh, changed.iter().copied(), |e| elems.inner_tri(e));
         }
     }
 
@@ -145,9 +169,13 @@ impl Broad {
                 debug_assert_eq!(renewed.len(), ne);
                 let hulls: Vec<Hull> = (0..ne).map(&hull).collect();
                 let boxes: Vec<Aabb> = hulls.iter().map(|h| Aabb::from_points(&h.p)).collect();
+                // The horizon boxes grow from the outer ones: the outer tree's
+                // shape, refitted, serves them.
+                let mut hbvh = self.outer_bvh.clone();
+                hbvh.refit(&boxes);
                 self.lists.insert(Lists {
                     hulls,
-                    hbvh: Bvh::build(&boxes),
+                    hbvh,
                     hbox: boxes,
                     inner: vec![Vec::new(); ne],
                     outer: vec![Vec::new(); ne],
@@ -165,9 +193,11 @@ impl Broad {
                 l.own_apart[e] = !tainted[e] && elems.outer_apart(e, &l.hulls[e], e);
             }
             let (hulls, inner) = (&l.hulls, &mut l.inner);
+            let fans = self.fans.is_some();
             l.hbvh.self_pairs(|a, b| {
                 let (a, b) = (a.min(b) as usize, a.max(b) as usize);
-                if !tainted[a] && !tainted[b] && !elems.inner_apart(a, &hulls[a], b, &hulls[b]) {
+                let listed = !(tainted[a] || tainted[b] || (fans && elems.adjacent(a, b) == 1));
+                if listed && !elems.inner_apart(a, &hulls[a], b, &hulls[b]) {
                     inner[a].push(b as u32);
                     inner[b].push(a as u32);
                 }
@@ -184,6 +214,7 @@ impl Broad {
         for &e in renewed {
             l.renewing[e as usize] = true;
         }
+        let fans = self.fans.is_some();
         for &e in renewed {
             let e = e as usize;
             let mut inner = std::mem::take(&mut l.inner[e]);
@@ -196,7 +227,7 @@ impl Broad {
                 let hulls = &l.hulls;
                 l.hbvh.query(&q, |b| {
                     let b = b as usize;
-                    if b != e && !tainted[b] {
+                    if !(b == e || tainted[b] || (fans && elems.adjacent(e, b) == 1)) {
                         let hb = &hulls[b];
                         let apart = if e < b {
                             elems.inner_apart(e, h, b, hb)
@@ -482,17 +513,38 @@ pub(crate) fn test_element(
     let mut c = Counters::default();
     let mut others = Vec::new();
     let mut any = !broad.own_apart(a) && elems.own(a, &mut c);
+    // With fans, the lists hold no neighbours: those pairs share no vertex.
+    let listed_apart = broad.fans.is_some() && broad.lists.is_some();
     if !(any && stop_at_first) {
         broad.inner_near_inner(a, elems, stamps, |b| {
             if (stop_at_first && any) || tainted[b] || changed.is_some_and(|ch| ch[b] && b < a) {
                 return;
             }
             c.pairs += 1;
-            if elems.inner_inner(a, b, &mut c) {
+            if elems.inner_inner(a, b, listed_apart, &mut c) {
                 any = true;
                 others.push(b as u32);
             }
         });
+    }
+    if let Some(fans) = broad.fans.as_ref().filter(|_| !(any && stop_at_first)) {
+        for &(b, sv) in fans.neighbours(a) {
+            let b = b as usize;
+            if tainted[b] || changed.is_some_and(|ch| ch[b] && b < a) {
+                continue;
+            }
+            c.pairs += 1;
+            if fans.ok(sv[0]) || fans.ok(sv[1]) {
+                continue; // certified apart by a fan they share
+            }
+            if elems.inner_inner(a, b, false, &mut c) {
+                any = true;
+                others.push(b as u32);
+                if stop_at_first {
+                    break;
+                }
+            }
+        }
     }
     if !(any && stop_at_first) {
         broad.outer_near_inner(a, elems, stamps, |b| {
@@ -566,12 +618,26 @@ struct Tri {
     bx: Aabb,
     p: [P3; 3],
     plane: Plane,
+    /// Certified orientation of the triangle projected along each axis
+    /// (`fans::projected_orientations`).
+    o2: [i8; 3],
+    /// An inner triangle with no vertex at depth 0: it shares no vertex with
+    /// any outer triangle.
+    deep: bool,
 }
 
 impl Tri {
     fn new(p: [P3; 3], ids: [u32; 3]) -> Tri {
         let bx = Aabb::from_points(&p);
-        Tri { b32: Box32::of(&bx), ids, bx, p, plane: Plane::of(&p) }
+        Tri {
+            b32: Box32::of(&bx),
+            ids,
+            bx,
+            p,
+            plane: Plane::of(&p),
+            o2: super::fans::projected_orientations(&p),
+            deep: false,
+        }
     }
 }
 
@@ -610,7 +676,14 @@ impl Elements {
             t.map(|v| inner[v as usize]),
             t.map(|v| if depth[v as usize] == 0.0 { v } else { n + v }),
         );
+        self.inner[e].deep = t.iter().all(|&v| depth[v as usize] != 0.0);
         self.inner_box[e] = self.inner[e].bx;
+    }
+
+    /// Element `e`'s inner triangle and its projected orientations.
+    #[inline]
+    pub(crate) fn inner_tri(&self, e: usize) -> (&[P3; 3], [i8; 3]) {
+        (&self.inner[e].p, self.inner[e].o2)
     }
 
     /// Number of elements.
@@ -625,15 +698,24 @@ impl Elements {
 
     #[inline]
     fn pair(x: &Tri, y: &Tri, c: &mut Counters) -> bool {
+        Self::pair_known(x, y, false, c)
+    }
+
+    /// As `pair`; `disjoint`: the caller knows that the triangles share no
+    /// vertex id.
+    #[inline]
+    fn pair_known(x: &Tri, y: &Tri, disjoint: bool, c: &mut Counters) -> bool {
         if !x.b32.overlaps(&y.b32) || !x.bx.overlaps(&y.bx) {
             return false;
         }
-        let shared = Shared::of(&x.ids, &y.ids);
+        let (shared, mx, my) = if disjoint {
+            (Shared::None, [false; 3], [false; 3])
+        } else {
+            (Shared::of(&x.ids, &y.ids), x.ids.map(|i| y.ids.contains(&i)), y.ids.map(|i| x.ids.contains(&i)))
+        };
         if shared == Shared::All {
             return false; // an element at depth 0 everywhere: t' is t
         }
-        let mx = x.ids.map(|i| y.ids.contains(&i));
-        let my = y.ids.map(|i| x.ids.contains(&i));
         if certainly_apart(&x.p, &x.plane, mx, &y.p, &y.plane, my) {
             return false;
         }
@@ -723,10 +805,11 @@ impl Elements {
         (Shared::of(&self.outer[a].ids, &self.outer[b].ids) != Shared::None) as usize
     }
 
-    /// Whether the inner triangles of `a` and `b` meet.
+    /// Whether the inner triangles of `a` and `b` meet; `apart`: the
+    /// caller knows that the elements share no vertex.
     #[inline]
-    pub(crate) fn inner_inner(&self, a: usize, b: usize, c: &mut Counters) -> bool {
-        let hit = Self::pair(&self.inner[a], &self.inner[b], c);
+    pub(crate) fn inner_inner(&self, a: usize, b: usize, apart: bool, c: &mut Counters) -> bool {
+        let hit = Self::pair_known(&self.inner[a], &self.inner[b], apart, c);
         if hit {
             c.collisions += 1;
             c.kinds[1 - self.adjacent(a, b)] += 1;
@@ -737,7 +820,7 @@ impl Elements {
     /// Whether the inner triangle of `a` meets the outer triangle of `b` (a != b).
     #[inline]
     pub(crate) fn inner_outer(&self, a: usize, b: usize, c: &mut Counters) -> bool {
-        let hit = Self::pair(&self.inner[a], &self.outer[b], c);
+        let hit = Self::pair_known(&self.inner[a], &self.outer[b], self.inner[a].deep, c);
         if hit {
             c.collisions += 1;
             c.kinds[3 - self.adjacent(a, b)] += 1;
@@ -748,7 +831,7 @@ impl Elements {
     /// Whether element `a`'s own t and t' meet (a degenerate element).
     #[inline]
     pub(crate) fn own(&self, a: usize, c: &mut Counters) -> bool {
-        let hit = Self::pair(&self.outer[a], &self.inner[a], c);
+        let hit = Self::pair_known(&self.outer[a], &self.inner[a], self.inner[a].deep, c);
         if hit {
             c.collisions += 1;
             c.kinds[4] += 1;

@@ -12,6 +12,7 @@
 //! where the surface is too thin or too curved for it.
 
 mod collide;
+mod fans;
 mod normals;
 mod steps;
 
@@ -330,7 +331,8 @@ pub fn build_with_progress(
     let t0 = Instant::now();
     let depth0 = vec![0.0; nv];
     let elems = Elements::new(mesh, &mesh.positions, &depth0);
-    let broad = Broad::new(&elems, params.broad_phase);
+    // The outer and the starting inner triangles are the surface's: one tree serves all three.
+    let broad = Broad::new(&elems, params.broad_phase, surface_bvh);
     let tainted = collide::input_intersections(&elems, &broad);
     timings.broad_phase_s = t0.elapsed().as_secs_f64();
 
@@ -660,6 +662,9 @@ impl Run<'_> {
     fn front(&mut self, step: &mut [f64], max_rounds: u32, progress: &mut dyn FnMut(u32, usize)) {
         let mut sc = Scratch::new(self);
         let mut horizon = Horizon::new(self.mesh.positions.len());
+        if self.broad.wants_horizons() {
+            self.broad.enable_fans(fans::Fans::new(self.mesh, self.normals, self.incidence), &self.elems);
+        }
         while let Some(moving) = self.next_round(max_rounds, progress) {
             for &v in &moving {
                 sc.tdepth[v] = (self.depth[v] + step[v]).min(self.target[v]);
@@ -809,6 +814,7 @@ impl Run<'_> {
         loop {
             sc.changed_list.sort_unstable();
             self.refresh(&sc.changed_list, &sc.tinner, &sc.tdepth);
+            self.broad.update_fans(self.mesh, &sc.changed_list, &self.elems);
             if first_pass {
                 self.broad.begin_round(&self.elems);
                 first_pass = false;

@@ -64,19 +64,8 @@ pub(crate) fn first_hits(
     face_rays: bool,
 ) -> Vec<f64> {
     let mut out = Vec::with_capacity(mesh.positions.len());
-    let cast = |v: &P3, d: &V3, len: f64, fan: &[u32]| {
-        let end = v + d * len;
-        let mut best = f64::INFINITY;
-        bvh.query_segment(v, &end, |t| {
-            if fan.contains(&t) {
-                return;
-            }
-            if let Some(h) = ray_triangle(v, d, best.min(len), &mesh.corners(t as usize)) {
-                best = best.min(h);
-            }
-        });
-        best
-    };
+    let mut dirs: Vec<V3> = Vec::new();
+    let mut segs: Vec<V3> = Vec::new();
     for (i, (v, n)) in mesh.positions.iter().zip(normals).enumerate() {
         let len = 2.0 * eps[i];
         if n.norm_squared() == 0.0 || len <= 0.0 {
@@ -84,15 +73,35 @@ pub(crate) fn first_hits(
             continue;
         }
         let fan = incident.of(i);
-        let mut best = cast(v, &-n, len, fan);
+        // The vertex ray, then the face rays: all from v, in one traversal.
+        dirs.clear();
+        dirs.push(-n);
         if face_rays {
             for &t in fan {
                 let c = mesh.corners(t as usize);
                 let Some(f) = (c[1] - c[0]).cross(&(c[2] - c[0])).try_normalize(0.0) else { continue };
                 if f.dot(n) < FACE_RAY_COS {
-                    best = best.min(cast(v, &-f, best.min(len), fan));
+                    dirs.push(-f);
                 }
             }
+        }
+        let mut best = f64::INFINITY;
+        for chunk in dirs.chunks(32) {
+            segs.clear();
+            segs.extend(chunk.iter().map(|d| (v + d * len) - v));
+            bvh.query_segments(v, &segs, |t, mut mask| {
+                if fan.contains(&t) {
+                    return;
+                }
+                let c = mesh.corners(t as usize);
+                while mask != 0 {
+                    let r = mask.trailing_zeros() as usize;
+                    mask &= mask - 1;
+                    if let Some(h) = ray_triangle(v, &chunk[r], best.min(len), &c) {
+                        best = best.min(h);
+                    }
+                }
+            });
         }
         out.push(best);
     }
