@@ -716,7 +716,12 @@ impl Elements {
         if shared == Shared::All {
             return false; // an element at depth 0 everywhere: t' is t
         }
-        if certainly_apart(&x.p, &x.plane, mx, &y.p, &y.plane, my) {
+        let planes_apart = if disjoint {
+            x.plane.one_side(&y.p) || y.plane.one_side(&x.p)
+        } else {
+            certainly_apart(&x.p, &x.plane, mx, &y.p, &y.plane, my)
+        };
+        if planes_apart {
             return false;
         }
         // Filters for what the plane sides leave (saddles, flat regions):
@@ -802,7 +807,8 @@ impl Elements {
     /// Whether the outer triangles share a vertex (for the statistics).
     #[inline]
     fn adjacent(&self, a: usize, b: usize) -> usize {
-        (Shared::of(&self.outer[a].ids, &self.outer[b].ids) != Shared::None) as usize
+        let (x, y) = (&self.outer[a].ids, &self.outer[b].ids);
+        x.iter().any(|i| (*i == y[0]) | (*i == y[1]) | (*i == y[2])) as usize
     }
 
     /// Whether the inner triangles of `a` and `b` meet; `apart`: the
