@@ -134,21 +134,27 @@ impl Fans {
     }
 
     fn certify<'t>(&self, v: usize, tri: &impl Fn(usize) -> (&'t [P3; 3], [i8; 3])) -> bool {
-        let Some((k, s)) = self.axis[v] else { return false };
-        let k = k as usize;
-        // The (u, w) projection is positively oriented for the vertex normal's side.
-        let w = if s > 0 { (k + 2) % 3 } else { (k + 1) % 3 };
-        let mut winding = 0;
-        for &(e, c) in &self.corner[self.start[v] as usize..self.start[v + 1] as usize] {
-            let (p, o2) = tri(e as usize);
-            if o2[k] != s {
+        let Some((first, _)) = self.axis[v] else { return false };
+        let fan = &self.corner[self.start[v] as usize..self.start[v + 1] as usize];
+        // Any axis along which the fan projects one-to-one will do; the
+        // vertex normal's dominant axis first.
+        (0..3).map(|j| (first as usize + j) % 3).any(|k| {
+            let s = tri(fan[0].0 as usize).1[k];
+            if s == 0 || fan.iter().any(|&(e, _)| tri(e as usize).1[k] != s) {
                 return false;
             }
-            let c = c as usize;
-            let (pv, pa, pb) = (p[c][w], p[(c + 1) % 3][w], p[(c + 2) % 3][w]);
-            winding += (pa <= pv && pv < pb) as u32;
-        }
-        winding == 1
+            // The (u, w) projection in which the fan is positively oriented.
+            let w = if s > 0 { (k + 2) % 3 } else { (k + 1) % 3 };
+            let winding: u32 = fan
+                .iter()
+                .map(|&(e, c)| {
+                    let (p, c) = (tri(e as usize).0, c as usize);
+                    let (pv, pa, pb) = (p[c][w], p[(c + 1) % 3][w], p[(c + 2) % 3][w]);
+                    (pa <= pv && pv < pb) as u32
+                })
+                .sum();
+            winding == 1
+        })
     }
 
     /// Whether every pair of inner triangles around `v` is certified apart.
