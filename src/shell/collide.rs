@@ -448,11 +448,17 @@ fn near(
 }
 
 /// Elements whose outer triangle intersects another one in the input
-/// (exactly, beyond shared features).
-pub(crate) fn input_intersections(elems: &Elements, broad: &Broad) -> Vec<bool> {
+/// (exactly, beyond shared features). `fans` holds the certificates of the
+/// surface itself (every element at depth 0): neighbours around a certified
+/// vertex are not tested.
+pub(crate) fn input_intersections(elems: &Elements, broad: &Broad, fans: &super::fans::Fans) -> Vec<bool> {
     let mut tainted = vec![false; elems.len()];
     broad.outer_bvh.self_pairs(|a, b| {
         let (a, b) = (a as usize, b as usize);
+        let (x, y) = (&elems.outer[a].ids, &elems.outer[b].ids);
+        if x.iter().any(|v| y.contains(v) && fans.ok(*v)) {
+            return;
+        }
         if elems.outer_pair(a.min(b), a.max(b)) {
             tainted[a] = true;
             tainted[b] = true;
@@ -536,6 +542,9 @@ pub(crate) fn test_element(
             c.pairs += 1;
             if fans.ok(sv[0]) || fans.ok(sv[1]) {
                 continue; // certified apart by a fan they share
+            }
+            if sv[1] != u32::MAX && elems.edge_neighbours_apart(a, b, sv) {
+                continue;
             }
             if elems.inner_inner(a, b, false, &mut c) {
                 any = true;
@@ -678,6 +687,17 @@ impl Elements {
         );
         self.inner[e].deep = t.iter().all(|&v| depth[v as usize] != 0.0);
         self.inner_box[e] = self.inner[e].bx;
+    }
+
+    /// For inner triangles `a` and `b` sharing the edge `sv` (outer vertex
+    /// ids): whether b's third corner is certainly off a's plane. Triangles
+    /// sharing an edge meet beyond it only when coplanar, so then they do
+    /// not collide (the first test `pair` would make for them, on its own).
+    #[inline]
+    pub(crate) fn edge_neighbours_apart(&self, a: usize, b: usize, sv: [u32; 2]) -> bool {
+        let ids = &self.outer[b].ids;
+        let k = (0..3).find(|&k| ids[k] != sv[0] && ids[k] != sv[1]).unwrap_or(0);
+        self.inner[a].plane.side(&self.inner[b].p[k]) != 0
     }
 
     /// Element `e`'s inner triangle and its projected orientations.

@@ -71,30 +71,32 @@ impl Fans {
         let mut adj_start = Vec::with_capacity(ne + 1);
         let mut adj = Vec::with_capacity(13 * ne);
         adj_start.push(0);
-        let mut near: Vec<u32> = Vec::new();
+        // `mark[b] == a + 1`: b is already a neighbour of a.
+        let mut mark = vec![0u32; ne];
         for (a, ta) in mesh.triangles.iter().enumerate() {
-            near.clear();
+            mark[a] = a as u32 + 1;
             for &v in ta {
-                near.extend(inc.of(v as usize).iter().filter(|&&b| b as usize != a));
-            }
-            near.sort_unstable();
-            near.dedup();
-            for &b in &near {
-                let tb = mesh.triangles[b as usize];
-                let mut sv = [u32::MAX; 2];
-                let mut n = 0;
-                for &v in ta {
-                    if tb.contains(&v) {
-                        if n < 2 {
-                            sv[n] = v;
-                        }
-                        n += 1;
+                for &b in inc.of(v as usize) {
+                    if mark[b as usize] == a as u32 + 1 {
+                        continue;
                     }
+                    mark[b as usize] = a as u32 + 1;
+                    let tb = &mesh.triangles[b as usize];
+                    let mut sv = [u32::MAX; 2];
+                    let mut n = 0;
+                    for &w in ta {
+                        if tb.contains(&w) {
+                            if n < 2 {
+                                sv[n] = w;
+                            }
+                            n += 1;
+                        }
+                    }
+                    if n > 2 {
+                        sv = [u32::MAX; 2];
+                    }
+                    adj.push((b, sv));
                 }
-                if n > 2 {
-                    sv = [u32::MAX; 2];
-                }
-                adj.push((b, sv));
             }
             adj_start.push(adj.len() as u32);
         }
@@ -206,10 +208,10 @@ fn closed_disk(v: u32, ring: &[(u32, u32)]) -> bool {
 /// along axis k in coordinates (k + 1, k + 2); 0 when uncertain.
 #[inline]
 pub(crate) fn projected_orientations(p: &[P3; 3]) -> [i8; 3] {
-    [0, 1, 2].map(|k| {
-        let (i, j) = ((k + 1) % 3, (k + 2) % 3);
+    let o = |i: usize, j: usize| {
         crate::geom::orient2d_sign([p[0][i], p[0][j]], [p[1][i], p[1][j]], [p[2][i], p[2][j]])
-    })
+    };
+    [o(1, 2), o(2, 0), o(0, 1)]
 }
 
 #[cfg(test)]

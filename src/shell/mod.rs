@@ -333,7 +333,9 @@ pub fn build_with_progress(
     let elems = Elements::new(mesh, &mesh.positions, &depth0);
     // The outer and the starting inner triangles are the surface's: one tree serves all three.
     let broad = Broad::new(&elems, params.broad_phase, surface_bvh);
-    let tainted = collide::input_intersections(&elems, &broad);
+    let mut surface_fans = fans::Fans::new(mesh, &normals, &incidence);
+    surface_fans.update_all(|e| elems.inner_tri(e));
+    let tainted = collide::input_intersections(&elems, &broad, &surface_fans);
     timings.broad_phase_s = t0.elapsed().as_secs_f64();
 
     // 4. Propagation.
@@ -352,6 +354,7 @@ pub fn build_with_progress(
         depth: vec![0.0; nv],
         inner: mesh.positions.clone(),
         stopped: vec![false; nv],
+        fans: Some(surface_fans),
         counters: Counters::default(),
         parallel: params.parallel,
         rejected: 0,
@@ -577,6 +580,8 @@ struct Run<'a> {
     depth: Vec<f64>,
     inner: Vec<P3>,
     stopped: Vec<bool>,
+    /// Fan certificates, until front propagation hands them to the broad phase.
+    fans: Option<fans::Fans>,
     counters: Counters,
     /// Test changed elements on several threads.
     parallel: bool,
@@ -663,7 +668,9 @@ impl Run<'_> {
         let mut sc = Scratch::new(self);
         let mut horizon = Horizon::new(self.mesh.positions.len());
         if self.broad.wants_horizons() {
-            self.broad.enable_fans(fans::Fans::new(self.mesh, self.normals, self.incidence), &self.elems);
+            if let Some(f) = self.fans.take() {
+                self.broad.enable_fans(f, &self.elems);
+            }
         }
         while let Some(moving) = self.next_round(max_rounds, progress) {
             for &v in &moving {
