@@ -105,10 +105,15 @@ pub fn segment_triangle_intersect(a: &P3, b: &P3, t: &[P3; 3]) -> bool {
 
 /// Whether two closed triangles share at least one point. Exact.
 ///
-/// Two triangles meet exactly when an edge of one meets the other triangle
-/// (the ends of their intersection lie on the boundary of one of them). The
-/// plane-side signs are computed once per vertex, and reject most pairs
-/// before any edge test (Moller's early-out, here with exact signs).
+/// The plane-side signs of each triangle's corners against the other's plane
+/// are computed once and reject most pairs (Moller's early-out, with exact
+/// signs). When no corner lies on the other plane, Devillers and Guigue's
+/// test decides with two more orientations (their "Faster
+/// triangle-triangle intersection tests", 2002): each triangle crosses the
+/// other's plane in a segment on the planes' common line, and the two
+/// segments overlap exactly when two orientations of corner pairs allow it.
+/// Any zero sign (touching, coplanar or degenerate triangles) goes to the
+/// edge-by-edge test instead.
 pub fn triangles_intersect(t1: &[P3; 3], t2: &[P3; 3]) -> bool {
     let s2 = [
         o3(&t1[0], &t1[1], &t1[2], &t2[0]),
@@ -126,6 +131,68 @@ pub fn triangles_intersect(t1: &[P3; 3], t2: &[P3; 3]) -> bool {
     if one_side(&s1) {
         return false;
     }
+    if s1.iter().chain(&s2).any(|&s| s == 0.0) {
+        return triangles_intersect_by_edges(t1, t2, s1, s2);
+    }
+    devillers_guigue(t1, t2, s1, s2)
+}
+
+/// Devillers and Guigue's test for two triangles whose corners all lie
+/// strictly off the other's plane, each triangle with corners on both sides
+/// (`s1`, `s2` as in [`triangles_intersect_by_edges`], all nonzero).
+fn devillers_guigue(t1: &[P3; 3], t2: &[P3; 3], s1: [f64; 3], s2: [f64; 3]) -> bool {
+    // `side(a, b, c, d)`: the sign of (d - a) . ((b - a) x (c - a)), their
+    // orientation; `orient3d` has the opposite sign.
+    let side = |a: &P3, b: &P3, c: &P3, d: &P3| -o3(a, b, c, d);
+    // Their CHECK_MIN_MAX, on triangles in canonical order: p1 alone on the
+    // positive side of t2's plane, p2 alone on the positive side of t1's.
+    let overlap = |p1: &P3, q1: &P3, r1: &P3, p2: &P3, q2: &P3, r2: &P3| {
+        side(q1, p2, p1, q2) <= 0.0 && side(p1, p2, r1, r2) <= 0.0
+    };
+    // Signs in their convention (side of the other plane): minus orient3d.
+    let d1 = s1.map(|s| -s);
+    let d2 = s2.map(|s| -s);
+    // Rotate t1 so that its lone corner comes first; if that corner is on
+    // the negative side, t2 is taken in the other orientation (q2 <-> r2).
+    let lone = |d: [f64; 3]| -> usize {
+        if (d[0] > 0.0) == (d[1] > 0.0) {
+            2
+        } else if (d[0] > 0.0) == (d[2] > 0.0) {
+            1
+        } else {
+            0
+        }
+    };
+    let i = lone(d1);
+    let (p1, q1, r1) = (&t1[i], &t1[(i + 1) % 3], &t1[(i + 2) % 3]);
+    let (q2i, r2i) = if d1[i] > 0.0 { (1, 2) } else { (2, 1) };
+    let (p2, q2, r2) = (&t2[0], &t2[q2i], &t2[r2i]);
+    let (dp2, dq2, dr2) = (d2[0], d2[q2i], d2[r2i]);
+    // Their TRI_TRI_3D: rotate t2 so that its lone corner comes first, and
+    // take t1 in the other orientation (q1 <-> r1) when that corner is on
+    // the negative side.
+    if dp2 > 0.0 {
+        if dq2 > 0.0 {
+            overlap(p1, r1, q1, r2, p2, q2)
+        } else if dr2 > 0.0 {
+            overlap(p1, r1, q1, q2, r2, p2)
+        } else {
+            overlap(p1, q1, r1, p2, q2, r2)
+        }
+    } else if dq2 < 0.0 {
+        overlap(p1, q1, r1, r2, p2, q2)
+    } else if dr2 < 0.0 {
+        overlap(p1, q1, r1, q2, r2, p2)
+    } else {
+        overlap(p1, r1, q1, p2, q2, r2)
+    }
+}
+
+/// The general case of [`triangles_intersect`], for any signs: two
+/// triangles meet exactly when an edge of one meets the other triangle (the
+/// ends of their intersection lie on the boundary of one of them). `s1`:
+/// `orient3d` of t2's plane with each corner of t1, `s2` the converse.
+fn triangles_intersect_by_edges(t1: &[P3; 3], t2: &[P3; 3], s1: [f64; 3], s2: [f64; 3]) -> bool {
     if s2 == [0.0; 3] {
         // Coplanar: an edge of one crosses the other, or one contains the other.
         return (0..3).any(|k| {
@@ -287,6 +354,49 @@ mod tests {
 
     fn p(x: f64, y: f64, z: f64) -> P3 {
         P3::new(x, y, z)
+    }
+
+    /// Devillers-Guigue decides exactly as the edge-by-edge test, on random
+    /// pairs (many crossing, many near misses) and on pairs with corners on
+    /// a coarse grid (exact ties: touching, coplanar, degenerate), in both
+    /// argument orders.
+    #[test]
+    fn devillers_guigue_agrees_with_the_edge_test() {
+        let mut x = 0x853c49e6748fea9bu64;
+        let mut next = || {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            (x >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let (mut hits, mut fast) = (0, 0);
+        for case in 0..200_000 {
+            let grid = case % 4 == 0;
+            let mut pt = |scale: f64| {
+                let mut c = [next(), next(), next()].map(|v| scale * (2.0 * v - 1.0));
+                if grid {
+                    c = c.map(|v| (v * 3.0).round() / 3.0);
+                }
+                P3::new(c[0], c[1], c[2])
+            };
+            let t1 = [pt(1.0), pt(1.0), pt(1.0)];
+            let t2 = [pt(1.0), pt(1.0), pt(1.0)];
+            let s2 = [0, 1, 2].map(|k| o3(&t1[0], &t1[1], &t1[2], &t2[k]));
+            let s1 = [0, 1, 2].map(|k| o3(&t2[0], &t2[1], &t2[2], &t1[k]));
+            let want = !one_side(&s1) && !one_side(&s2) && triangles_intersect_by_edges(&t1, &t2, s1, s2);
+            let got = triangles_intersect(&t1, &t2);
+            assert_eq!(got, want, "case {case}: {t1:?} {t2:?}");
+            let ref_swapped = {
+                let r2 = [0, 1, 2].map(|k| o3(&t2[0], &t2[1], &t2[2], &t1[k]));
+                let r1 = [0, 1, 2].map(|k| o3(&t1[0], &t1[1], &t1[2], &t2[k]));
+                !one_side(&r1) && !one_side(&r2) && triangles_intersect_by_edges(&t2, &t1, r1, r2)
+            };
+            // (The edge test is not symmetric for a degenerate triangle.)
+            assert_eq!(triangles_intersect(&t2, &t1), ref_swapped, "case {case}, swapped");
+            hits += want as usize;
+            fast += s1.iter().chain(&s2).all(|&s| s != 0.0) as usize;
+        }
+        assert!(hits > 20_000 && fast > 100_000, "{hits} intersecting, {fast} on the fast path");
     }
 
     #[test]
