@@ -367,7 +367,7 @@ impl Bvh {
         if self.nodes.is_empty() || d.is_empty() {
             return;
         }
-        let inv: Vec<[f64; 3]> = d.iter().map(|d| [1.0 / d.x, 1.0 / d.y, 1.0 / d.z]).collect();
+        let rays: Vec<Ray> = d.iter().map(|d| Ray::new(a, d)).collect();
         let all = if d.len() == 32 { u32::MAX } else { (1u32 << d.len()) - 1 };
         // Each stack entry carries the segments that passed its parent.
         let mut stack: Vec<(u32, u32)> = Vec::with_capacity(64);
@@ -379,7 +379,7 @@ impl Bvh {
             while m != 0 {
                 let r = m.trailing_zeros() as usize;
                 m &= m - 1;
-                if slab_hit(&node.bounds, a, &inv[r]) {
+                if rays[r].hits(&node.bounds, a) {
                     pass |= 1 << r;
                 }
             }
@@ -394,7 +394,7 @@ impl Bvh {
                     while m != 0 {
                         let r = m.trailing_zeros() as usize;
                         m &= m - 1;
-                        if slab_hit(&self.leaf_boxes[k], a, &inv[r]) {
+                        if rays[r].hits(&self.leaf_boxes[k], a) {
                             hit |= 1 << r;
                         }
                     }
@@ -444,6 +444,52 @@ impl Stack {
         }
         self.len -= 1;
         Some(self.fixed[self.len])
+    }
+}
+
+/// One segment of [`Bvh::query_segments`]: [`slab_hit`] with the near and
+/// far slab planes chosen once per segment. For a segment that moves along
+/// every axis (no 0 * inf can arise) it computes the same numbers as
+/// `slab_hit` and so gives the same answers; otherwise it calls `slab_hit`.
+struct Ray {
+    inv: [f64; 3],
+    /// Per axis: 1 when the segment runs towards -axis (the box's max is
+    /// its near plane), else 0.
+    neg: [usize; 3],
+    general: bool,
+}
+
+impl Ray {
+    fn new(_a: &P3, d: &super::V3) -> Ray {
+        let inv = [1.0 / d.x, 1.0 / d.y, 1.0 / d.z];
+        Ray {
+            inv,
+            neg: inv.map(|i| (i < 0.0) as usize),
+            general: d.iter().all(|&c| c != 0.0 && c.is_finite()),
+        }
+    }
+
+    #[inline]
+    fn hits(&self, b: &Aabb, a: &P3) -> bool {
+        if !self.general {
+            return slab_hit(b, a, &self.inv);
+        }
+        let planes = [&b.min, &b.max];
+        let (mut t0, mut t1) = (0.0f64, 1.0f64);
+        for k in 0..3 {
+            let near = (planes[self.neg[k]][k] - a[k]) * self.inv[k];
+            let far = (planes[1 - self.neg[k]][k] - a[k]) * self.inv[k];
+            if near > t0 {
+                t0 = near;
+            }
+            if far < t1 {
+                t1 = far;
+            }
+            if t0 > t1 * (1.0 + 1e-12) + 1e-300 {
+                return false;
+            }
+        }
+        true
     }
 }
 
