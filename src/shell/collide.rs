@@ -533,16 +533,22 @@ pub(crate) fn test_element(
             }
         });
     }
-    if let Some(fans) = broad.fans.as_ref().filter(|_| !(any && stop_at_first)) {
+    // Every neighbour shares a vertex with a: when all three fans are
+    // certified, so are all of them.
+    if let Some(fans) = broad
+        .fans
+        .as_ref()
+        .filter(|f| !(any && stop_at_first) && !elems.outer[a].ids.iter().all(|&v| f.ok(v)))
+    {
         for &(b, sv) in fans.neighbours(a) {
             let b = b as usize;
             if tainted[b] || changed.is_some_and(|ch| ch[b] && b < a) {
                 continue;
             }
-            c.pairs += 1;
             if fans.ok(sv[0]) || fans.ok(sv[1]) {
                 continue; // certified apart by a fan they share
             }
+            c.pairs += 1;
             if sv[1] != u32::MAX && elems.edge_neighbours_apart(a, b, sv) {
                 continue;
             }

@@ -142,7 +142,8 @@ pub struct ShellStats {
     /// when take-backs must be rechecked).
     pub passes: u32,
     /// Triangle pairs (inner-inner, inner-outer) whose boxes overlapped when
-    /// one of them moved.
+    /// one of them moved (in front propagation, without the pairs of
+    /// neighbours that a fan certificate settled, `shell::fans`).
     pub broad_pairs: u64,
     /// Triangle pairs that reached the exact test.
     pub exact_tests: u64,
