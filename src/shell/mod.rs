@@ -375,7 +375,13 @@ pub fn build_with_progress(
 
     // 5. Report.
     let t0 = Instant::now();
-    let elements = Elements::new(mesh, &run.inner, &run.depth);
+    // The run's elements are at the accepted configuration: every move
+    // taken back was refreshed before its round ended.
+    let elements = &run.elems;
+    debug_assert!({
+        let fresh = Elements::new(mesh, &run.inner, &run.depth);
+        (0..mesh.triangles.len()).all(|e| fresh.inner_tri(e).0 == elements.inner_tri(e).0)
+    });
     let mut scratch = Counters::default();
     let degenerate = (0..mesh.triangles.len())
         .filter(|&e| {
@@ -418,14 +424,14 @@ pub fn build_with_progress(
 /// old`. Ties keep input order.
 fn spatial_order(mesh: &TriMesh) -> (Vec<u32>, Vec<u32>) {
     let bb = mesh.aabb();
-    let ext: Vec<f64> = (0..3).map(|k| (bb.max[k] - bb.min[k]).max(1e-300)).collect();
+    let ext: [f64; 3] = [0, 1, 2].map(|k| (bb.max[k] - bb.min[k]).max(1e-300));
     let key = |p: [f64; 3]| -> u64 {
+        let q: [u64; 3] =
+            [0, 1, 2].map(|k| (((p[k] - bb.min[k]) / ext[k]).clamp(0.0, 1.0) * 2097151.0) as u64);
         let mut code = 0u64;
-        let q: Vec<u64> =
-            (0..3).map(|k| (((p[k] - bb.min[k]) / ext[k]).clamp(0.0, 1.0) * 2097151.0) as u64).collect();
         for bit in (0..21).rev() {
-            for k in 0..3 {
-                code = (code << 1) | ((q[k] >> bit) & 1);
+            for qk in q {
+                code = (code << 1) | ((qk >> bit) & 1);
             }
         }
         code
