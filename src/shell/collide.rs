@@ -538,7 +538,7 @@ pub(crate) fn test_element(
     if let Some(fans) = broad
         .fans
         .as_ref()
-        .filter(|f| !(any && stop_at_first) && !elems.outer[a].ids.iter().all(|&v| f.ok(v)))
+        .filter(|f| !((any && stop_at_first) || elems.outer[a].ids.iter().all(|&v| f.ok(v))))
     {
         for &(b, sv) in fans.neighbours(a) {
             let b = b as usize;
