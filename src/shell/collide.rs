@@ -527,6 +527,9 @@ pub(crate) fn test_element(
                 return;
             }
             c.pairs += 1;
+            if !elems.inner_b32[a].overlaps(&elems.inner_b32[b]) {
+                return;
+            }
             if elems.inner_inner(a, b, listed_apart, &mut c) {
                 any = true;
                 others.push(b as u32);
@@ -567,6 +570,9 @@ pub(crate) fn test_element(
                 return;
             }
             c.pairs += 1;
+            if !elems.inner_b32[a].overlaps(&elems.outer_b32[b]) {
+                return;
+            }
             if elems.inner_outer(a, b, &mut c) {
                 any = true;
                 others.push(b as u32);
@@ -585,6 +591,10 @@ pub(crate) struct Elements {
     /// The boxes again, for the broad phase's structures.
     outer_box: Vec<Aabb>,
     inner_box: Vec<Aabb>,
+    /// The f32 boxes again, densely: the first test of a listed pair reads
+    /// 24 bytes per triangle instead of a whole record.
+    inner_b32: Vec<Box32>,
+    outer_b32: Vec<Box32>,
     /// Unit normal of each outer triangle (zero if degenerate).
     outer_normal: Vec<V3>,
 }
@@ -662,6 +672,7 @@ impl Elements {
         let ne = mesh.triangles.len();
         let outer: Vec<Tri> = (0..ne).map(|e| Tri::new(mesh.corners(e), mesh.triangles[e])).collect();
         let outer_box = outer.iter().map(|t| t.bx).collect();
+        let outer_b32 = outer.iter().map(|t| t.b32).collect();
         let outer_normal = outer
             .iter()
             .map(|t| {
@@ -673,6 +684,8 @@ impl Elements {
             outer,
             outer_box,
             inner_box: vec![Aabb::EMPTY; ne],
+            inner_b32: vec![Box32([0.0; 6]); ne],
+            outer_b32,
             outer_normal,
         };
         for e in 0..ne {
@@ -693,6 +706,7 @@ impl Elements {
         );
         self.inner[e].deep = t.iter().all(|&v| depth[v as usize] != 0.0);
         self.inner_box[e] = self.inner[e].bx;
+        self.inner_b32[e] = self.inner[e].b32;
     }
 
     /// For inner triangles `a` and `b` sharing the edge `sv` (outer vertex
