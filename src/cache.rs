@@ -381,6 +381,7 @@ const SOURCES: &[(&str, &str)] = &[
     ("geom/mod.rs", include_str!("geom/mod.rs")),
     ("geom/plane.rs", include_str!("geom/plane.rs")),
     ("geom/predicates.rs", include_str!("geom/predicates.rs")),
+    ("geom/testing.rs", include_str!("geom/testing.rs")),
     ("mesh/analysis.rs", include_str!("mesh/analysis.rs")),
     ("mesh/clean.rs", include_str!("mesh/clean.rs")),
     ("mesh/mod.rs", include_str!("mesh/mod.rs")),

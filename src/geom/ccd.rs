@@ -648,14 +648,15 @@ mod tests {
         primitives(shared).iter().flatten().map(|q| m.distance(q, 0.0)).fold(f64::INFINITY, f64::min)
     }
 
-    struct Rng(u64);
+    struct Rng(crate::geom::testing::XorShift);
 
     impl Rng {
+        fn new(seed: u64) -> Rng {
+            Rng(crate::geom::testing::XorShift(seed))
+        }
+
         fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+            self.0.unit()
         }
         fn point(&mut self, s: f64) -> P3 {
             p(s * self.next(), s * self.next(), s * self.next())
@@ -803,7 +804,7 @@ mod tests {
 
     #[test]
     fn distances_agree_with_sampling() {
-        let mut rng = Rng(7);
+        let mut rng = Rng::new(7);
         for i in 0..300 {
             let q: [P3; 4] = std::array::from_fn(|_| rng.point(1.0));
             // Every third case nearly parallel segments, or a thin triangle.
@@ -852,7 +853,7 @@ mod tests {
 
     #[test]
     fn agrees_with_dense_sampling() {
-        let mut rng = Rng(0x9e37_79b9_7f4a_7c15);
+        let mut rng = Rng::new(0x9e37_79b9_7f4a_7c15);
         let n = 2000;
         let (mut at_start, mut later, mut never, mut narrow) = (0, 0, 0, 0);
         for case in 0..2000 {
@@ -922,7 +923,7 @@ mod tests {
         // coplanar, on the same side), so the sampled reference is: the four
         // points change orientation between two samples, with the third
         // corners on the same side of the edge in the common plane.
-        let mut rng = Rng(4242);
+        let mut rng = Rng::new(4242);
         let n = 2000;
         let (mut folds, mut narrow) = (0, 0);
         for _ in 0..2000 {
@@ -978,7 +979,7 @@ mod tests {
         // Corners and displacements on a grid of 1/4: exact coplanarity, parallel
         // edges, collinear points and touching contacts are common. Every other
         // pair lies and moves in one plane.
-        let mut rng = Rng(77);
+        let mut rng = Rng::new(77);
         let n = 400;
         let grid = |x: f64| (x * 4.0).round() / 4.0;
         let (mut later, mut far) = (0, 0);

@@ -9,6 +9,8 @@ mod ccd;
 mod grid;
 mod plane;
 mod predicates;
+#[cfg(test)]
+pub(crate) mod testing;
 
 pub use bvh::{Aabb, Bvh};
 pub use ccd::triangles_toi;

@@ -362,13 +362,8 @@ mod tests {
     /// argument orders.
     #[test]
     fn devillers_guigue_agrees_with_the_edge_test() {
-        let mut x = 0x853c49e6748fea9bu64;
-        let mut next = || {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            (x >> 11) as f64 / (1u64 << 53) as f64
-        };
+        let mut x = crate::geom::testing::XorShift(0x853c49e6748fea9b);
+        let mut next = || x.unit();
         let (mut hits, mut fast) = (0, 0);
         for case in 0..200_000 {
             let grid = case % 4 == 0;

@@ -891,16 +891,17 @@ mod tests {
     use super::*;
     use crate::geom::triangle_pair_intersects;
 
-    struct Rng(u64);
+    struct Rng(crate::geom::testing::XorShift);
 
     impl Rng {
+        fn new(seed: u64) -> Rng {
+            Rng(crate::geom::testing::XorShift(seed))
+        }
+
         /// Uniform in [-1, 1), on a coarse grid now and then (exact ties).
         fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            let u = (self.0 >> 11) as f64 / (1u64 << 53) as f64;
-            if self.0.is_multiple_of(4) {
+            let u = self.0.unit();
+            if self.0 .0.is_multiple_of(4) {
                 (u * 8.0).floor() / 4.0 - 1.0
             } else {
                 2.0 * u - 1.0
@@ -927,7 +928,7 @@ mod tests {
     /// hulls (sampled, with the corners of the depth box) collides exactly.
     #[test]
     fn certified_pairs_never_collide_inside_their_hulls() {
-        let mut r = Rng(0x9e3779b97f4a7c15);
+        let mut r = Rng::new(0x9e3779b97f4a7c15);
         let (mut inner_cert, mut outer_cert) = (0, 0);
         for case in 0..4000 {
             // Two triangles, sharing vertex 0 in half of the cases.
@@ -1003,7 +1004,7 @@ mod tests {
     /// The filters in `pair` only ever answer where the exact test agrees.
     #[test]
     fn pair_filters_agree_with_the_exact_test() {
-        let mut r = Rng(12345);
+        let mut r = Rng::new(12345);
         let mut hits = 0;
         for case in 0..20000 {
             let a = [r.point(), r.point(), r.point()];

@@ -219,16 +219,7 @@ mod tests {
     use super::*;
     use crate::geom::{triangle_pair_intersects, Shared, V3};
 
-    struct Rng(u64);
-
-    impl Rng {
-        fn next(&mut self) -> f64 {
-            self.0 ^= self.0 << 13;
-            self.0 ^= self.0 >> 7;
-            self.0 ^= self.0 << 17;
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
+    use crate::geom::testing::XorShift as Rng;
 
     /// A fan of `m` triangles around vertex 0, ring vertices 1..=m.
     fn fan_mesh(ring: &[P3], centre: P3) -> TriMesh {
@@ -253,21 +244,21 @@ mod tests {
             // centre or far up, which folds the fan.
             let ring: Vec<P3> = (0..m)
                 .map(|i| {
-                    let a = std::f64::consts::TAU * (i as f64 + 0.6 * (r.next() - 0.5)) / m as f64;
-                    let rad = 0.3 + r.next();
-                    let mut p = P3::new(rad * a.cos(), rad * a.sin(), 0.8 * (r.next() - 0.5));
-                    if r.next() < 0.15 {
-                        p.x = -p.x * r.next();
-                        p.y = -p.y * r.next();
-                        p.z += 2.0 * (r.next() - 0.5);
+                    let a = std::f64::consts::TAU * (i as f64 + 0.6 * (r.unit() - 0.5)) / m as f64;
+                    let rad = 0.3 + r.unit();
+                    let mut p = P3::new(rad * a.cos(), rad * a.sin(), 0.8 * (r.unit() - 0.5));
+                    if r.unit() < 0.15 {
+                        p.x = -p.x * r.unit();
+                        p.y = -p.y * r.unit();
+                        p.z += 2.0 * (r.unit() - 0.5);
                     }
                     p
                 })
                 .collect();
-            let centre = P3::new(0.2 * (r.next() - 0.5), 0.2 * (r.next() - 0.5), 0.3 * (r.next() - 0.5));
+            let centre = P3::new(0.2 * (r.unit() - 0.5), 0.2 * (r.unit() - 0.5), 0.3 * (r.unit() - 0.5));
             let mut mesh = fan_mesh(&ring, centre);
             // Tilt the whole fan so that each axis gets to be the projection.
-            let t = r.next() * 3.0;
+            let t = r.unit() * 3.0;
             let rot = nalgebra::Rotation3::from_axis_angle(
                 &nalgebra::Unit::new_normalize(V3::new(1.0, 0.4, -0.3)),
                 t,
