@@ -367,7 +367,7 @@ impl Bvh {
         if self.nodes.is_empty() || d.is_empty() {
             return;
         }
-        let rays: Vec<Ray> = d.iter().map(|d| Ray::new(a, d)).collect();
+        let rays: Vec<Ray> = d.iter().map(Ray::new).collect();
         let all = if d.len() == 32 { u32::MAX } else { (1u32 << d.len()) - 1 };
         // Each stack entry carries the segments that passed its parent.
         let mut stack: Vec<(u32, u32)> = Vec::with_capacity(64);
@@ -460,7 +460,7 @@ struct Ray {
 }
 
 impl Ray {
-    fn new(_a: &P3, d: &super::V3) -> Ray {
+    fn new(d: &super::V3) -> Ray {
         let inv = [1.0 / d.x, 1.0 / d.y, 1.0 / d.z];
         Ray {
             inv,
