@@ -25,8 +25,9 @@ use crate::{geom::P3, mesh::TriMesh};
 /// Per-vertex fan certificates over the current inner triangles, and each
 /// element's neighbours (the elements sharing a vertex with it).
 pub(crate) struct Fans {
-    /// Projection of each vertex's fan: the dropped axis and the sign of the
-    /// vertex normal along it, or `None` when the fan is not a closed disk.
+    /// Per vertex: the axis its fan is first projected along (the vertex
+    /// normal's dominant axis) and the normal's sign along it, or `None`
+    /// when the fan is not a closed disk (then it is never certified).
     axis: Vec<Option<(u8, i8)>>,
     /// Whether the vertex's fan is certified apart, at the current triangles.
     ok: Vec<bool>,
@@ -44,8 +45,8 @@ pub(crate) struct Fans {
 }
 
 impl Fans {
-    /// The fans of `mesh` (the working copy of the shell), projected along
-    /// the dominant axis of each vertex normal.
+    /// The fans of `mesh` (the working copy of the shell); each is tried
+    /// first along the dominant axis of its vertex normal.
     pub(crate) fn new(mesh: &TriMesh, normals: &[crate::geom::V3], inc: &crate::mesh::Incidence) -> Fans {
         let nv = mesh.positions.len();
         let ne = mesh.triangles.len();
