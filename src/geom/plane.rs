@@ -80,6 +80,35 @@ impl Plane {
         }
     }
 
+    /// Whether every point `points[k]` with `use_point(k)` is certainly
+    /// strictly on the negative side, in the sense of [`Plane::side_robust`],
+    /// for points inside the box `within`: one rounding bound for all of them,
+    /// from the box (so at least as cautious as `side_robust` per point),
+    /// then one dot product per point.
+    #[inline]
+    pub fn all_below_robust(
+        &self,
+        points: &[P3],
+        within: &super::Aabb,
+        use_point: impl Fn(usize) -> bool,
+    ) -> bool {
+        let mut qmax = [0.0f64; 3];
+        let mut big = self.p0.iter().fold(0.0f64, |m, c| m.max(c.abs()));
+        for k in 0..3 {
+            qmax[k] = (within.max[k] - self.p0[k]).abs().max((within.min[k] - self.p0[k]).abs());
+            big = big.max(within.max[k].abs()).max(within.min[k].abs());
+        }
+        let slack = 1e-12 * big * (self.n[0].abs() + self.n[1].abs() + self.n[2].abs());
+        let bound = ERR * (qmax[0] * self.perm[0] + qmax[1] * self.perm[1] + qmax[2] * self.perm[2]) + slack;
+        points.iter().enumerate().all(|(k, p)| {
+            !use_point(k)
+                || (p.x - self.p0[0]) * self.n[0]
+                    + (p.y - self.p0[1]) * self.n[1]
+                    + (p.z - self.p0[2]) * self.n[2]
+                    < -bound
+        })
+    }
+
     /// Whether all `points` are certainly strictly on one side.
     #[inline]
     pub fn one_side(&self, points: &[P3]) -> bool {
@@ -176,6 +205,26 @@ pub fn orient2d_sign(a: [f64; 2], b: [f64; 2], c: [f64; 2]) -> i8 {
 mod tests {
     use super::*;
     use robust::{orient3d, Coord3D};
+
+    /// The one-bound test is never bolder than the per-point test: when it
+    /// says "all below", `side_robust` says -1 for each point; and it does
+    /// say so often.
+    #[test]
+    fn all_below_is_at_least_as_cautious_as_side_robust() {
+        let mut r = crate::geom::testing::XorShift(99);
+        let mut said = 0;
+        for _ in 0..20_000 {
+            let mut p = || P3::new(r.unit() - 0.5, r.unit() - 0.5, 0.01 * (r.unit() - 0.5));
+            let plane = Plane::of(&[p(), p(), p()]);
+            let pts = [p(), p(), p(), p(), p(), p()];
+            let within = super::super::Aabb::from_points(&pts);
+            if plane.all_below_robust(&pts, &within, |_| true) {
+                said += 1;
+                assert!(pts.iter().all(|q| plane.side_robust(q) == -1));
+            }
+        }
+        assert!(said > 500, "{said}");
+    }
 
     #[test]
     fn agrees_with_orient3d_whenever_it_answers() {

@@ -363,6 +363,8 @@ pub(crate) struct Hull {
     sum: V3,
     /// Largest absolute coordinate, m.
     scale: f64,
+    /// Box of the points.
+    bx: Aabb,
 }
 
 impl Hull {
@@ -370,7 +372,7 @@ impl Hull {
     pub(crate) fn new(p: [P3; 6], ids: [u32; 6]) -> Hull {
         let sum = p.iter().fold(V3::zeros(), |s, q| s + q.coords);
         let scale = p.iter().fold(0.0f64, |m, q| m.max(q.x.abs()).max(q.y.abs()).max(q.z.abs()));
-        Hull { p, ids, sum, scale }
+        Hull { p, ids, sum, scale, bx: Aabb::from_points(&p) }
     }
 }
 
@@ -803,13 +805,12 @@ impl Elements {
     /// triangles share as ids whenever they are there.
     pub(crate) fn outer_apart(&self, a: usize, hull: &Hull, b: usize) -> bool {
         let (pb, ib) = (&self.outer[b].plane, &self.outer[b].ids);
-        if (0..6).all(|k| {
-            (hull.ids[k] != u32::MAX && ib.contains(&hull.ids[k])) || pb.side_robust(&hull.p[k]) == -1
-        }) {
+        if pb.all_below_robust(&hull.p, &hull.bx, |k| !(hull.ids[k] != u32::MAX && ib.contains(&hull.ids[k])))
+        {
             return true;
         }
         let (pa, ia) = (&self.outer[a].plane, &self.outer[a].ids);
-        (0..6).all(|k| hull.ids[k] != u32::MAX || pa.side_robust(&hull.p[k]) == -1)
+        pa.all_below_robust(&hull.p, &hull.bx, |k| hull.ids[k] == u32::MAX)
             && (0..3).all(|j| ia.contains(&ib[j]) || pa.side(&self.outer[b].p[j]) == 1)
     }
 
