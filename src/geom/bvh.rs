@@ -368,12 +368,27 @@ impl Bvh {
             return;
         }
         let rays: Vec<Ray> = d.iter().map(Ray::new).collect();
+        // The box of all segments, grown far beyond the slab test's
+        // tolerance: a box apart from it fails the slab test for every
+        // segment, which one overlap test settles.
+        let mut reach = Aabb::from_points(std::iter::once(a));
+        let ends: Vec<P3> = d.iter().map(|d| a + d).collect();
+        for e in &ends {
+            reach.grow(e);
+        }
+        let size = (0..3).fold(0.0f64, |m, k| {
+            m.max(reach.max[k] - reach.min[k]).max(reach.max[k].abs()).max(reach.min[k].abs())
+        });
+        let reach = reach.inflated(1e-9 * size + 1e-300);
         let all = if d.len() == 32 { u32::MAX } else { (1u32 << d.len()) - 1 };
         // Each stack entry carries the segments that passed its parent.
         let mut stack: Vec<(u32, u32)> = Vec::with_capacity(64);
         stack.push((0, all));
         while let Some((n, live)) = stack.pop() {
             let node = &self.nodes[n as usize];
+            if !node.bounds.overlaps(&reach) {
+                continue;
+            }
             let mut pass = 0u32;
             let mut m = live;
             while m != 0 {
@@ -389,6 +404,9 @@ impl Bvh {
             if node.count > 0 {
                 let s = node.start_or_right as usize;
                 for k in s..s + node.count as usize {
+                    if !self.leaf_boxes[k].overlaps(&reach) {
+                        continue;
+                    }
                     let mut hit = 0u32;
                     let mut m = pass;
                     while m != 0 {
