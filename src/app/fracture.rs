@@ -212,19 +212,23 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
             Resolution::Auto.target(own_diagonal, thickness)?.map_or(Resolution::Auto, Resolution::MaxEdge)
         }
     };
-    let mut setup = Setup {
-        resolution,
-        shell: ShellParams { thickness, ..Default::default() },
-        layers: opts.layers,
-        ..Default::default()
-    };
+    // The configuration's world setup (`session.world.setup`, as the world
+    // and the node use it), so that `--config` reaches this run too; the
+    // options override it where given.
+    let mut setup: Setup = config.session.world.setup.clone();
+    setup.resolution = resolution;
+    setup.shell = ShellParams { thickness, relative: false, ..setup.shell };
+    if opts.layers.is_some() {
+        setup.layers = opts.layers;
+    }
     setup.fracture.mode = opts.mode;
     setup.fracture.seed = opts.seed;
     if let Some(n) = opts.max_splits {
         setup.fracture.max_splits_per_step = n;
     }
-    setup.active_region =
-        opts.active_region.map(|m| crate::pipeline::ActiveRegion { margin_edges: m, ..Default::default() });
+    if let Some(m) = opts.active_region {
+        setup.active_region = Some(crate::pipeline::ActiveRegion { margin_edges: m, ..Default::default() });
+    }
     let bar = if progress { indicatif::ProgressBar::new_spinner() } else { indicatif::ProgressBar::hidden() };
     bar.set_message(format!("thick shell and springs of '{object}'"));
     let mut obj = Breakable::with_store(&mesh, &material, &setup, &*crate::cache::open(config))?;

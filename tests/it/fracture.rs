@@ -351,6 +351,49 @@ fn fracture_command_writes_fragments() {
     assert!(r["times"]["springs_s"].as_f64().unwrap() > 0.0);
 }
 
+/// `shatter --config F fracture` prepares the object with F's
+/// `session.world.setup`, as the world does (here: no selective mass
+/// scaling), and the command's options still override it (`--mode`).
+#[test]
+fn fracture_command_takes_the_configured_setup() {
+    let dir = tempfile::tempdir().unwrap();
+    let obj = dir.path().join("plate.obj");
+    std::fs::write(&obj, shatter::app::output::obj_text(&plate(6), "test plate")).unwrap();
+    let cfg = dir.path().join("c.yaml");
+    std::fs::write(&cfg, "session:\n  world:\n    setup:\n      springs:\n        added_mass: 0.0\n      fracture:\n        mode: coarse\n")
+        .unwrap();
+    let report = |config: Option<&std::path::Path>, out: &str| {
+        let out = dir.path().join(out);
+        let mut c = shatter();
+        if let Some(f) = config {
+            c.args(["--config", f.to_str().unwrap()]);
+        }
+        c.args(["fracture", obj.to_str().unwrap(), "--material", "ceramic_tile", "--thickness", "0.008"]);
+        c.args([
+            "--impulse",
+            "0,0,-0.5",
+            "--at",
+            "0,0,0.01",
+            "--time",
+            "0.0002",
+            "--mode",
+            "fine",
+            "--no-cache",
+        ]);
+        c.args(["--out", out.to_str().unwrap()]);
+        let (code, _, stderr) = run(c);
+        assert_eq!(code, 0, "{stderr}");
+        let r: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("fracture.json")).unwrap()).unwrap();
+        r
+    };
+    let default = report(None, "default");
+    let configured = report(Some(&cfg), "configured");
+    assert!(default["mass_scaling"]["added"].as_f64().unwrap() > 0.0, "{}", default["mass_scaling"]);
+    assert_eq!(configured["mass_scaling"]["added"].as_f64(), Some(0.0), "{}", configured["mass_scaling"]);
+    assert_eq!(configured["mode"], "fine", "the option overrides the configured mode");
+}
+
 #[test]
 fn fracture_command_rejects_unknown_material() {
     let dir = tempfile::tempdir().unwrap();
