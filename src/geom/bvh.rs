@@ -327,6 +327,9 @@ impl Bvh {
 
     /// Visits every box whose bounds a ray-segment may hit: calls `f(i)` for
     /// each box overlapping the segment's bounding box, pruned by a slab test.
+    /// The one-segment traversal, kept as the reference that the batched
+    /// [`Bvh::query_segments`] is tested against.
+    #[cfg(test)]
     pub fn query_segment(&self, a: &P3, b: &P3, mut f: impl FnMut(u32)) {
         if self.nodes.is_empty() {
             return;
@@ -356,9 +359,9 @@ impl Bvh {
 }
 
 impl Bvh {
-    /// As [`Bvh::query_segment`] for up to 32 segments from one origin `a`
-    /// to `a + d[r]` at once: calls `f(i, mask)` for every box `i` that the
-    /// slab test passes for at least one segment, with bit r of `mask` set
+    /// Visits the boxes that up to 32 segments from one origin `a` to
+    /// `a + d[r]` may hit, all at once: calls `f(i, mask)` for every box `i`
+    /// that the (conservative) slab test passes for at least one segment, with bit r of `mask` set
     /// for each segment r that passes it. A node is entered once for all the
     /// segments that may reach it, so segments sharing an origin share the
     /// traversal of the boxes around it.
@@ -372,15 +375,26 @@ impl Bvh {
         // tolerance: a box apart from it fails the slab test for every
         // segment, which one overlap test settles.
         let mut reach = Aabb::from_points(std::iter::once(a));
-        let ends: Vec<P3> = d.iter().map(|d| a + d).collect();
-        for e in &ends {
-            reach.grow(e);
+        for d in d {
+            reach.grow(&(a + d));
         }
         let size = (0..3).fold(0.0f64, |m, k| {
             m.max(reach.max[k] - reach.min[k]).max(reach.max[k].abs()).max(reach.min[k].abs())
         });
         let reach = reach.inflated(1e-9 * size + 1e-300);
         let all = if d.len() == 32 { u32::MAX } else { (1u32 << d.len()) - 1 };
+        // The segments of `live` whose slab test passes box `b`.
+        let passing = |b: &Aabb, live: u32| {
+            let (mut pass, mut m) = (0u32, live);
+            while m != 0 {
+                let r = m.trailing_zeros() as usize;
+                m &= m - 1;
+                if rays[r].hits(b, a) {
+                    pass |= 1 << r;
+                }
+            }
+            pass
+        };
         // Each stack entry carries the segments that passed its parent.
         let mut stack: Vec<(u32, u32)> = Vec::with_capacity(64);
         stack.push((0, all));
@@ -389,15 +403,7 @@ impl Bvh {
             if !node.bounds.overlaps(&reach) {
                 continue;
             }
-            let mut pass = 0u32;
-            let mut m = live;
-            while m != 0 {
-                let r = m.trailing_zeros() as usize;
-                m &= m - 1;
-                if rays[r].hits(&node.bounds, a) {
-                    pass |= 1 << r;
-                }
-            }
+            let pass = passing(&node.bounds, live);
             if pass == 0 {
                 continue;
             }
@@ -407,15 +413,7 @@ impl Bvh {
                     if !self.leaf_boxes[k].overlaps(&reach) {
                         continue;
                     }
-                    let mut hit = 0u32;
-                    let mut m = pass;
-                    while m != 0 {
-                        let r = m.trailing_zeros() as usize;
-                        m &= m - 1;
-                        if rays[r].hits(&self.leaf_boxes[k], a) {
-                            hit |= 1 << r;
-                        }
-                    }
+                    let hit = passing(&self.leaf_boxes[k], pass);
                     if hit != 0 {
                         f(self.items[k], hit);
                     }

@@ -61,8 +61,9 @@ impl Plane {
     /// within a few ulps of `p` (its coordinates' rounding, 1e-12 of the
     /// largest, a wide allowance): for points that stand for the computed
     /// ones near them, such as the ends of a segment whose inner points are
-    /// computed separately.
-    #[inline]
+    /// computed separately. The per-point test, kept as the reference that
+    /// [`Plane::all_below_robust`] is tested against.
+    #[cfg(test)]
     pub fn side_robust(&self, p: &P3) -> i8 {
         let q = [p.x - self.p0[0], p.y - self.p0[1], p.z - self.p0[2]];
         let det = q[0] * self.n[0] + q[1] * self.n[1] + q[2] * self.n[2];
@@ -81,7 +82,7 @@ impl Plane {
     }
 
     /// Whether every point `points[k]` with `use_point(k)` is certainly
-    /// strictly on the negative side, in the sense of [`Plane::side_robust`],
+    /// strictly on the negative side, in the sense of `Plane::side_robust`,
     /// for points inside the box `within`: one rounding bound for all of them,
     /// from the box (so at least as cautious as `side_robust` per point),
     /// then one dot product per point.

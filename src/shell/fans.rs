@@ -26,9 +26,9 @@ use crate::{geom::P3, mesh::TriMesh};
 /// element's neighbours (the elements sharing a vertex with it).
 pub(crate) struct Fans {
     /// Per vertex: the axis its fan is first projected along (the vertex
-    /// normal's dominant axis) and the normal's sign along it, or `None`
-    /// when the fan is not a closed disk (then it is never certified).
-    axis: Vec<Option<(u8, i8)>>,
+    /// normal's dominant axis), or `None` when the fan is not a closed disk
+    /// (then it is never certified).
+    axis: Vec<Option<u8>>,
     /// Whether the vertex's fan is certified apart, at the current triangles.
     ok: Vec<bool>,
     /// Corner of each vertex in each triangle of its fan, in incidence order.
@@ -67,7 +67,7 @@ impl Fans {
             let n = normals[v];
             let k = (0..3).fold(0, |k, j| if n[j].abs() > n[k].abs() { j } else { k });
             let closed = closed_disk(v as u32, &ring) && n[k] != 0.0;
-            axis.push(closed.then_some((k as u8, if n[k] > 0.0 { 1 } else { -1 })));
+            axis.push(closed.then_some(k as u8));
         }
         let mut adj_start = Vec::with_capacity(ne + 1);
         let mut adj = Vec::with_capacity(13 * ne);
@@ -137,7 +137,7 @@ impl Fans {
     }
 
     fn certify<'t>(&self, v: usize, tri: &impl Fn(usize) -> (&'t [P3; 3], [i8; 3])) -> bool {
-        let Some((first, _)) = self.axis[v] else { return false };
+        let Some(first) = self.axis[v] else { return false };
         let fan = &self.corner[self.start[v] as usize..self.start[v + 1] as usize];
         // Any axis along which the fan projects one-to-one will do; the
         // vertex normal's dominant axis first.

@@ -320,11 +320,17 @@ fn thicker_shells_need_larger_impulses() {
     assert!(thick > 1.3 * thin, "thin {thin} N*s, thick {thick} N*s");
 }
 
-#[test]
-fn fracture_command_writes_fragments() {
+/// A temporary directory holding `plate(n)` as plate.obj, and that file.
+fn plate_file(n: u32) -> (tempfile::TempDir, std::path::PathBuf) {
     let dir = tempfile::tempdir().unwrap();
     let obj = dir.path().join("plate.obj");
-    std::fs::write(&obj, shatter::app::output::obj_text(&plate(10), "test plate")).unwrap();
+    std::fs::write(&obj, shatter::app::output::obj_text(&plate(n), "test plate")).unwrap();
+    (dir, obj)
+}
+
+#[test]
+fn fracture_command_writes_fragments() {
+    let (dir, obj) = plate_file(10);
     let out = dir.path().join("out");
     let mut c = shatter();
     c.args(["fracture", obj.to_str().unwrap(), "--material", "ceramic_tile", "--thickness", "0.008"]);
@@ -356,9 +362,7 @@ fn fracture_command_writes_fragments() {
 /// scaling), and the command's options still override it (`--mode`).
 #[test]
 fn fracture_command_takes_the_configured_setup() {
-    let dir = tempfile::tempdir().unwrap();
-    let obj = dir.path().join("plate.obj");
-    std::fs::write(&obj, shatter::app::output::obj_text(&plate(6), "test plate")).unwrap();
+    let (dir, obj) = plate_file(6);
     let cfg = dir.path().join("c.yaml");
     std::fs::write(&cfg, "session:\n  world:\n    setup:\n      springs:\n        added_mass: 0.0\n      fracture:\n        mode: coarse\n")
         .unwrap();
@@ -396,9 +400,7 @@ fn fracture_command_takes_the_configured_setup() {
 
 #[test]
 fn fracture_command_rejects_unknown_material() {
-    let dir = tempfile::tempdir().unwrap();
-    let obj = dir.path().join("plate.obj");
-    std::fs::write(&obj, shatter::app::output::obj_text(&plate(2), "test plate")).unwrap();
+    let (dir, obj) = plate_file(2);
     let mut c = shatter();
     c.args(["fracture", obj.to_str().unwrap(), "--material", "unobtainium", "--impulse", "0,0,-1"]);
     c.args(["--at", "0,0,0", "--out", dir.path().join("o").to_str().unwrap()]);
