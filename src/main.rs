@@ -426,6 +426,19 @@ enum Bench {
         #[arg(long)]
         json: bool,
     },
+    /// The conversion of fragments written by `shatter fracture` (DIR's
+    /// fragment_*.obj, density from its fracture.json) into rigid bodies:
+    /// time per batch and per collider kind.
+    Convert {
+        /// Output directory of `shatter fracture`.
+        dir: PathBuf,
+        /// Runs (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        /// Print JSON instead of the Markdown table.
+        #[arg(long)]
+        json: bool,
+    },
     /// Active regions against the full simulation: crack impulse, displacement
     /// error and work on the tile, the cow and the vase.
     Region {
@@ -804,6 +817,25 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("{}", json(&cells)?);
             } else {
                 emit!("{}", app::bench::shell_table(&cells));
+            }
+        }
+        Command::Bench { which: Bench::Convert { dir, runs, json: as_json } } => {
+            let (frags, density) = app::bench::fracture_fragments(&dir)?;
+            let row = shatter::rigid::bench::convert(&frags, density, runs)?;
+            if as_json {
+                emitln!("{}", json(&row)?);
+            } else {
+                emitln!(
+                    "{} fragments, {} bodies: {:.2} ms (median of {runs})",
+                    row.fragments,
+                    row.bodies,
+                    row.convert_ms
+                );
+                emitln!("| collider | bodies | ms, one at a time | most vertices |");
+                emitln!("|---|---|---|---|");
+                for k in &row.by_kind {
+                    emitln!("| {} | {} | {:.2} | {} |", k.kind, k.bodies, k.ms, k.max_vertices);
+                }
             }
         }
         Command::Bench { which: Bench::Rigid { fragments, steps, pile, json: as_json } } => {

@@ -569,3 +569,42 @@ pub fn idle(config: &Config, counts: &[usize], runs: usize, progress: bool) -> R
     bar.finish_and_clear();
     Ok(rows)
 }
+
+/// The fragments written by `shatter fracture` into `dir` (its
+/// fracture.json and fragment_*.obj, world frame, m), at rest, and their
+/// density (kg/m^3, total mass over total volume of the report).
+pub fn fracture_fragments(dir: &Path) -> Result<(Vec<crate::fragments::Fragment>, f64), Error> {
+    let read =
+        |p: &Path| std::fs::read(p).map_err(|e| Error::Usage(format!("cannot read {}: {e}", p.display())));
+    let report_path = dir.join("fracture.json");
+    let report: serde_json::Value = serde_json::from_slice(&read(&report_path)?)
+        .map_err(|e| Error::Usage(format!("{}: not a fracture report: {e}", report_path.display())))?;
+    let entries = report["fragments"]
+        .as_array()
+        .ok_or_else(|| Error::Usage(format!("{}: no \"fragments\" list", report_path.display())))?;
+    let (mut mass, mut volume) = (0.0, 0.0);
+    let mut out = Vec::with_capacity(entries.len());
+    for (k, e) in entries.iter().enumerate() {
+        let (Some(file), Some(m), Some(v)) = (e["file"].as_str(), e["mass"].as_f64(), e["volume"].as_f64())
+        else {
+            return Err(Error::Usage(format!(
+                "{}: fragment {k} lacks file, mass or volume",
+                report_path.display()
+            )));
+        };
+        mass += m;
+        volume += v;
+        let path = dir.join(file);
+        let mesh = mesh::parse(&path, &read(&path)?, mesh::MeshFormat::Obj, |p| std::fs::read(p))?;
+        out.push((k, mesh));
+    }
+    if !(volume > 0.0 && mass > 0.0) {
+        return Err(Error::Usage(format!("{}: no fragment has a volume", report_path.display())));
+    }
+    let density = mass / volume;
+    let frags = out
+        .into_iter()
+        .filter_map(|(k, m)| crate::rigid::bench::resting_fragment(k as u32, m, density))
+        .collect();
+    Ok((frags, density))
+}

@@ -177,6 +177,93 @@ pub fn bench_layout(n: usize, steps: usize, layout: Layout) -> BenchRow {
     }
 }
 
+/// Conversion of given fragments into bodies ([`convert`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ConvertRow {
+    /// Fragments given.
+    pub fragments: usize,
+    /// Bodies made.
+    pub bodies: usize,
+    /// Time of one `add_fragments` of all of them, median over the runs, ms.
+    pub convert_ms: f64,
+    /// Per collider kind: bodies, and their summed conversion time, ms (one
+    /// `add_fragment` each, median over the runs).
+    pub by_kind: Vec<KindRow>,
+}
+
+/// One collider kind of a [`ConvertRow`].
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct KindRow {
+    /// "box", "hull" or "decomposition".
+    pub kind: String,
+    /// Bodies of this kind.
+    pub bodies: usize,
+    /// Their summed conversion time, ms.
+    pub ms: f64,
+    /// Vertices of their surfaces, the most of any.
+    pub max_vertices: usize,
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+/// Times the conversion of `fragments` (density `density`, kg/m^3) into
+/// bodies of a fresh world with the default parameters and no budget
+/// limit: the whole batch `runs` times, then each fragment alone, for the
+/// split by collider kind. Wall-clock figures: run it on an idle machine.
+pub fn convert(fragments: &[Fragment], density: f64, runs: usize) -> Result<ConvertRow, super::RigidError> {
+    let n = fragments.len().max(1);
+    let params = RigidParams { max_fragments: n, max_fragments_per_object: n, ..RigidParams::default() };
+    let runs = runs.max(1);
+    let mut totals = Vec::with_capacity(runs);
+    let mut bodies = 0;
+    for _ in 0..runs {
+        let mut world = RigidWorld::new(&params)?;
+        let t = Instant::now();
+        let added = world.add_fragments(0, fragments, density)?;
+        totals.push(t.elapsed().as_secs_f64() * 1e3);
+        bodies = added.bodies.iter().flatten().count();
+    }
+    let mut each: Vec<Vec<f64>> = vec![Vec::with_capacity(runs); fragments.len()];
+    let mut kinds = vec![None; fragments.len()];
+    for _ in 0..runs {
+        let mut world = RigidWorld::new(&params)?;
+        for (k, f) in fragments.iter().enumerate() {
+            let t = Instant::now();
+            let added = world.add_fragment(0, f, density)?;
+            each[k].push(t.elapsed().as_secs_f64() * 1e3);
+            kinds[k] = added.bodies[0].and_then(|id| world.collider_kind(id));
+        }
+    }
+    let mut by_kind: Vec<KindRow> = Vec::new();
+    for (k, f) in fragments.iter().enumerate() {
+        let Some(kind) = kinds[k] else { continue };
+        let name = match kind {
+            super::ColliderKind::Box => "box",
+            super::ColliderKind::Hull => "hull",
+            super::ColliderKind::Decomposition { .. } => "decomposition",
+            super::ColliderKind::Ball => "ball",
+        };
+        let ms = median(std::mem::take(&mut each[k]));
+        match by_kind.iter_mut().find(|r| r.kind == name) {
+            Some(r) => {
+                r.bodies += 1;
+                r.ms += ms;
+                r.max_vertices = r.max_vertices.max(f.surface.positions.len());
+            }
+            None => by_kind.push(KindRow {
+                kind: name.into(),
+                bodies: 1,
+                ms,
+                max_vertices: f.surface.positions.len(),
+            }),
+        }
+    }
+    Ok(ConvertRow { fragments: fragments.len(), bodies, convert_ms: median(totals), by_kind })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -189,6 +276,18 @@ mod tests {
         let row = bench(12, 5);
         assert_eq!((row.n, row.steps), (12, 5));
         assert!(row.steps_per_s > 0.0 && row.convert_ms >= 0.0);
+    }
+
+    #[test]
+    fn convert_counts_bodies_by_kind() {
+        let mut frags = pebbles(5, 0.5, 4);
+        frags.push(resting_fragment(9, primitives::icosphere(1), 2400.0).unwrap());
+        let row = convert(&frags, 2400.0, 2).unwrap();
+        assert_eq!((row.fragments, row.bodies), (6, 6));
+        let kinds: Vec<_> = row.by_kind.iter().map(|r| (r.kind.as_str(), r.bodies, r.max_vertices)).collect();
+        // The unit icosphere (2 m across) is above the decomposition size but convex.
+        assert_eq!(kinds, [("hull", 6, 42)]);
+        assert!(row.convert_ms > 0.0 && row.by_kind[0].ms > 0.0);
     }
 
     /// The figures of the issue: 10, 100, 1000 fragments, 2 s at 1/240 s.

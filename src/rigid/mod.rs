@@ -18,7 +18,9 @@
 //! * Colliders by size: an oriented box (PCA) below
 //!   [`RigidParams::debris_size`], a convex hull otherwise, a V-HACD convex
 //!   decomposition above [`RigidParams::decomposition_size`] when the hull
-//!   overestimates the volume by more than [`RigidParams::concavity`].
+//!   overestimates the volume by more than [`RigidParams::concavity`] and
+//!   that excess is at least one V-HACD voxel deep under the hull's lids (a
+//!   thin chip whose twist V-HACD cannot resolve keeps its hull).
 //!   Triangle meshes are only used for the fixed scene.
 //! * Fragments of one hit born inside each other (their convex colliders
 //!   fill the notches of the interlocking crack between them) do not collide
@@ -112,7 +114,10 @@ pub struct RigidParams {
     /// decomposition (default 0.05).
     pub decomposition_size: f64,
     /// Relative excess volume of the convex hull, 1 - V / V_hull, above which
-    /// a large fragment counts as concave, unitless (default 0.2).
+    /// a large fragment counts as concave, unitless (default 0.2), if that
+    /// excess is also at least one V-HACD voxel deep: its volume over the
+    /// area of the hull's lids (hull faces not on the fragment's surface) at
+    /// least `size / vhacd_resolution`.
     pub concavity: f64,
     /// Voxel resolution of V-HACD, voxels along the longest side (default 32).
     pub vhacd_resolution: u32,

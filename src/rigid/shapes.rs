@@ -51,6 +51,72 @@ pub(crate) fn principal_axes(inertia: &Matrix3<f64>) -> (UnitQuaternion<f64>, V3
     (q, moments.map(|m| m.max(0.0)))
 }
 
+/// Whether a fragment of surface `triangles` over `points` (m), volume
+/// `volume` (m^3) and longest extent `size` (m) is concave enough, against
+/// its convex hull `hull` (over the same points), for a decomposition:
+/// - the hull overestimates the volume by more than [`RigidParams::concavity`];
+/// - and the excess is at least one V-HACD voxel (`size / vhacd_resolution`)
+///   deep: its volume over the area of the hull's lids (the hull's surface
+///   less the fragment's triangles that lie on it). A concavity shallower
+///   than a voxel the decomposition cannot resolve: a thin chip whose sides
+///   are slightly twisted keeps its hull, the better collider and far
+///   cheaper (a 30 cm chip of the cow took 10-15 ms of V-HACD for 6-10
+///   parts).
+pub(crate) fn resolvably_concave(
+    points: &[Vector],
+    triangles: &[[u32; 3]],
+    hull: &SharedShape,
+    volume: f64,
+    size: f64,
+    params: &RigidParams,
+) -> bool {
+    let hull_volume = hull.mass_properties(1.0).mass();
+    if !(hull_volume > 0.0 && 1.0 - volume / hull_volume > params.concavity) {
+        return false;
+    }
+    let Some(poly) = hull.as_convex_polyhedron() else {
+        return true;
+    };
+    // The hull's faces (unit normal, offset), by the input points on them:
+    // parry's hull vertices are copies of input points, found by their bits.
+    let key = |v: &Vector| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
+    let index: std::collections::HashMap<_, usize> =
+        points.iter().enumerate().map(|(i, v)| (key(v), i)).collect();
+    let mut around: Vec<Vec<(Vector, f64)>> = vec![Vec::new(); points.len()];
+    let mut hull_area = 0.0;
+    for face in poly.faces() {
+        let first = face.first_vertex_or_edge as usize;
+        let ids = &poly.vertices_adj_to_face()[first..first + face.num_vertices_or_edges as usize];
+        let corners: Vec<Vector> = ids.iter().map(|&k| poly.points()[k as usize]).collect();
+        // The polygon's area, as a fan.
+        hull_area += (1..corners.len() - 1)
+            .map(|k| 0.5 * (corners[k] - corners[0]).cross(corners[k + 1] - corners[0]).length())
+            .sum::<f64>();
+        let plane = (face.normal, face.normal.dot(corners[0]));
+        for c in &corners {
+            if let Some(&i) = index.get(&key(c)) {
+                around[i].push(plane);
+            }
+        }
+    }
+    let tol = 1e-9 * size;
+    let on_hull: f64 = triangles
+        .iter()
+        .filter_map(|t| {
+            let [a, b, c] = t.map(|k| points[k as usize]);
+            let n = (b - a).cross(c - a);
+            let area = 0.5 * n.length();
+            let n = n.try_normalize()?;
+            let on = around[t[0] as usize].iter().any(|&(m, d)| {
+                m.dot(n) > 1.0 - 1e-9 && [a, b, c].iter().all(|p| (m.dot(*p) - d).abs() <= tol)
+            });
+            on.then_some(area)
+        })
+        .sum();
+    let lids = hull_area - on_hull;
+    lids > 0.0 && (hull_volume - volume) / lids >= size / f64::from(params.vhacd_resolution)
+}
+
 /// Prepares a body of closed surface `surface` (world frame, m) with exact
 /// mass properties `solid`.
 pub(crate) fn prepare(surface: &TriMesh, solid: &MassProperties, params: &RigidParams) -> Prepared {
@@ -82,21 +148,19 @@ pub(crate) fn prepare(surface: &TriMesh, solid: &MassProperties, params: &RigidP
         boxed()
     } else if let Some(hull) = SharedShape::convex_hull(&local) {
         let mut chosen = (hull, Pose::IDENTITY, ColliderKind::Hull);
-        if size > params.decomposition_size {
-            let hull_volume = chosen.0.mass_properties(1.0).mass();
-            let concavity = if hull_volume > 0.0 { 1.0 - solid.volume / hull_volume } else { 0.0 };
-            if concavity > params.concavity {
-                let vhacd = VHACDParameters {
-                    resolution: params.vhacd_resolution,
-                    max_convex_hulls: params.max_convex_parts,
-                    ..VHACDParameters::default()
-                };
-                let decomposed =
-                    SharedShape::convex_decomposition_with_params(&local, &surface.triangles, &vhacd);
-                let parts = decomposed.as_compound().map_or(0, |c| c.shapes().len());
-                if parts > 1 {
-                    chosen = (decomposed, Pose::IDENTITY, ColliderKind::Decomposition { parts });
-                }
+        if size > params.decomposition_size
+            && resolvably_concave(&local, &surface.triangles, &chosen.0, solid.volume, size, params)
+        {
+            let vhacd = VHACDParameters {
+                resolution: params.vhacd_resolution,
+                max_convex_hulls: params.max_convex_parts,
+                ..VHACDParameters::default()
+            };
+            let decomposed =
+                SharedShape::convex_decomposition_with_params(&local, &surface.triangles, &vhacd);
+            let parts = decomposed.as_compound().map_or(0, |c| c.shapes().len());
+            if parts > 1 {
+                chosen = (decomposed, Pose::IDENTITY, ColliderKind::Decomposition { parts });
             }
         }
         chosen
@@ -110,6 +174,34 @@ pub(crate) fn prepare(surface: &TriMesh, solid: &MassProperties, params: &RigidP
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The cow's chip (tests/data/cow-chip.obj): concave by volume (its hull
+    /// 41% larger), but in a layer thinner than a voxel at the default
+    /// resolution; at a resolution 16 times finer the layer is resolvable.
+    #[test]
+    fn thin_excess_is_not_resolvably_concave() {
+        let text = include_str!("../../tests/data/cow-chip.obj");
+        let chip = crate::mesh::parse(
+            std::path::Path::new("cow-chip.obj"),
+            text.as_bytes(),
+            crate::mesh::MeshFormat::Obj,
+            |_| Err(std::io::Error::other("none")),
+        )
+        .unwrap();
+        let solid = crate::fragments::of_closed_surface(&chip.positions, &chip.triangles, 2300.0).unwrap();
+        let points: Vec<Vector> = chip.positions.iter().map(convert::point).collect();
+        let hull = SharedShape::convex_hull(&points).unwrap();
+        let by_volume = 1.0 - solid.volume / hull.mass_properties(1.0).mass();
+        assert!(by_volume > 0.4, "{by_volume}");
+        let size = 2.0 * obb_pca(&chip.positions).half_extents.max();
+        let params = RigidParams::default();
+        assert!(!resolvably_concave(&points, &chip.triangles, &hull, solid.volume, size, &params));
+        let fine = RigidParams { vhacd_resolution: 16 * params.vhacd_resolution, ..params.clone() };
+        assert!(resolvably_concave(&points, &chip.triangles, &hull, solid.volume, size, &fine));
+        // Not concave by volume: never.
+        let loose = RigidParams { concavity: 0.5, ..fine };
+        assert!(!resolvably_concave(&points, &chip.triangles, &hull, solid.volume, size, &loose));
+    }
 
     #[test]
     fn principal_axes_diagonalise() {

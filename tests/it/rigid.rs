@@ -290,6 +290,19 @@ fn colliders_follow_size_and_shape() {
     assert!(matches!(k, ColliderKind::Decomposition { parts } if parts >= 2), "{k:?} for a concave {s} m L");
     let (k, _) = add(cube(0.12, V3::new(-1.0, 0.0, 0.1)));
     assert_eq!(k, ColliderKind::Hull, "a large convex fragment keeps its hull");
+    // A 44 cm sliver of the cow, 1.3 cm thick with twisted sides: its hull
+    // is 41% too large, but in a layer thinner than a V-HACD voxel.
+    let (k, s) = add(data_obj("cow-chip.obj"));
+    assert_eq!(k, ColliderKind::Hull, "a thin {s} m chip keeps its hull");
+}
+
+fn data_obj(name: &str) -> TriMesh {
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data").join(name);
+    let bytes = std::fs::read(&path).unwrap();
+    shatter::mesh::parse(&path, &bytes, shatter::mesh::MeshFormat::Obj, |_| {
+        Err(std::io::Error::other("no material libraries"))
+    })
+    .unwrap()
 }
 
 /// A NaN velocity injected into one body is caught by the next step: that
@@ -554,14 +567,7 @@ fn body_body_impacts_come_in_pairs() {
 /// primitive, or on a finely gridded top, it rested.
 #[test]
 fn a_spinning_chip_stays_on_a_mesh_table() {
-    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/tests/data/tile-chip.obj")).unwrap();
-    let chip = shatter::mesh::parse(
-        std::path::Path::new("tile-chip.obj"),
-        &bytes,
-        shatter::mesh::MeshFormat::Obj,
-        |_| Err(std::io::Error::other("no material libraries")),
-    )
-    .unwrap();
+    let chip = data_obj("tile-chip.obj");
     let mut table = primitives::cuboid([1.2, 0.8, 0.04], &Default::default()).unwrap();
     table.transform(&Isometry3::translation(0.0, 0.0, 0.73));
     assert_eq!(table.triangles.len(), 12);
