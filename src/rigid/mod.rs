@@ -19,8 +19,8 @@
 //!   [`RigidParams::debris_size`], a convex hull otherwise, a V-HACD convex
 //!   decomposition above [`RigidParams::decomposition_size`] when the hull
 //!   overestimates the volume by more than [`RigidParams::concavity`] and
-//!   that excess is at least one V-HACD voxel deep under the hull's lids (a
-//!   thin chip whose twist V-HACD cannot resolve keeps its hull).
+//!   stands off it somewhere by more than [`RigidParams::concavity_depth`]
+//!   of its size (a thin chip with slightly twisted sides keeps its hull).
 //!   Triangle meshes are only used for the fixed scene.
 //! * Fragments of one hit born inside each other (their convex colliders
 //!   fill the notches of the interlocking crack between them) do not collide
@@ -114,11 +114,14 @@ pub struct RigidParams {
     /// decomposition (default 0.05).
     pub decomposition_size: f64,
     /// Relative excess volume of the convex hull, 1 - V / V_hull, above which
-    /// a large fragment counts as concave, unitless (default 0.2), if that
-    /// excess is also at least one V-HACD voxel deep: its volume over the
-    /// area of the hull's lids (hull faces not on the fragment's surface) at
-    /// least `size / vhacd_resolution`.
+    /// a large fragment counts as concave, unitless (default 0.2), if its
+    /// hull also stands off it by more than `concavity_depth`.
     pub concavity: f64,
+    /// Deepest dent under the convex hull (from a hull face's centre inwards
+    /// to the fragment's surface), as a fraction of the fragment's longest
+    /// extent, above which a large fragment counts as concave, unitless
+    /// (default 0.03).
+    pub concavity_depth: f64,
     /// Voxel resolution of V-HACD, voxels along the longest side (default 32).
     pub vhacd_resolution: u32,
     /// Most convex parts of one decomposition (default 16).
@@ -195,6 +198,7 @@ impl Default for RigidParams {
             debris_size: 0.005,
             decomposition_size: 0.05,
             concavity: 0.2,
+            concavity_depth: 0.03,
             vhacd_resolution: 32,
             max_convex_parts: 16,
             margin_fraction: 0.02,
@@ -242,6 +246,7 @@ impl RigidParams {
             ("ccd_size", self.ccd_size),
             ("debris_size", self.debris_size),
             ("decomposition_size", self.decomposition_size),
+            ("concavity_depth", self.concavity_depth),
             ("margin_fraction", self.margin_fraction),
             ("max_margin", self.max_margin),
             ("impact_speed", self.impact_speed),

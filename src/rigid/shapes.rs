@@ -55,13 +55,13 @@ pub(crate) fn principal_axes(inertia: &Matrix3<f64>) -> (UnitQuaternion<f64>, V3
 /// `volume` (m^3) and longest extent `size` (m) is concave enough, against
 /// its convex hull `hull` (over the same points), for a decomposition:
 /// - the hull overestimates the volume by more than [`RigidParams::concavity`];
-/// - and the excess is at least one V-HACD voxel (`size / vhacd_resolution`)
-///   deep: its volume over the area of the hull's lids (the hull's surface
-///   less the fragment's triangles that lie on it). A concavity shallower
-///   than a voxel the decomposition cannot resolve: a thin chip whose sides
-///   are slightly twisted keeps its hull, the better collider and far
-///   cheaper (a 30 cm chip of the cow took 10-15 ms of V-HACD for 6-10
-///   parts).
+/// - and the hull stands off the fragment by more than
+///   [`RigidParams::concavity_depth`] x `size` somewhere: the deepest dent,
+///   measured from the centre of each hull face inwards along its normal to
+///   the fragment's surface. A chip whose sides are slightly twisted (its
+///   hull 2-5 mm off a 44 cm sliver) keeps its hull, the better collider and
+///   far cheaper than V-HACD (10-15 ms for 6-10 parts); a notched piece or
+///   an L does not.
 pub(crate) fn resolvably_concave(
     points: &[Vector],
     triangles: &[[u32; 3]],
@@ -77,44 +77,37 @@ pub(crate) fn resolvably_concave(
     let Some(poly) = hull.as_convex_polyhedron() else {
         return true;
     };
-    // The hull's faces (unit normal, offset), by the input points on them:
-    // parry's hull vertices are copies of input points, found by their bits.
-    let key = |v: &Vector| [v.x.to_bits(), v.y.to_bits(), v.z.to_bits()];
-    let index: std::collections::HashMap<_, usize> =
-        points.iter().enumerate().map(|(i, v)| (key(v), i)).collect();
-    let mut around: Vec<Vec<(Vector, f64)>> = vec![Vec::new(); points.len()];
-    let mut hull_area = 0.0;
-    for face in poly.faces() {
-        let first = face.first_vertex_or_edge as usize;
-        let ids = &poly.vertices_adj_to_face()[first..first + face.num_vertices_or_edges as usize];
-        let corners: Vec<Vector> = ids.iter().map(|&k| poly.points()[k as usize]).collect();
-        // The polygon's area, as a fan.
-        hull_area += (1..corners.len() - 1)
-            .map(|k| 0.5 * (corners[k] - corners[0]).cross(corners[k + 1] - corners[0]).length())
-            .sum::<f64>();
-        let plane = (face.normal, face.normal.dot(corners[0]));
-        for c in &corners {
-            if let Some(&i) = index.get(&key(c)) {
-                around[i].push(plane);
-            }
-        }
-    }
-    let tol = 1e-9 * size;
-    let on_hull: f64 = triangles
+    // A dent under a hull face is at most about the face's size from the
+    // face's own corners (which are points of the fragment), so the deepest
+    // ones are under the largest faces: the 32 largest are measured.
+    let mut faces: Vec<(f64, Vector)> = poly
+        .faces()
         .iter()
-        .filter_map(|t| {
-            let [a, b, c] = t.map(|k| points[k as usize]);
-            let n = (b - a).cross(c - a);
-            let area = 0.5 * n.length();
-            let n = n.try_normalize()?;
-            let on = around[t[0] as usize].iter().any(|&(m, d)| {
-                m.dot(n) > 1.0 - 1e-9 && [a, b, c].iter().all(|p| (m.dot(*p) - d).abs() <= tol)
-            });
-            on.then_some(area)
+        .map(|face| {
+            let first = face.first_vertex_or_edge as usize;
+            let ids = &poly.vertices_adj_to_face()[first..first + face.num_vertices_or_edges as usize];
+            let c: Vec<Vector> = ids.iter().map(|&k| poly.points()[k as usize]).collect();
+            let area: f64 =
+                (1..c.len() - 1).map(|k| 0.5 * (c[k] - c[0]).cross(c[k + 1] - c[0]).length()).sum();
+            (area, c.iter().sum::<Vector>() / c.len() as f64)
         })
-        .sum();
-    let lids = hull_area - on_hull;
-    lids > 0.0 && (hull_volume - volume) / lids >= size / f64::from(params.vhacd_resolution)
+        .collect();
+    faces.sort_by(|a, b| b.0.total_cmp(&a.0));
+    let deep = params.concavity_depth * size;
+    faces.iter().take(32).any(|&(_, centre)| stand_off(points, triangles, centre) > deep)
+}
+
+/// Distance (m) from `p` to the nearest triangle of `triangles` over
+/// `points`.
+fn stand_off(points: &[Vector], triangles: &[[u32; 3]], p: Vector) -> f64 {
+    use rapier3d::parry::{query::PointQuery, shape::Triangle};
+    triangles
+        .iter()
+        .map(|t| {
+            Triangle::new(points[t[0] as usize], points[t[1] as usize], points[t[2] as usize])
+                .distance_to_local_point(p, true)
+        })
+        .fold(f64::INFINITY, f64::min)
 }
 
 /// Prepares a body of closed surface `surface` (world frame, m) with exact
@@ -176,10 +169,10 @@ mod tests {
     use super::*;
 
     /// The cow's chip (tests/data/cow-chip.obj): concave by volume (its hull
-    /// 41% larger), but in a layer thinner than a voxel at the default
-    /// resolution; at a resolution 16 times finer the layer is resolvable.
+    /// 41% larger), but the hull stands at most 5.3 mm (1.2% of its 44 cm)
+    /// off its twisted sides; an L stands 2.5 cm off its notch.
     #[test]
-    fn thin_excess_is_not_resolvably_concave() {
+    fn shallow_dents_are_not_concave() {
         let text = include_str!("../../tests/data/cow-chip.obj");
         let chip = crate::mesh::parse(
             std::path::Path::new("cow-chip.obj"),
@@ -188,19 +181,38 @@ mod tests {
             |_| Err(std::io::Error::other("none")),
         )
         .unwrap();
-        let solid = crate::fragments::of_closed_surface(&chip.positions, &chip.triangles, 2300.0).unwrap();
-        let points: Vec<Vector> = chip.positions.iter().map(convert::point).collect();
-        let hull = SharedShape::convex_hull(&points).unwrap();
-        let by_volume = 1.0 - solid.volume / hull.mass_properties(1.0).mass();
-        assert!(by_volume > 0.4, "{by_volume}");
-        let size = 2.0 * obb_pca(&chip.positions).half_extents.max();
+        let check = |mesh: &TriMesh, params: &RigidParams| {
+            let solid =
+                crate::fragments::of_closed_surface(&mesh.positions, &mesh.triangles, 2300.0).unwrap();
+            let points: Vec<Vector> = mesh.positions.iter().map(convert::point).collect();
+            let hull = SharedShape::convex_hull(&points).unwrap();
+            let by_volume = 1.0 - solid.volume / hull.mass_properties(1.0).mass();
+            let size = 2.0 * obb_pca(&mesh.positions).half_extents.max();
+            (by_volume, resolvably_concave(&points, &mesh.triangles, &hull, solid.volume, size, params))
+        };
         let params = RigidParams::default();
-        assert!(!resolvably_concave(&points, &chip.triangles, &hull, solid.volume, size, &params));
-        let fine = RigidParams { vhacd_resolution: 16 * params.vhacd_resolution, ..params.clone() };
-        assert!(resolvably_concave(&points, &chip.triangles, &hull, solid.volume, size, &fine));
-        // Not concave by volume: never.
-        let loose = RigidParams { concavity: 0.5, ..fine };
-        assert!(!resolvably_concave(&points, &chip.triangles, &hull, solid.volume, size, &loose));
+        let (by_volume, concave) = check(&chip, &params);
+        assert!(by_volume > 0.4 && !concave, "{by_volume}");
+        let strict = RigidParams { concavity_depth: 0.01, ..params.clone() };
+        assert!(check(&chip, &strict).1, "deeper than 1% of its size somewhere");
+        let loose = RigidParams { concavity: 0.5, ..strict };
+        assert!(!check(&chip, &loose).1, "not concave by volume: never");
+        // An L prism, 10 x 15 cm, 2 cm thick (one arm 5 cm wide).
+        let poly = [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 3.0), (0.0, 3.0)];
+        let mut l = TriMesh::default();
+        for z in [0.0, 0.02] {
+            l.positions.extend(poly.iter().map(|&(x, y)| crate::geom::P3::new(0.05 * x, 0.05 * y, z)));
+        }
+        for k in 1..5 {
+            l.triangles.push([0, k + 1, k]);
+            l.triangles.push([6, 6 + k, 7 + k]);
+        }
+        for i in 0..6 {
+            let j = (i + 1) % 6;
+            l.triangles.push([i, j, 6 + j]);
+            l.triangles.push([i, 6 + j, 6 + i]);
+        }
+        assert!(check(&l, &params).1);
     }
 
     #[test]
