@@ -573,6 +573,7 @@ pub fn idle(config: &Config, counts: &[usize], runs: usize, progress: bool) -> R
 /// The fragments written by `shatter fracture` into `dir` (its
 /// fracture.json and fragment_*.obj, world frame, m), at rest, and their
 /// density (kg/m^3, total mass over total volume of the report).
+/// Fragments whose surface encloses no volume are left out.
 pub fn fracture_fragments(dir: &Path) -> Result<(Vec<crate::fragments::Fragment>, f64), Error> {
     let read =
         |p: &Path| std::fs::read(p).map_err(|e| Error::Usage(format!("cannot read {}: {e}", p.display())));

@@ -117,10 +117,11 @@ pub struct RigidParams {
     /// a large fragment counts as concave, unitless (default 0.2), if its
     /// hull also stands off it by more than `concavity_depth`.
     pub concavity: f64,
-    /// Deepest dent under the convex hull (from a hull face's centre inwards
-    /// to the fragment's surface), as a fraction of the fragment's longest
-    /// extent, above which a large fragment counts as concave, unitless
-    /// (default 0.03).
+    /// Deepest dent under the convex hull (the largest distance from the
+    /// centre of one of its 32 largest faces to the nearest point of the
+    /// fragment's surface), as a fraction of the fragment's longest extent,
+    /// above which a large fragment counts as concave, unitless (default
+    /// 0.03).
     pub concavity_depth: f64,
     /// Voxel resolution of V-HACD, voxels along the longest side (default 32).
     pub vhacd_resolution: u32,

@@ -56,12 +56,12 @@ pub(crate) fn principal_axes(inertia: &Matrix3<f64>) -> (UnitQuaternion<f64>, V3
 /// its convex hull `hull` (over the same points), for a decomposition:
 /// - the hull overestimates the volume by more than [`RigidParams::concavity`];
 /// - and the hull stands off the fragment by more than
-///   [`RigidParams::concavity_depth`] x `size` somewhere: the deepest dent,
-///   measured from the centre of each hull face inwards along its normal to
-///   the fragment's surface. A chip whose sides are slightly twisted (its
-///   hull 2-5 mm off a 44 cm sliver) keeps its hull, the better collider and
-///   far cheaper than V-HACD (10-15 ms for 6-10 parts); a notched piece or
-///   an L does not.
+///   [`RigidParams::concavity_depth`] x `size` somewhere: the largest
+///   distance from the centre of one of the hull's 32 largest faces to the
+///   nearest point of the fragment's surface. A chip whose sides are
+///   slightly twisted (its hull at most 5 mm off a 44 cm sliver) keeps its
+///   hull, the better collider and far cheaper than V-HACD (9-15 ms for
+///   4-10 parts); a notched piece or an L does not.
 pub(crate) fn resolvably_concave(
     points: &[Vector],
     triangles: &[[u32; 3]],
