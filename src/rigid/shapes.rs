@@ -94,20 +94,18 @@ pub(crate) fn resolvably_concave(
         .collect();
     faces.sort_by(|a, b| b.0.total_cmp(&a.0));
     let deep = params.concavity_depth * size;
-    faces.iter().take(32).any(|&(_, centre)| stand_off(points, triangles, centre) > deep)
+    faces.iter().take(32).any(|&(_, centre)| farther_than(points, triangles, centre, deep))
 }
 
-/// Distance (m) from `p` to the nearest triangle of `triangles` over
-/// `points`.
-fn stand_off(points: &[Vector], triangles: &[[u32; 3]], p: Vector) -> f64 {
+/// Whether `p` is farther than `d` (m) from every triangle of `triangles`
+/// over `points` (stops at the first one within `d`).
+fn farther_than(points: &[Vector], triangles: &[[u32; 3]], p: Vector, d: f64) -> bool {
     use rapier3d::parry::{query::PointQuery, shape::Triangle};
-    triangles
-        .iter()
-        .map(|t| {
-            Triangle::new(points[t[0] as usize], points[t[1] as usize], points[t[2] as usize])
-                .distance_to_local_point(p, true)
-        })
-        .fold(f64::INFINITY, f64::min)
+    triangles.iter().all(|t| {
+        Triangle::new(points[t[0] as usize], points[t[1] as usize], points[t[2] as usize])
+            .distance_to_local_point(p, true)
+            > d
+    })
 }
 
 /// Prepares a body of closed surface `surface` (world frame, m) with exact
