@@ -575,27 +575,22 @@ pub fn idle(config: &Config, counts: &[usize], runs: usize, progress: bool) -> R
 /// density (kg/m^3, total mass over total volume of the report).
 /// Fragments whose surface encloses no volume are left out.
 pub fn fracture_fragments(dir: &Path) -> Result<(Vec<crate::fragments::Fragment>, f64), Error> {
+    /// The part of [`super::fracture::FractureReport`] read back.
+    #[derive(serde::Deserialize)]
+    struct Listed {
+        fragments: Vec<super::fracture::FragmentEntry>,
+    }
     let read =
         |p: &Path| std::fs::read(p).map_err(|e| Error::Usage(format!("cannot read {}: {e}", p.display())));
     let report_path = dir.join("fracture.json");
-    let report: serde_json::Value = serde_json::from_slice(&read(&report_path)?)
+    let listed: Listed = serde_json::from_slice(&read(&report_path)?)
         .map_err(|e| Error::Usage(format!("{}: not a fracture report: {e}", report_path.display())))?;
-    let entries = report["fragments"]
-        .as_array()
-        .ok_or_else(|| Error::Usage(format!("{}: no \"fragments\" list", report_path.display())))?;
     let (mut mass, mut volume) = (0.0, 0.0);
-    let mut out = Vec::with_capacity(entries.len());
-    for (k, e) in entries.iter().enumerate() {
-        let (Some(file), Some(m), Some(v)) = (e["file"].as_str(), e["mass"].as_f64(), e["volume"].as_f64())
-        else {
-            return Err(Error::Usage(format!(
-                "{}: fragment {k} lacks file, mass or volume",
-                report_path.display()
-            )));
-        };
-        mass += m;
-        volume += v;
-        let path = dir.join(file);
+    let mut out = Vec::with_capacity(listed.fragments.len());
+    for (k, e) in listed.fragments.iter().enumerate() {
+        mass += e.mass;
+        volume += e.volume;
+        let path = dir.join(&e.file);
         let mesh = mesh::parse(&path, &read(&path)?, mesh::MeshFormat::Obj, |p| std::fs::read(p))?;
         out.push((k, mesh));
     }

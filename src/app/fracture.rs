@@ -2,7 +2,7 @@
 
 use std::path::{Path, PathBuf};
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::output;
 use crate::{
@@ -54,8 +54,8 @@ pub struct FractureOptions {
     pub out: PathBuf,
 }
 
-/// One fragment in `fracture.json`.
-#[derive(Debug, Clone, Serialize)]
+/// One fragment in `fracture.json` (read back by `shatter bench convert`).
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct FragmentEntry {
     /// Index, largest mass first.
     pub id: u32,

@@ -47,6 +47,11 @@ fn join(prefix: &str, k: &str) -> String {
     }
 }
 
+/// A tagged variant's name, as a key (`!edges` -> `edges`).
+fn tag_name(t: &serde_yaml_ng::value::TaggedValue) -> String {
+    t.tag.to_string().trim_start_matches('!').to_string()
+}
+
 fn walk(prefix: &str, y: &Yaml, out: &mut Vec<(String, ParameterValue)>) {
     match y {
         Yaml::Mapping(m) => {
@@ -56,7 +61,7 @@ fn walk(prefix: &str, y: &Yaml, out: &mut Vec<(String, ParameterValue)>) {
                 }
             }
         }
-        Yaml::Tagged(t) => walk(&join(prefix, t.tag.to_string().trim_start_matches('!')), &t.value, out),
+        Yaml::Tagged(t) => walk(&join(prefix, &tag_name(t)), &t.value, out),
         other => {
             if let Some(v) = to_ros(other) {
                 out.push((prefix.to_string(), v));
@@ -131,7 +136,7 @@ pub fn apply(p: &SessionParams, name: &str, v: &ParameterValue) -> Result<Sessio
     for part in name.split('.') {
         slot = match slot {
             Yaml::Mapping(m) => m.get_mut(part),
-            Yaml::Tagged(t) if t.tag.to_string().trim_start_matches('!') == part => Some(&mut t.value),
+            Yaml::Tagged(t) if tag_name(t) == part => Some(&mut t.value),
             _ => None,
         }
         .ok_or_else(|| format!("no parameter '{name}'"))?;
