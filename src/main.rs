@@ -143,7 +143,7 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Break one object with an impulse; write DIR/fracture.json and DIR/fragment_NNN.obj.
+    /// Break one object with an impulse; write DIR/fracture.json, DIR/fragment_NNN.obj and DIR/intact.obj.
     Fracture {
         /// A URDF (its first breakable link, or --link) or a mesh file (.stl, .obj, .dae).
         scene: PathBuf,
@@ -428,7 +428,8 @@ enum Bench {
     },
     /// The conversion of fragments written by `shatter fracture` (DIR's
     /// fragment_*.obj, density from its fracture.json) into rigid bodies:
-    /// time per batch and per collider kind.
+    /// time per batch and per collider kind; and the time to break the
+    /// intact object (intact.obj) into them, as the world does.
     Convert {
         /// Output directory of `shatter fracture`.
         dir: PathBuf,
@@ -820,10 +821,16 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
         }
         Command::Bench { which: Bench::Convert { dir, runs, json: as_json } } => {
-            let (frags, density) = app::bench::fracture_fragments(&dir)?;
-            let row = shatter::rigid::bench::convert(&frags, density, runs)?;
+            let set = app::bench::fracture_fragments(&dir)?;
+            let row = shatter::rigid::bench::convert(&set.fragments, set.density, runs)?;
+            let broken = match &set.intact {
+                Some(intact) => {
+                    Some(shatter::rigid::bench::break_object(intact, &set.fragments, set.density, runs)?)
+                }
+                None => None,
+            };
             if as_json {
-                emitln!("{}", json(&row)?);
+                emitln!("{}", json(&serde_json::json!({"convert": row, "break": broken}))?);
             } else {
                 emitln!(
                     "{} fragments, {} bodies: {:.2} ms (median of {runs})",
@@ -835,6 +842,37 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emitln!("|---|---|---|---|");
                 for k in &row.by_kind {
                     emitln!("| {} | {} | {:.2} | {} |", k.kind, k.bodies, k.ms, k.max_vertices);
+                }
+                match broken {
+                    Some(b) => {
+                        emitln!(
+                            "breaking the intact object ({}, added in {:.2} ms) into them: {:.2} ms, {} bodies; \
+                             the largest ({:.1}% of the mass) {} its decomposition",
+                            b.object_collider,
+                            b.object_ms,
+                            b.break_ms,
+                            b.bodies,
+                            100.0 * b.largest_share,
+                            if b.inherited { "kept" } else { "did not keep" }
+                        );
+                        emitln!(
+                            "- its collider: {} parts, covering its vertices to {:.4} m; one made for it: {} \
+                             parts, to {:.4} m",
+                            b.largest.parts,
+                            b.largest.outside_m,
+                            b.largest_fresh.parts,
+                            b.largest_fresh.outside_m
+                        );
+                        emitln!(
+                            "- its collider reaches up to {:.4} m (mean {:.4} m) beyond the one made for it, \
+                             which reaches up to {:.4} m (mean {:.4} m) beyond it",
+                            b.beyond_fresh_m[0],
+                            b.beyond_fresh_m[1],
+                            b.fresh_beyond_m[0],
+                            b.fresh_beyond_m[1]
+                        );
+                    }
+                    None => emitln!("(no intact.obj with fragment poses in the report: breaking not timed)"),
                 }
             }
         }

@@ -571,17 +571,23 @@ pub fn idle(config: &Config, counts: &[usize], runs: usize, progress: bool) -> R
 }
 
 /// The fragments written by `shatter fracture` into `dir` (its
-/// fracture.json and fragment_*.obj, world frame, m), at rest, and their
-/// density (kg/m^3, total mass over total volume of the report).
-/// Fragments whose surface encloses no volume are left out.
-pub fn fracture_fragments(dir: &Path) -> Result<(Vec<crate::fragments::Fragment>, f64), Error> {
+/// fracture.json and fragment_*.obj, world frame, m), at rest, their
+/// density (kg/m^3, total mass over total volume of the report) and the
+/// object before the hit (intact.obj). Fragments whose surface encloses no
+/// volume are left out.
+pub fn fracture_fragments(dir: &Path) -> Result<FractureSet, Error> {
     /// The part of [`super::fracture::FractureReport`] read back.
     #[derive(serde::Deserialize)]
     struct Listed {
         fragments: Vec<super::fracture::FragmentEntry>,
+        #[serde(default)]
+        intact: Option<String>,
     }
     let read =
         |p: &Path| std::fs::read(p).map_err(|e| Error::Usage(format!("cannot read {}: {e}", p.display())));
+    let obj = |p: &Path| -> Result<crate::mesh::TriMesh, Error> {
+        Ok(mesh::parse(p, &read(p)?, mesh::MeshFormat::Obj, |p| std::fs::read(p))?)
+    };
     let report_path = dir.join("fracture.json");
     let listed: Listed = serde_json::from_slice(&read(&report_path)?)
         .map_err(|e| Error::Usage(format!("{}: not a fracture report: {e}", report_path.display())))?;
@@ -590,17 +596,39 @@ pub fn fracture_fragments(dir: &Path) -> Result<(Vec<crate::fragments::Fragment>
     for (k, e) in listed.fragments.iter().enumerate() {
         mass += e.mass;
         volume += e.volume;
-        let path = dir.join(&e.file);
-        let mesh = mesh::parse(&path, &read(&path)?, mesh::MeshFormat::Obj, |p| std::fs::read(p))?;
-        out.push((k, mesh));
+        out.push((k, obj(&dir.join(&e.file))?, e.pose));
     }
     if !(volume > 0.0 && mass > 0.0) {
         return Err(Error::Usage(format!("{}: no fragment has a volume", report_path.display())));
     }
     let density = mass / volume;
-    let frags = out
+    // The rest shape is only of use with every fragment's pose.
+    let posed = out.iter().all(|e| e.2.is_some());
+    let intact = match listed.intact {
+        Some(file) if posed => Some(obj(&dir.join(file))?),
+        _ => None,
+    };
+    let fragments = out
         .into_iter()
-        .filter_map(|(k, m)| crate::rigid::bench::resting_fragment(k as u32, m, density))
+        .filter_map(|(k, m, pose)| {
+            let mut f = crate::rigid::bench::resting_fragment(k as u32, m, density)?;
+            if let Some(p) = pose {
+                f.pose = p.isometry();
+            }
+            Some(f)
+        })
         .collect();
-    Ok((frags, density))
+    Ok(FractureSet { fragments, density, intact })
+}
+
+/// What [`fracture_fragments`] read.
+pub struct FractureSet {
+    /// The fragments, at rest where they were written (their poses from the
+    /// report, when it has them).
+    pub fragments: Vec<crate::fragments::Fragment>,
+    /// Their density, kg/m^3 (their mass over their volume).
+    pub density: f64,
+    /// The whole object before the hit (`intact.obj`; `None` for reports
+    /// without it or without the fragments' poses).
+    pub intact: Option<crate::mesh::TriMesh>,
 }

@@ -75,6 +75,37 @@ pub struct FragmentEntry {
     pub bbox: [[f64; 3]; 2],
     /// Output file.
     pub file: String,
+    /// Rigid transform from its rest shape (the object as in `intact.obj`)
+    /// to where it is written, fitted to its spring points; absent in
+    /// reports written before it was added.
+    #[serde(default)]
+    pub pose: Option<RestPose>,
+}
+
+/// A rigid transform: rotate by `rotation`, then translate by `translation`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RestPose {
+    /// Translation, m.
+    pub translation: [f64; 3],
+    /// Rotation as a unit quaternion (x, y, z, w).
+    pub rotation_xyzw: [f64; 4],
+}
+
+impl RestPose {
+    /// Of an isometry.
+    pub fn of(pose: &nalgebra::Isometry3<f64>) -> RestPose {
+        let q = pose.rotation.coords;
+        RestPose { translation: pose.translation.vector.into(), rotation_xyzw: [q.x, q.y, q.z, q.w] }
+    }
+
+    /// The isometry (the quaternion normalised).
+    pub fn isometry(&self) -> nalgebra::Isometry3<f64> {
+        let [x, y, z, w] = self.rotation_xyzw;
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::from(nalgebra::Vector3::from(self.translation)),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z)),
+        )
+    }
 }
 
 /// What `shatter fracture` did (also `fracture.json`).
@@ -123,6 +154,9 @@ pub struct FractureReport {
     pub mass_scaling: crate::springs::MassScaling,
     /// Fragments, largest first.
     pub fragments: Vec<FragmentEntry>,
+    /// The whole object before the hit, as a closed surface (S, S' and the
+    /// rim, world frame, m): the fragments' rest shape.
+    pub intact: String,
     /// Wall time per stage, s.
     pub times: StageTimes,
     /// Wall time in all, s.
@@ -233,6 +267,10 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
     bar.set_message(format!("thick shell and springs of '{object}'"));
     let mut obj = Breakable::with_store(&mesh, &material, &setup, &*crate::cache::open(config))?;
     let dt0 = obj.sim.critical_dt();
+    let intact = "intact.obj".to_string();
+    let header = format!("'{object}' before the hit: S, S' and the rim ({}, world frame, m)", material.name);
+    let whole = crate::fragments::closed_shell(&obj.shell);
+    output::write_atomic(&opts.out.join(&intact), output::obj_text(&whole, &header).as_bytes())?;
     let at = P3::from(opts.at);
     let applied = obj.nearest_surface_point(at);
     let loads = Loads {
@@ -295,6 +333,7 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
         critical_dt: [dt0, obj.sim.critical_dt()],
         mass_scaling: obj.sim.model.mass_scaling,
         fragments: entries,
+        intact,
         times: obj.times,
         wall_s: t0.elapsed().as_secs_f64(),
     };
@@ -315,6 +354,7 @@ fn entry(f: &Fragment, file: String) -> FragmentEntry {
         angular_velocity: f.motion.angular.into(),
         bbox: [bb.min, bb.max],
         file,
+        pose: Some(RestPose::of(&f.pose)),
     }
 }
 

@@ -240,12 +240,7 @@ pub fn convert(fragments: &[Fragment], density: f64, runs: usize) -> Result<Conv
     let mut by_kind: Vec<KindRow> = Vec::new();
     for (k, f) in fragments.iter().enumerate() {
         let Some(kind) = kinds[k] else { continue };
-        let name = match kind {
-            super::ColliderKind::Box => "box",
-            super::ColliderKind::Hull => "hull",
-            super::ColliderKind::Decomposition { .. } => "decomposition",
-            super::ColliderKind::Ball => "ball",
-        };
+        let name = kind_name(kind);
         let ms = median(std::mem::take(&mut each[k]));
         match by_kind.iter_mut().find(|r| r.kind == name) {
             Some(r) => {
@@ -262,6 +257,161 @@ pub fn convert(fragments: &[Fragment], density: f64, runs: usize) -> Result<Conv
         }
     }
     Ok(ConvertRow { fragments: fragments.len(), bodies, convert_ms: median(totals), by_kind })
+}
+
+fn kind_name(kind: super::ColliderKind) -> &'static str {
+    match kind {
+        super::ColliderKind::Box => "box",
+        super::ColliderKind::Hull => "hull",
+        super::ColliderKind::Decomposition { .. } => "decomposition",
+        super::ColliderKind::Ball => "ball",
+    }
+}
+
+/// Breaking a whole object into given fragments ([`break_object`]).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct BreakRow {
+    /// The intact object's collider ("hull", "decomposition", ...).
+    pub object_collider: String,
+    /// Time to add the intact object (its collider chosen as at load),
+    /// median over the runs, ms.
+    pub object_ms: f64,
+    /// Time of one `break_body` (the object removed, its fragments added),
+    /// median over the runs, ms.
+    pub break_ms: f64,
+    /// Bodies made.
+    pub bodies: usize,
+    /// Whether the largest fragment kept the object's decomposition.
+    pub inherited: bool,
+    /// The largest fragment's share of the object's mass, unitless.
+    pub largest_share: f64,
+    /// The largest fragment's collider against its surface.
+    pub largest: ColliderFit,
+    /// The same for a collider chosen for the largest fragment's own
+    /// surface (a fresh V-HACD where it inherited one), for comparison.
+    pub largest_fresh: ColliderFit,
+    /// How far the largest fragment's collider reaches beyond the fresh
+    /// one: largest and mean distance of its parts' vertices outside it, m.
+    pub beyond_fresh_m: [f64; 2],
+    /// How far the fresh collider reaches beyond the largest fragment's:
+    /// largest and mean distance, m.
+    pub fresh_beyond_m: [f64; 2],
+}
+
+/// How a collider fits a surface.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct ColliderFit {
+    /// Convex parts.
+    pub parts: usize,
+    /// Largest distance from a vertex of the surface to the collider, for
+    /// vertices outside it, m (0: it covers them all).
+    pub outside_m: f64,
+}
+
+/// The collider of body `id` (shape and world placement) and how it
+/// covers `surface` (world frame, m).
+fn fit(
+    world: &RigidWorld,
+    id: super::BodyId,
+    surface: &TriMesh,
+) -> Option<(rapier3d::prelude::SharedShape, rapier3d::math::Pose, ColliderFit)> {
+    let (shape, pose) = world.collider(id)?;
+    let outside_m = surface
+        .positions
+        .iter()
+        .map(|p| shape.distance_to_point(&pose, super::convert::point(p), true))
+        .fold(0.0, f64::max);
+    let parts = shape.as_compound().map_or(1, |c| c.shapes().len());
+    Some((shape, pose, ColliderFit { parts, outside_m }))
+}
+
+/// How far collider `a` (at `pa`) reaches beyond collider `b` (at `pb`):
+/// over the vertices of `a`'s convex parts outside `b`, the largest and the
+/// mean distance to `b`, m (zeros if none is outside).
+fn beyond(
+    a: &rapier3d::prelude::SharedShape,
+    pa: &rapier3d::math::Pose,
+    b: &rapier3d::prelude::SharedShape,
+    pb: &rapier3d::math::Pose,
+) -> [f64; 2] {
+    use rapier3d::math::Pose;
+    let parts: Vec<(Pose, rapier3d::prelude::SharedShape)> = match a.as_compound() {
+        Some(c) => c.shapes().to_vec(),
+        None => vec![(Pose::IDENTITY, a.clone())],
+    };
+    let (mut max, mut sum, mut n) = (0.0f64, 0.0, 0usize);
+    for (part_pose, part) in &parts {
+        let Some(poly) = part.as_convex_polyhedron() else { continue };
+        for &q in poly.points() {
+            let d = b.distance_to_point(pb, *pa * (*part_pose * q), true);
+            if d > 0.0 {
+                max = max.max(d);
+                sum += d;
+                n += 1;
+            }
+        }
+    }
+    [max, if n > 0 { sum / n as f64 } else { 0.0 }]
+}
+
+/// Times breaking object `intact` (closed surface, world frame, m; density
+/// `density`, kg/m^3) into `fragments` (their poses from that rest shape)
+/// as the world does it: the object is added (untimed apart), then
+/// [`RigidWorld::break_body`] replaces it, `runs` times in fresh worlds
+/// with the default parameters and no budget limit. Wall-clock figures.
+pub fn break_object(
+    intact: &TriMesh,
+    fragments: &[Fragment],
+    density: f64,
+    runs: usize,
+) -> Result<BreakRow, super::RigidError> {
+    let n = fragments.len().max(1);
+    let params = RigidParams { max_fragments: n, max_fragments_per_object: n, ..RigidParams::default() };
+    let (mut object_ms, mut break_ms) = (Vec::new(), Vec::new());
+    let mut row = BreakRow {
+        object_collider: String::new(),
+        object_ms: 0.0,
+        break_ms: 0.0,
+        bodies: 0,
+        inherited: false,
+        largest_share: 0.0,
+        largest: ColliderFit::default(),
+        largest_fresh: ColliderFit::default(),
+        beyond_fresh_m: [0.0; 2],
+        fresh_beyond_m: [0.0; 2],
+    };
+    let mut kept = None;
+    let Some(big) = fragments.iter().max_by(|a, b| a.mass.total_cmp(&b.mass)) else {
+        return Err(super::RigidError::Params("break_object: no fragments".into()));
+    };
+    for _ in 0..runs.max(1) {
+        let mut world = RigidWorld::new(&params)?;
+        let t = Instant::now();
+        let body = world.add_object(0, intact, density, true)?;
+        object_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let kind = world.collider_kind(body).map_or("none", kind_name);
+        let mass = world.mass_properties(body).map_or(0.0, |m| m.0);
+        let t = Instant::now();
+        let added = world.break_body(body, fragments, density)?;
+        break_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        row.object_collider = kind.into();
+        row.bodies = added.bodies.iter().flatten().count();
+        row.inherited = added.inherited.is_some();
+        row.largest_share = big.mass / mass;
+        let k = fragments.iter().position(|f| std::ptr::eq(f, big)).unwrap_or(0);
+        kept = added.bodies[k].and_then(|id| fit(&world, id, &big.surface));
+    }
+    let mut fresh = RigidWorld::new(&params)?;
+    let made = fresh.add_fragment(0, big, density)?.bodies[0].and_then(|id| fit(&fresh, id, &big.surface));
+    if let (Some((sa, pa, fa)), Some((sb, pb, fb))) = (kept, made) {
+        (row.largest, row.largest_fresh) = (fa, fb);
+        row.beyond_fresh_m = beyond(&sa, &pa, &sb, &pb);
+        row.fresh_beyond_m = beyond(&sb, &pb, &sa, &pa);
+    }
+
+    row.object_ms = median(object_ms);
+    row.break_ms = median(break_ms);
+    Ok(row)
 }
 
 #[cfg(test)]
@@ -330,7 +480,12 @@ mod tests {
         let t = Instant::now();
         for _ in 0..reps {
             for f in &frags {
-                std::hint::black_box(super::super::shapes::prepare(&f.surface, &f.solid.unwrap(), &params));
+                std::hint::black_box(super::super::shapes::prepare(
+                    &f.surface,
+                    &f.solid.unwrap(),
+                    &params,
+                    None,
+                ));
             }
         }
         let prep_ms = t.elapsed().as_secs_f64() * 1e3 / reps as f64;

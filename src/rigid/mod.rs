@@ -123,6 +123,13 @@ pub struct RigidParams {
     /// above which a large fragment counts as concave, unitless (default
     /// 0.03).
     pub concavity_depth: f64,
+    /// Share of a broken body's mass, unitless (default 0.95), from which its
+    /// largest fragment keeps the body's convex decomposition (placed by the
+    /// fragment's fitted rigid motion) instead of getting a new one: the
+    /// remainder of a chipped object. Its collider then also covers where
+    /// the chips were (at most 1 - this share of the object's volume).
+    /// Above 1: never.
+    pub inherit_decomposition: f64,
     /// Voxel resolution of V-HACD, voxels along the longest side (default 32).
     pub vhacd_resolution: u32,
     /// Most convex parts of one decomposition (default 16).
@@ -200,6 +207,7 @@ impl Default for RigidParams {
             decomposition_size: 0.05,
             concavity: 0.2,
             concavity_depth: 0.03,
+            inherit_decomposition: 0.95,
             vhacd_resolution: 32,
             max_convex_parts: 16,
             margin_fraction: 0.02,
@@ -256,6 +264,13 @@ impl RigidParams {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(name, v, "must be finite and >= 0");
             }
+        }
+        if self.inherit_decomposition.is_nan() || self.inherit_decomposition <= 0.5 {
+            return bad(
+                "inherit_decomposition",
+                self.inherit_decomposition,
+                "must be above 0.5 (a share of the mass only one fragment can hold; above 1: never)",
+            );
         }
         if self.sibling_overlap.is_nan() || self.sibling_overlap < 0.0 {
             return bad("sibling_overlap", self.sibling_overlap, "must be >= 0 (m; infinite: off)");
@@ -451,6 +466,9 @@ pub struct AddReport {
     pub removed: Vec<Removed>,
     /// Total mass in `removed`, kg.
     pub removed_mass: f64,
+    /// The fragment body that kept the broken body's convex decomposition
+    /// ([`RigidWorld::break_body`], [`RigidParams::inherit_decomposition`]).
+    pub inherited: Option<BodyId>,
 }
 
 /// Seconds per phase of one step (rapier's own counters plus ours).
@@ -838,7 +856,7 @@ impl RigidWorld {
     ) -> Result<BodyId, RigidError> {
         let solid = of_closed_surface(&surface.positions, &surface.triangles, density)
             .map_err(|e| RigidError::mass(format!("object {object}"), e))?;
-        let prep = shapes::prepare(surface, &solid, &self.params);
+        let prep = shapes::prepare(surface, &solid, &self.params, None);
         Ok(self.insert(object, Kind::Object, prep, dynamic, V3::zeros(), V3::zeros()))
     }
 
@@ -915,11 +933,54 @@ impl RigidWorld {
         fragments: &[Fragment],
         density: f64,
     ) -> Result<AddReport, RigidError> {
-        if !(density.is_finite() && density > 0.0) {
-            return Err(RigidError::Params(format!(
-                "density = {density} kg/m^3: must be finite and positive"
-            )));
-        }
+        check_density(density)?;
+        self.add_fragments_of(object, fragments, density, None)
+    }
+
+    /// Replaces body `body` (an object, or a fragment that broke again) by
+    /// its fragments, as [`RigidWorld::add_fragments`] with the body's
+    /// object. The fragments' rest shape must be the body's surface where
+    /// the body is now (as [`RigidWorld::pose`] places it), which is how
+    /// the spring stage starts from it. If the body's collider is a convex
+    /// decomposition, the fragment carrying at least
+    /// [`RigidParams::inherit_decomposition`] of its mass keeps it, moved by
+    /// the fragment's fitted pose (`Fragment::pose`), instead of getting a
+    /// new one (reported in `AddReport::inherited`). Errors (the body kept,
+    /// nothing added) for an unknown body or a bad density.
+    pub fn break_body(
+        &mut self,
+        body: BodyId,
+        fragments: &[Fragment],
+        density: f64,
+    ) -> Result<AddReport, RigidError> {
+        check_density(density)?;
+        let Some(rec) = self.records.get(&body.0) else {
+            return Err(RigidError::Params(format!("break_body: no body {body}")));
+        };
+        let object = rec.object;
+        let collider = self.world.bodies.get(rec.handle).and_then(|rb| rb.colliders().first().copied());
+        let parent = match (rec.collider_kind, collider.and_then(|h| self.world.colliders.get(h))) {
+            (kind @ ColliderKind::Decomposition { .. }, Some(c)) => Some(shapes::Inherited {
+                shape: c.shared_shape().clone(),
+                placement: convert::to_isometry(c.position()),
+                kind,
+                mass: rec.mass,
+            }),
+            _ => None,
+        };
+        self.remove(body);
+        self.add_fragments_of(object, fragments, density, parent)
+    }
+
+    /// [`RigidWorld::add_fragments`], with the decomposition of the body
+    /// they broke from, if any (for [`RigidWorld::break_body`]).
+    fn add_fragments_of(
+        &mut self,
+        object: u32,
+        fragments: &[Fragment],
+        density: f64,
+        mut parent: Option<shapes::Inherited>,
+    ) -> Result<AddReport, RigidError> {
         let mut report = AddReport { bodies: vec![None; fragments.len()], ..Default::default() };
         let mut solids = Vec::with_capacity(fragments.len());
         for (k, f) in fragments.iter().enumerate() {
@@ -983,8 +1044,14 @@ impl RigidWorld {
                 continue;
             }
             let (linvel, angvel) = conserving_velocities(f, &solid);
-            let prep = shapes::prepare(&f.surface, &solid, &self.params);
+            // The largest fragment comes first: only it can hold the share.
+            let inherited = parent.take().filter(|p| f.mass >= self.params.inherit_decomposition * p.mass);
+            let prep =
+                shapes::prepare(&f.surface, &solid, &self.params, inherited.as_ref().map(|p| (p, &f.pose)));
             let id = self.insert(object, Kind::Fragment(f.id), prep, true, linvel, angvel);
+            if inherited.is_some() {
+                report.inherited = Some(id);
+            }
             let key = (mass.to_bits(), id.0);
             self.per_object.entry(object).or_default().insert(key);
             self.scene.insert(key);
@@ -1419,6 +1486,21 @@ impl RigidWorld {
         self.records.get(&id.0).map(|r| r.collider_kind)
     }
 
+    /// The body's collider shape and its placement in the world frame.
+    pub(crate) fn collider(&self, id: BodyId) -> Option<(SharedShape, Pose)> {
+        let rec = self.records.get(&id.0)?;
+        let h = *self.world.bodies.get(rec.handle)?.colliders().first()?;
+        let c = self.world.colliders.get(h)?;
+        Some((c.shared_shape().clone(), *c.position()))
+    }
+
+    /// Distance from `point` (world frame, m) to the body's collider (its
+    /// shape where it is now; 0 inside it), m.
+    pub fn distance_to_collider(&self, id: BodyId, point: P3) -> Option<f64> {
+        let (shape, pose) = self.collider(id)?;
+        Some(shape.distance_to_point(&pose, convert::point(&point), true))
+    }
+
     /// Longest PCA extent of the body's surface, m.
     pub fn size(&self, id: BodyId) -> Option<f64> {
         self.records.get(&id.0).map(|r| r.size)
@@ -1551,6 +1633,15 @@ fn inertia_at(rb: &RigidBody, rotation: rapier3d::math::Rotation) -> Matrix3<f64
     r * local * r.transpose()
 }
 
+/// A fragment density must be finite and positive (kg/m^3).
+fn check_density(density: f64) -> Result<(), RigidError> {
+    if density.is_finite() && density > 0.0 {
+        Ok(())
+    } else {
+        Err(RigidError::Params(format!("density = {density} kg/m^3: must be finite and positive")))
+    }
+}
+
 /// Velocities of a rigid body of mass properties `solid` that carry the
 /// momentum and angular momentum of the fragment's points: v = p / M and
 /// I w = L_c + (c_points - c_solid) x p.
@@ -1563,4 +1654,78 @@ fn conserving_velocities(f: &Fragment, solid: &crate::fragments::MassProperties)
     let inv = principal.map(|i| if i > 0.0 { 1.0 / i } else { 0.0 });
     let w = q.transform_vector(&local.component_mul(&inv));
     (v, w)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::{geom::P3, mesh::TriMesh};
+
+    /// An L prism (arms 5 cm wide, 15 x 15 cm, 2 cm thick): its hull 40%
+    /// larger, concave.
+    fn l_prism() -> TriMesh {
+        let poly = [(0.0, 0.0), (3.0, 0.0), (3.0, 1.0), (1.0, 1.0), (1.0, 3.0), (0.0, 3.0)];
+        let mut l = TriMesh::default();
+        for z in [0.0, 0.02] {
+            l.positions.extend(poly.iter().map(|&(x, y)| P3::new(0.05 * x, 0.05 * y, z + 0.3)));
+        }
+        for k in 1..5 {
+            l.triangles.push([0, k + 1, k]);
+            l.triangles.push([6, 6 + k, 7 + k]);
+        }
+        for i in 0..6 {
+            let j = (i + 1) % 6;
+            l.triangles.push([i, j, 6 + j]);
+            l.triangles.push([i, 6 + j, 6 + i]);
+        }
+        l
+    }
+
+    /// A broken object's decomposition goes, moved by the fragment's fitted
+    /// pose, to a fragment holding at least `inherit_decomposition` of its
+    /// mass: the same shape, placed where the fragment is, covering it; a
+    /// lighter remainder, or a body whose collider is a hull, gets its own.
+    /// A bad density leaves the body in place.
+    #[test]
+    fn a_remainder_keeps_its_objects_decomposition() {
+        let density = 2300.0;
+        let moved = Isometry3::new(Vector3::new(0.1, -0.2, 0.05), Vector3::new(0.1, 0.2, 0.3));
+        let run = |share: f64, shape: TriMesh| {
+            let mut world = RigidWorld::new(&RigidParams::default()).unwrap();
+            let body = world.add_object(7, &shape, density, true).unwrap();
+            let parent_kind = world.collider_kind(body).unwrap();
+            let (parent_shape, parent_pose) = world.collider(body).unwrap();
+            let mass = world.mass_properties(body).unwrap().0;
+            assert!(world.break_body(body, &[], f64::NAN).is_err());
+            assert!(world.collider_kind(body).is_some(), "a bad density leaves the body");
+            let mut surface = shape.clone();
+            surface.transform(&moved);
+            let mut f = bench::resting_fragment(0, surface.clone(), density).unwrap();
+            f.pose = moved;
+            f.mass = share * mass;
+            let rep = world.break_body(body, &[f], density).unwrap();
+            assert_eq!(world.origin(rep.bodies[0].unwrap()), Some((7, Some(0))));
+            assert!(world.collider_kind(body).is_none(), "the broken body is gone");
+            let id = rep.bodies[0].unwrap();
+            let (shape_now, pose_now) = world.collider(id).unwrap();
+            for p in &surface.positions {
+                let d = shape_now.distance_to_point(&pose_now, convert::point(p), true);
+                assert!(d < 1e-9, "vertex {p} is {d} m outside the collider");
+            }
+            let same = std::sync::Arc::ptr_eq(&shape_now.0, &parent_shape.0);
+            let placed =
+                convert::to_isometry(&pose_now) * (moved * convert::to_isometry(&parent_pose)).inverse();
+            (parent_kind, world.collider_kind(id).unwrap(), rep.inherited == Some(id), same, placed)
+        };
+        let (parent, kind, inherited, same, placed) = run(1.0, l_prism());
+        assert!(matches!(parent, ColliderKind::Decomposition { .. }), "{parent:?}");
+        assert!(inherited && same && kind == parent);
+        assert!(placed.translation.vector.norm() < 1e-12 && placed.rotation.angle() < 1e-12, "{placed}");
+        let (_, _, inherited, same, _) = run(0.9, l_prism());
+        assert!(!inherited && !same, "90% of the mass: a decomposition of its own");
+        let mut cube = crate::mesh::primitives::cuboid([0.1; 3], &Default::default()).unwrap();
+        cube.transform(&Isometry3::translation(0.0, 0.0, 0.3));
+        let (parent, kind, inherited, _, _) = run(1.0, cube);
+        assert_eq!((parent, kind, inherited), (ColliderKind::Hull, ColliderKind::Hull, false));
+    }
 }

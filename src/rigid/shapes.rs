@@ -37,6 +37,24 @@ pub(crate) struct Prepared {
     pub reach: f64,
 }
 
+/// The convex decomposition of a body that broke, kept for the fragment
+/// that carries nearly all of its mass (its remainder): V-HACD of a large
+/// remainder costs about as much as of the whole object (the cow's body:
+/// 105 ms), while the object's own decomposition differs from it only
+/// where the chips left (their volume, a few per cent at most).
+#[derive(Clone)]
+pub(crate) struct Inherited {
+    /// The decomposition, in the frame below.
+    pub shape: SharedShape,
+    /// Placement of the shape in the world frame at the hit, which is the
+    /// frame of the fragments' rest shape, m.
+    pub placement: Isometry3<f64>,
+    /// Its kind (a decomposition and its parts).
+    pub kind: ColliderKind,
+    /// The broken body's mass, kg.
+    pub mass: f64,
+}
+
 /// Principal frame of `solid`: (rotation with the principal axes as
 /// columns, principal moments).
 pub(crate) fn principal_axes(inertia: &Matrix3<f64>) -> (UnitQuaternion<f64>, V3) {
@@ -109,8 +127,16 @@ fn farther_than(points: &[Vector], triangles: &[[u32; 3]], p: Vector, d: f64) ->
 }
 
 /// Prepares a body of closed surface `surface` (world frame, m) with exact
-/// mass properties `solid`.
-pub(crate) fn prepare(surface: &TriMesh, solid: &MassProperties, params: &RigidParams) -> Prepared {
+/// mass properties `solid`. With `inherited` (a broken body's
+/// decomposition, and the fragment's rigid transform from its rest shape to
+/// `surface`), the collider is that decomposition, so moved, instead of one
+/// chosen for `surface`.
+pub(crate) fn prepare(
+    surface: &TriMesh,
+    solid: &MassProperties,
+    params: &RigidParams,
+    inherited: Option<(&Inherited, &Isometry3<f64>)>,
+) -> Prepared {
     let (q, principal) = principal_axes(&solid.inertia);
     let frame = Isometry3::from_parts(Translation3::from(solid.com.coords), q);
     let local: Vec<Vector> = surface
@@ -135,7 +161,10 @@ pub(crate) fn prepare(surface: &TriMesh, solid: &MassProperties, params: &RigidP
             );
         (SharedShape::cuboid(h.x, h.y, h.z), convert::pose(&box_pose), ColliderKind::Box)
     };
-    let (shape, shape_pose, kind) = if size < params.debris_size {
+    let (shape, shape_pose, kind) = if let Some((parent, rest_to_now)) = inherited {
+        let pose = frame.inverse() * rest_to_now * parent.placement;
+        (parent.shape.clone(), convert::pose(&pose), parent.kind)
+    } else if size < params.debris_size {
         boxed()
     } else if let Some(hull) = SharedShape::convex_hull(&local) {
         let mut chosen = (hull, Pose::IDENTITY, ColliderKind::Hull);

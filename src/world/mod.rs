@@ -195,6 +195,9 @@ pub struct Hit {
     pub layers: Option<crate::springs::Layers>,
     /// Static surfaces (planes) that held the object during the window.
     pub supports: usize,
+    /// Whether the largest fragment kept the object's convex decomposition
+    /// (`rigid.inherit_decomposition`) instead of getting one of its own.
+    pub inherited: bool,
 }
 
 /// A conservative estimate of the peak stress an impulse `j` (N*s) spread
@@ -534,6 +537,7 @@ impl World {
             window_s: 0.0,
             layers: None,
             supports: 0,
+            inherited: false,
         };
         o.rigid_impacts += 1;
         let n = |h: &Hit| V3::from(h.impulse).norm();
@@ -698,11 +702,11 @@ impl World {
             window_s: window.quiet_at.unwrap_or(b.sim.state.time - start),
             layers: Some(b.layers),
             supports,
+            inherited: false,
         };
         let density = material.density;
         if hit.broke {
-            self.rigid.remove(body);
-            let rep = self.rigid.add_fragments(i as u32, &frags, density)?;
+            let rep = self.rigid.break_body(body, &frags, density)?;
             let now = self.rigid.time();
             let o = &mut self.objects[i];
             o.body = None;
@@ -723,6 +727,7 @@ impl World {
             o.state = State::Broken;
             hit.fragments = o.fragments.len();
             hit.removed_mass = rep.removed_mass;
+            hit.inherited = rep.inherited.is_some();
         } else {
             // Unbroken: the body takes the impulse (external) or keeps the
             // velocity the solver gave it (contact), and sleeps springs-free.

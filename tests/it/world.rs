@@ -5,6 +5,7 @@ use shatter::{
     app::default_scene,
     config::Config,
     geom::{P3, V3},
+    rigid::ColliderKind,
     world::{State, World, WorldParams},
 };
 
@@ -300,4 +301,51 @@ fn a_turned_object_is_meshed_as_the_unturned_one() {
         assert_eq!(turned.0, straight.0, "rpy {rpy}");
         assert_eq!((turned.1, turned.2), (straight.1, straight.2), "rpy {rpy}: vertices, springs");
     }
+}
+
+/// A chipped concave object's remainder keeps the object's convex
+/// decomposition (`rigid.inherit_decomposition`), placed where the
+/// remainder is: the cow, turned on the floor, loses a horn's tip; the
+/// remainder's collider covers its surface, and the pieces stay on the
+/// floor.
+#[test]
+fn a_chipped_cow_keeps_its_decomposition_where_it_is() {
+    let cfg = Config::builtin();
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data/cow_on_floor.urdf");
+    let scene = shatter::scene::load(&path, &cfg).unwrap();
+    let mut w = World::from_scene(&scene, &cfg, &WorldParams::default()).unwrap();
+    let cow = w.find("cow").unwrap();
+    let body = w.objects[cow].body.unwrap();
+    let kind = w.rigid.collider_kind(body).unwrap();
+    assert!(matches!(kind, ColliderKind::Decomposition { .. }), "{kind:?}");
+    // Turn it about the vertical, so that its pose is not the one it was
+    // inserted at.
+    w.rigid.set_velocity(body, V3::zeros(), V3::new(0.0, 0.0, 4.0));
+    for _ in 0..30 {
+        w.step().unwrap();
+    }
+    let pose = w.rigid.pose(body).unwrap();
+    assert!(pose.rotation.angle() > 0.1, "turned by {} rad", pose.rotation.angle());
+    let horn = pose * P3::new(0.2548, -0.0387, 0.32);
+    let h = w.impact_spread(cow, horn, pose.rotation * V3::new(0.0, 1.0, 0.0), 2e-4, 0.005).unwrap().unwrap();
+    eprintln!("cow hit: {h:?}");
+    assert!(h.broke && h.inherited && h.largest >= 0.95 * h.fragment_mass, "{h:?}");
+    let o = &w.objects[cow];
+    let rest = o.fragments.iter().max_by(|a, b| a.mass.total_cmp(&b.mass)).unwrap().clone();
+    assert_eq!(w.rigid.collider_kind(rest.body), Some(kind));
+    let now = w.rigid.pose(rest.body).unwrap() * rest.frame;
+    for p in &rest.surface.positions {
+        let d = w.rigid.distance_to_collider(rest.body, now * p).unwrap();
+        assert!(d < 1e-3, "a vertex of the remainder is {d} m outside its collider");
+    }
+    let bodies: Vec<_> = o.fragments.iter().map(|f| f.body).collect();
+    for _ in 0..120 {
+        w.step().unwrap();
+    }
+    for b in bodies {
+        let z = w.rigid.center_of_mass(b).unwrap().z;
+        assert!(z > 0.0, "a piece's centre of mass is at z = {z} m, under the floor");
+    }
+    let (v, _) = w.rigid.velocity(rest.body).unwrap();
+    assert!(v.norm() < 0.5, "the remainder moves at {} m/s", v.norm());
 }
