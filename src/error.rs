@@ -64,10 +64,20 @@ pub enum Error {
     /// A bug or an environment failure, not the user's input.
     #[error("internal error: {0}")]
     Internal(String),
+    /// A stop was asked for (Ctrl-C, SIGTERM) during a hit's spring window:
+    /// the window was abandoned and the object left intact, without the hit.
+    #[error("interrupted: the spring window of '{object}' stopped after {simulated_s:.3e} s simulated; the object is left intact, without the hit")]
+    Interrupted {
+        /// The object hit.
+        object: String,
+        /// Simulated time of the window run until the stop, s.
+        simulated_s: f64,
+    },
 }
 
 impl Error {
-    /// Process exit code for this error: 2 for bad input, 1 for internal failures.
+    /// Process exit code for this error: 2 for bad input, 1 for internal
+    /// failures, 130 for an interrupted run.
     pub fn exit_code(&self) -> i32 {
         match self {
             Error::Config(_) | Error::Scene(_) | Error::Mesh(_) | Error::Shell(_) => 2,
@@ -94,6 +104,8 @@ impl Error {
             | Error::Fracture(FractureError::Invariant { .. })
             | Error::Output { .. }
             | Error::Internal(_) => 1,
+            // 128 + SIGINT, as a shell reports a process stopped by Ctrl-C.
+            Error::Interrupted { .. } => 130,
         }
     }
 }

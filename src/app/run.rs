@@ -9,7 +9,10 @@
 //! replayed bag's output lies on the input bag's own time axis.
 
 use std::collections::BTreeMap;
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{
+    atomic::{AtomicBool, Ordering},
+    Arc,
+};
 use std::time::Instant;
 
 use crate::bag::{self, BagWriter, Encoded};
@@ -146,8 +149,9 @@ pub struct RunReport {
     pub rejected: Vec<(f64, String, String)>,
     /// Messages written to the bag per topic.
     pub written: BTreeMap<String, u64>,
-    /// Stopped by a signal (Ctrl-C, SIGTERM) at a step boundary before the
-    /// experiment's end; what was simulated until then was written.
+    /// Stopped by a signal (Ctrl-C, SIGTERM) before the experiment's end,
+    /// at a step boundary or inside a hit's spring window (that hit left
+    /// out); what was simulated until then was written.
     pub interrupted: bool,
 }
 
@@ -194,14 +198,18 @@ fn ns_of(t: f64) -> u64 {
 /// session publishes and every input it accepted go to `sink` at the
 /// simulated time they belong to, topics resolved in the root namespace.
 /// `observe` sees the session before the first step and after each one.
+/// `stop` raised ends the run at the next step boundary, or within a
+/// substep if a hit's spring window is running (that hit is then left out,
+/// its object intact): what was simulated until then has gone to `sink`.
 pub fn run(
     session: &mut Session,
     exp: &Experiment,
     sink: &mut dyn Sink,
     bar: &indicatif::ProgressBar,
     observe: &mut dyn FnMut(&Session),
-    stop: Option<&AtomicBool>,
+    stop: Option<&Arc<AtomicBool>>,
 ) -> Result<RunReport, Error> {
+    session.world.set_interrupt(stop.cloned());
     let t0 = Instant::now();
     let mut rep = RunReport::default();
     let epoch = exp.epoch_ns;
@@ -218,6 +226,7 @@ pub fn run(
     bar.set_length(steps);
     observe(session);
     let mut next = 0;
+    let mut windows_interrupted = 0;
     for _ in 0..steps {
         if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             rep.interrupted = true;
@@ -240,7 +249,15 @@ pub fn run(
                 Err(why) => rep.rejected.push((ev.at, topic, why.to_string())),
             }
         }
-        let s = session.step()?;
+        let s = match session.step() {
+            Ok(s) => s,
+            Err(Error::Interrupted { .. }) => {
+                rep.interrupted = true;
+                windows_interrupted = 1;
+                break;
+            }
+            Err(e) => return Err(e),
+        };
         rep.fracture_s += s.fracture_s;
         let t_ns = epoch + ns_of(s.time);
         for o in &s.out {
@@ -258,5 +275,6 @@ pub fn run(
     rep.wall_s = t0.elapsed().as_secs_f64();
     rep.speed = if rep.wall_s > 0.0 { rep.sim_time / rep.wall_s } else { 0.0 };
     rep.stats = session.stats().clone();
+    rep.stats.windows_interrupted += windows_interrupted;
     Ok(rep)
 }

@@ -291,6 +291,9 @@ pub struct AdvanceReport {
     /// [`Breakable::advance_until_quiet`]: when it stopped early (s after
     /// its start); None: it ran its whole time.
     pub quiet_at: Option<f64>,
+    /// [`Breakable::advance_until_quiet`]: it stopped because its interrupt
+    /// flag was raised (the state is then partway through the window).
+    pub interrupted: bool,
 }
 
 /// One breakable object: its shell, spring simulation and fracture state.
@@ -458,13 +461,15 @@ impl Breakable {
     /// split in the last `quiet.0` seconds (0: none since the last split).
     /// Cracks that have stopped for several elastic wave transits of the
     /// object do not start again by themselves; the rest of the window
-    /// would only ring down.
+    /// would only ring down. Also stops, before any substep, once
+    /// `interrupt` is raised (reported as `interrupted`).
     pub fn advance_until_quiet(
         &mut self,
         max: f64,
         load_end: f64,
         quiet: (f64, usize),
         loads: &Loads,
+        interrupt: Option<&std::sync::atomic::AtomicBool>,
     ) -> Result<AdvanceReport, Error> {
         let (quiet, allowed) = quiet;
         let mut rep = AdvanceReport { max_strain: f64::NEG_INFINITY, ..Default::default() };
@@ -485,6 +490,10 @@ impl Breakable {
             }
             if quiet.is_finite() && t >= load_end.max(start) + quiet && recent.len() <= allowed {
                 rep.quiet_at = Some(t - start);
+                break;
+            }
+            if interrupt.is_some_and(|f| f.load(std::sync::atomic::Ordering::Relaxed)) {
+                rep.interrupted = true;
                 break;
             }
             // Up to the next possible stop, so a quiet window ends on time.

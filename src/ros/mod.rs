@@ -479,6 +479,9 @@ struct SimSetup {
     /// The shell cache of `config` (one for the node's lifetime: a reset or
     /// a new `/robot_description` takes its shells from it).
     shells: std::sync::Arc<dyn crate::pipeline::ShellStore>,
+    /// The node's stop flag: it also abandons a running spring window, so
+    /// that a signal stops the node within a substep, not a window.
+    stop: Arc<AtomicBool>,
 }
 
 fn build_session(setup: &SimSetup) -> Result<Session, Error> {
@@ -491,7 +494,8 @@ fn build_session(setup: &SimSetup) -> Result<Session, Error> {
     if let Pace::Fast = setup.pace {
         p.clock = true;
     }
-    let s = Session::with_store(&setup.scene, &setup.config, &p, setup.shells.clone())?;
+    let mut s = Session::with_store(&setup.scene, &setup.config, &p, setup.shells.clone())?;
+    s.world.set_interrupt(Some(setup.stop.clone()));
     tracing::info!(
         "scene '{}' ready in {:.2} s: objects {}",
         setup.scene.name,
@@ -693,7 +697,16 @@ fn sim_loop_inner(
         }
         // Markers cost nothing while nobody subscribes and nothing records.
         session.set_markers_wanted(rec.is_some() || out.markers_wanted.load(Ordering::Relaxed));
-        let res = session.step()?;
+        let res = match session.step() {
+            Ok(res) => res,
+            Err(e @ Error::Interrupted { .. }) => {
+                // The stop came during a hit: shut down as after any step.
+                tracing::info!("{e}");
+                totals.windows_interrupted += 1;
+                break;
+            }
+            Err(e) => return Err(e),
+        };
         if let Some(r) = rec.as_mut() {
             let t_in = session.stamp_at(res.start).nanos();
             for m in &res.inputs {
@@ -913,9 +926,10 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
     let resolve = |n: &str| names.resolve(n).map_err(RosError::Args);
     let volatile = qos(Durability::Volatile, 10);
     let latched = qos(Durability::TransientLocal, 10);
+    let markers_topic = resolve("markers")?;
     let markers = Arc::new(publisher::<msgs::MarkerArray>(
         &mut node,
-        &resolve("markers")?,
+        &markers_topic,
         "visualization_msgs",
         "MarkerArray",
         qos(Durability::TransientLocal, session_params.marker_history),
@@ -1067,7 +1081,8 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         }
     };
     let shells = crate::cache::open(config);
-    let sim_setup = SimSetup { scene, config: config.clone(), params: session_params, pace, shells };
+    let sim_setup =
+        SimSetup { scene, config: config.clone(), params: session_params, pace, shells, stop: stop.clone() };
     let (sc, ss) = (counters.clone(), stop.clone());
     let sim_thread = thread::Builder::new()
         .name("shatter-sim".into())
@@ -1168,8 +1183,13 @@ pub fn run(opts: &NodeOptionsArgs, config: &Config) -> Result<NodeReport, Error>
         // The simulation thread ending on its own (an error) stops the node
         // too. Meanwhile: whether `markers` has subscribers (without any,
         // the simulation builds no geometry).
+        // ros2-client logs an ERROR for a publisher's matched count until
+        // its first reader has matched: ask the discovered readers of the
+        // topic first (by name, any QoS), and the matched count only then.
         while !sim_thread.is_finished() {
-            markers_wanted.store(markers.get_subscription_count(&node) > 0, Ordering::Relaxed);
+            let wanted =
+                node.subscription_count(&markers_topic) > 0 && markers.get_subscription_count(&node) > 0;
+            markers_wanted.store(wanted, Ordering::Relaxed);
             smol::Timer::after(Duration::from_millis(50)).await;
         }
         "simulation ended".to_string()

@@ -386,6 +386,9 @@ pub struct Stats {
     /// Snapshots longer than [`SessionParams::marker_history`] messages (a
     /// late subscriber then misses the first part of the scene).
     pub marker_history_overflows: u64,
+    /// Spring windows abandoned because a stop was asked for
+    /// ([`crate::world::World::set_interrupt`]; counted by the node).
+    pub windows_interrupted: u64,
 }
 
 impl std::ops::AddAssign<&Stats> for Stats {
@@ -409,7 +412,9 @@ impl std::ops::AddAssign<&Stats> for Stats {
             marker_snapshots,
             marker_history_overflows,
             marker_changes_skipped,
+            windows_interrupted,
         } = s;
+        self.windows_interrupted += windows_interrupted;
         self.impacts_received += impacts_received;
         self.impacts_rejected += impacts_rejected;
         self.impacts_applied += impacts_applied;

@@ -323,6 +323,8 @@ pub struct World {
     pub projectiles: Vec<Projectile>,
     launched: u32,
     shells: Arc<dyn ShellStore>,
+    /// Raised to abandon a running spring window ([`World::set_interrupt`]).
+    interrupt: Option<Arc<std::sync::atomic::AtomicBool>>,
 }
 
 impl World {
@@ -384,7 +386,25 @@ impl World {
                 cracked: None,
             });
         }
-        Ok(World { params: params.clone(), rigid, objects, projectiles: vec![], launched: 0, shells })
+        Ok(World {
+            params: params.clone(),
+            rigid,
+            objects,
+            projectiles: vec![],
+            launched: 0,
+            shells,
+            interrupt: None,
+        })
+    }
+
+    /// A flag that, once raised (by another thread: a signal handler),
+    /// makes a running hit's spring window stop at its next substep. The
+    /// hit then fails with [`Error::Interrupted`] and leaves its object
+    /// intact, without the hit's impulse (a contact keeps what the rigid
+    /// solver gave it; a surviving object's earlier cracks are dropped).
+    /// `None`: windows always run to their end.
+    pub fn set_interrupt(&mut self, flag: Option<Arc<std::sync::atomic::AtomicBool>>) {
+        self.interrupt = flag;
     }
 
     /// The index of the object named `name`.
@@ -680,7 +700,14 @@ impl World {
             start + spread.duration,
             (if quiet.is_nan() { f64::INFINITY } else { quiet }, self.params.quiet_events),
             &loads,
+            self.interrupt.as_deref(),
         )?;
+        if window.interrupted {
+            return Err(Error::Interrupted {
+                object: self.objects[i].name.clone(),
+                simulated_s: b.sim.state.time - start,
+            });
+        }
         let frags = b.fragments();
         let mut hit = Hit {
             time: self.rigid.time(),

@@ -916,6 +916,42 @@ fn ctrl_c_during_a_replay_keeps_what_was_simulated() {
     assert!(msgs.iter().any(|m| m.0 == "/impacts"), "the input was recorded");
 }
 
+/// A signal during a hit's spring window stops the replay within the
+/// window, not after it: the window here is made 50 ms of simulated time
+/// with no quiet end (minutes of wall time on this machine), the signal
+/// comes after 3 s. The hit is left out (the tile stays intact), the bag
+/// holds what came before, and the report counts the abandoned window.
+#[test]
+fn ctrl_c_during_a_spring_window_ends_the_replay_within_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let input = crate::common::script_bag(
+        dir.path(),
+        "duration: 1\nevents:\n  - at: 0.02\n    impact: {object: tile, point: [0.0, 0.0, 0.008], \
+         impulse: [0.0, 0.0, -5.0], duration: 0.001, radius: 0.008}\n",
+    );
+    let config = dir.path().join("long-window.yaml");
+    std::fs::write(&config, "session:\n  world:\n    window: 0.05\n    quiet_transits: .inf\n").unwrap();
+    let out = dir.path().join("out.mcap");
+    let mut c = shatter();
+    c.args(["--config", config.to_str().unwrap(), "replay", input.to_str().unwrap()]);
+    c.args(["--scene", tile_scene().to_str().unwrap(), "--out", out.to_str().unwrap(), "--json"]);
+    c.stdout(std::process::Stdio::piped()).stderr(std::process::Stdio::piped());
+    let child = c.spawn().expect("start shatter replay");
+    std::thread::sleep(std::time::Duration::from_secs(3));
+    let kill = std::process::Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(kill.success());
+    let o = child.wait_with_output().unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&o.stdout), String::from_utf8_lossy(&o.stderr));
+    assert_eq!(o.status.code(), Some(0), "{stderr}");
+    let rep: serde_json::Value = serde_json::from_str(&stdout).expect("replay --json");
+    assert_eq!(rep["run"]["interrupted"], true, "{rep}");
+    assert_eq!(rep["run"]["stats"]["windows_interrupted"], 1, "{rep}");
+    assert_eq!(rep["run"]["hits"].as_array().map(|h| h.len()), Some(0), "{rep}");
+    let msgs = messages(&out);
+    assert!(msgs.iter().any(|m| m.0 == "/impacts"), "the input was recorded");
+    assert!(!msgs.iter().any(|m| m.0 == "/fracture_events"), "nothing broke");
+}
+
 #[test]
 fn replay_of_a_script_bag_is_deterministic_and_holds_what_the_node_publishes() {
     let dir = tempfile::tempdir().unwrap();

@@ -503,7 +503,7 @@ fn a_window_that_allows_split_passes_ends_at_the_quiet_time_after_the_load() {
     let run = |allowed: usize| {
         let mut b = Breakable::new(&mesh, &mat, &setup).unwrap();
         let h = b.max_substep();
-        let r = b.advance_until_quiet(2e-3, 0.0, (quiet, allowed), &hit(2.0)).unwrap();
+        let r = b.advance_until_quiet(2e-3, 0.0, (quiet, allowed), &hit(2.0), None).unwrap();
         (r, h)
     };
     let (loose, h) = run(usize::MAX);

@@ -388,6 +388,31 @@ echo "node_rc=$?" >>'{d}/rc'
     (r, report, logs)
 }
 
+/// SIGTERM during a hit's spring window stops the node within the window,
+/// not after it: the window is made 50 ms of simulated time with no quiet
+/// end (minutes of wall time here), and the signal comes 3 s after the
+/// impact. The node exits cleanly (code 0, stopped by the signal), the hit
+/// left out, the abandoned window counted. Without the interrupt the node
+/// would outlive the netns run's limit.
+#[test]
+fn a_signal_during_a_spring_window_stops_the_node_within_it() {
+    if !is_root() {
+        eprintln!("SKIPPED: needs root (ip netns for a loopback-only namespace)");
+        return;
+    }
+    let (r, report, logs) = node_with_peer(
+        "interrupt",
+        "--localhost --ros-args -p world.window:=0.05 -p world.quiet_transits:=1.0e9",
+        "python3 tests/ros/hit_peer.py --object tile --wait 3",
+    );
+    assert_eq!(r["matched"], true, "{r}\n{logs}");
+    assert_eq!(report["stopped_by"], "signal", "{report}\n{logs}");
+    assert_eq!(report["stats"]["impacts_received"], 1, "{report}\n{logs}");
+    assert_eq!(report["stats"]["windows_interrupted"], 1, "{report}\n{logs}");
+    assert_eq!(report["stats"]["hits"], 0, "{report}\n{logs}");
+    assert!(!logs.contains("not known to node"), "ros2-client's matched count before a match: {logs}");
+}
+
 #[test]
 fn node_in_a_namespace_with_remaps_parameters_sim_time_projectiles_and_reset() {
     if !is_root() {

@@ -349,3 +349,34 @@ fn a_chipped_cow_keeps_its_decomposition_where_it_is() {
     let (v, _) = w.rigid.velocity(rest.body).unwrap();
     assert!(v.norm() < 0.5, "the remainder moves at {} m/s", v.norm());
 }
+
+/// A raised interrupt flag abandons a hit's spring window at its next
+/// substep: the hit fails with `Error::Interrupted`, the object stays
+/// intact and unpushed, and once the flag is lowered hits run again.
+#[test]
+fn an_interrupted_window_leaves_the_object_intact() {
+    use std::sync::{atomic::AtomicBool, Arc};
+    let mut w = bundled();
+    let t = w.find("tile").unwrap();
+    let body = w.objects[t].body.unwrap();
+    let c = w.rigid.center_of_mass(body).unwrap();
+    let flag = Arc::new(AtomicBool::new(true));
+    w.set_interrupt(Some(flag.clone()));
+    let e =
+        w.impact_spread(t, c + V3::new(0.0, 0.0, 0.01), V3::new(0.0, 0.0, -5.0), 1e-3, 0.008).unwrap_err();
+    assert!(
+        matches!(&e, shatter::Error::Interrupted { object, simulated_s } if object == "tile" && *simulated_s == 0.0),
+        "{e}"
+    );
+    assert_eq!(e.exit_code(), 130);
+    let o = &w.objects[t];
+    assert!(o.state == State::Intact && o.body == Some(body) && o.hits.is_empty() && o.fragments.is_empty());
+    let (v, _) = w.rigid.velocity(body).unwrap();
+    assert_eq!(v, V3::zeros(), "the hit's impulse was not applied");
+    flag.store(false, std::sync::atomic::Ordering::Relaxed);
+    let h = w
+        .impact_spread(t, c + V3::new(0.0, 0.0, 0.01), V3::new(0.0, 0.0, -0.05), 2e-4, 0.008)
+        .unwrap()
+        .unwrap();
+    assert!(!h.broke && h.window_s > 0.0, "{h:?}");
+}
