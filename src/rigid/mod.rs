@@ -1659,27 +1659,7 @@ fn conserving_velocities(f: &Fragment, solid: &crate::fragments::MassProperties)
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::{geom::P3, mesh::TriMesh};
-
-    /// An L prism (arms 5 cm wide, 15 x 15 cm, 2 cm thick): its hull 40%
-    /// larger, concave.
-    fn l_prism() -> TriMesh {
-        let poly = [(0.0, 0.0), (3.0, 0.0), (3.0, 1.0), (1.0, 1.0), (1.0, 3.0), (0.0, 3.0)];
-        let mut l = TriMesh::default();
-        for z in [0.0, 0.02] {
-            l.positions.extend(poly.iter().map(|&(x, y)| P3::new(0.05 * x, 0.05 * y, z + 0.3)));
-        }
-        for k in 1..5 {
-            l.triangles.push([0, k + 1, k]);
-            l.triangles.push([6, 6 + k, 7 + k]);
-        }
-        for i in 0..6 {
-            let j = (i + 1) % 6;
-            l.triangles.push([i, j, 6 + j]);
-            l.triangles.push([i, 6 + j, 6 + i]);
-        }
-        l
-    }
+    use crate::mesh::TriMesh;
 
     /// A broken object's decomposition goes, moved by the fragment's fitted
     /// pose, to a fragment holding at least `inherit_decomposition` of its
@@ -1717,6 +1697,8 @@ mod tests {
                 convert::to_isometry(&pose_now) * (moved * convert::to_isometry(&parent_pose)).inverse();
             (parent_kind, world.collider_kind(id).unwrap(), rep.inherited == Some(id), same, placed)
         };
+        // 15 x 15 cm: its hull 40% larger.
+        let l_prism = || shapes::l_prism(3.0, 0.3);
         let (parent, kind, inherited, same, placed) = run(1.0, l_prism());
         assert!(matches!(parent, ColliderKind::Decomposition { .. }), "{parent:?}");
         assert!(inherited && same && kind == parent);

@@ -191,6 +191,27 @@ pub(crate) fn prepare(
     Prepared { frame, principal, mass: solid.mass, shape, shape_pose, kind, size, skin, reach }
 }
 
+/// An L prism for tests: arms 5 cm wide, one 15 cm and one `long` x 5 cm
+/// long along x, 2 cm thick, from z = `z` up (m).
+#[cfg(test)]
+pub(crate) fn l_prism(long: f64, z: f64) -> TriMesh {
+    let poly = [(0.0, 0.0), (long, 0.0), (long, 1.0), (1.0, 1.0), (1.0, 3.0), (0.0, 3.0)];
+    let mut l = TriMesh::default();
+    for dz in [0.0, 0.02] {
+        l.positions.extend(poly.iter().map(|&(x, y)| crate::geom::P3::new(0.05 * x, 0.05 * y, z + dz)));
+    }
+    for k in 1..5 {
+        l.triangles.push([0, k + 1, k]);
+        l.triangles.push([6, 6 + k, 7 + k]);
+    }
+    for i in 0..6 {
+        let j = (i + 1) % 6;
+        l.triangles.push([i, j, 6 + j]);
+        l.triangles.push([i, 6 + j, 6 + i]);
+    }
+    l
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -225,21 +246,7 @@ mod tests {
         let loose = RigidParams { concavity: 0.5, ..strict };
         assert!(!check(&chip, &loose).1, "not concave by volume: never");
         // An L prism, 10 x 15 cm, 2 cm thick (one arm 5 cm wide).
-        let poly = [(0.0, 0.0), (2.0, 0.0), (2.0, 1.0), (1.0, 1.0), (1.0, 3.0), (0.0, 3.0)];
-        let mut l = TriMesh::default();
-        for z in [0.0, 0.02] {
-            l.positions.extend(poly.iter().map(|&(x, y)| crate::geom::P3::new(0.05 * x, 0.05 * y, z)));
-        }
-        for k in 1..5 {
-            l.triangles.push([0, k + 1, k]);
-            l.triangles.push([6, 6 + k, 7 + k]);
-        }
-        for i in 0..6 {
-            let j = (i + 1) % 6;
-            l.triangles.push([i, j, 6 + j]);
-            l.triangles.push([i, 6 + j, 6 + i]);
-        }
-        assert!(check(&l, &params).1);
+        assert!(check(&l_prism(2.0, 0.0), &params).1);
     }
 
     #[test]
