@@ -31,7 +31,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::terms::{TermParams, Terms};
-use crate::{config::Material, geom::P3, shell::Shell};
+use crate::{
+    config::Material,
+    geom::{P3, V3},
+    shell::Shell,
+};
 
 /// How many layers of springs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
@@ -509,23 +513,38 @@ impl SpringModel {
         self.mass.iter().sum()
     }
 
-    /// Per point: the stiffness (N/m) and damping (N*s/m) of every spring
-    /// and term at it, summed (the rows of K and D in Gershgorin's bound).
+    /// Per point i: half the largest eigenvalue of a 3x3 block B_i (N/m)
+    /// such that x^T K x <= sum_i x_i^T B_i x_i for every displacement x;
+    /// and the damping (N*s/m) of every spring and term at it, summed. A spring s adds
+    /// 2 k_s u u^T at each end (u its rest direction: (u.(x_a - x_b))^2 <=
+    /// 2 (u.x_a)^2 + 2 (u.x_b)^2), a term k C^2 / 2 adds k |g_i| sum_j |g_j|
+    /// g_i g_i^T / |g_i|^2 at its point i (g = dC/dx at rest; Cauchy-Schwarz).
+    /// So omega_max^2 <= max_i 2 (this) / m_i. The trace of B_i is twice
+    /// Gershgorin's row sum; its largest eigenvalue is smaller by the
+    /// spread of the springs' directions at the point (a point's springs
+    /// do not all pull one way). The damping is bounded by its plain row
+    /// sums (half the trace of its block: larger, so conservative, and one
+    /// eigenvalue per point fewer).
     fn row_sums(&self) -> (Vec<f64>, Vec<f64>) {
-        let mut k = vec![0.0; self.points];
+        let mut kb = vec![[0.0; 6]; self.points];
         let mut c = vec![0.0; self.points];
         for s in 0..self.a.len() {
-            for p in [self.a[s] as usize, self.b[s] as usize] {
-                k[p] += self.k[s];
+            let (a, b) = (self.a[s] as usize, self.b[s] as usize);
+            let d = self.rest[b] - self.rest[a];
+            let l = d.norm();
+            let outer = if l > 0.0 { sym_outer(&(d / l)) } else { [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] };
+            for p in [a, b] {
+                sym_add(&mut kb[p], &outer, 2.0 * self.k[s]);
                 c[p] += self.c[s];
             }
         }
-        self.terms.add_row_sums(&self.rest, &mut k, &mut c);
-        (k, c)
+        self.terms.add_bound_blocks(&self.rest, &mut kb, &mut c);
+        (kb.iter().map(|m| 0.5 * sym_max_eigenvalue(m)).collect(), c)
     }
 
     /// Upper bound on the highest angular frequency of the undamped system,
-    /// rad/s (Gershgorin on M^-1 K: omega^2 <= max_i 2 sum_{s at i} k_s / m_i).
+    /// rad/s: omega^2 <= max_i 2 k_i / m_i with k_i from the point's block
+    /// bound (see `row_sums`).
     pub fn omega_max(&self) -> f64 {
         let (sum, _) = self.row_sums();
         sum.iter().zip(&self.inv_mass).map(|(k, im)| 2.0 * k * im).fold(0.0, f64::max).sqrt()
@@ -534,9 +553,9 @@ impl SpringModel {
     /// Largest stable time step of symplectic Euler, s. For a damped
     /// oscillator x'' + 2 zeta omega x' + omega^2 x = 0 the method is stable
     /// for h omega <= 2 (sqrt(1 + zeta^2) - zeta) (2 / omega undamped; 74% of
-    /// that at zeta = 0.3). Per point, omega_i^2 = 2 sum k / m_i and
-    /// 2 zeta_i omega_i = 2 sum c / m_i (Gershgorin bounds of M^-1 K and
-    /// M^-1 C); the smallest step over the points.
+    /// that at zeta = 0.3). Per point, omega_i^2 = 2 k_i / m_i and
+    /// 2 zeta_i omega_i = 2 c_i / m_i (the block bounds of M^-1 K and
+    /// M^-1 D, `row_sums`); the smallest step over the points.
     pub fn critical_dt(&self) -> f64 {
         let (k, c) = self.row_sums();
         (0..self.points)
@@ -625,4 +644,52 @@ pub fn choose_layers(shell: &Shell, brittle: bool) -> LayerChoice {
         (Layers::Two, format!("brittle but only {pct:.0}% curved in two directions: one layer would crumple"))
     };
     LayerChoice { layers, curved_fraction, reason }
+}
+
+/// The symmetric matrix u u^T as (xx, yy, zz, xy, xz, yz).
+pub(crate) fn sym_outer(u: &V3) -> [f64; 6] {
+    [u.x * u.x, u.y * u.y, u.z * u.z, u.x * u.y, u.x * u.z, u.y * u.z]
+}
+
+/// m += w s, symmetric 3x3 matrices as (xx, yy, zz, xy, xz, yz).
+pub(crate) fn sym_add(m: &mut [f64; 6], s: &[f64; 6], w: f64) {
+    for (a, b) in m.iter_mut().zip(s) {
+        *a += w * b;
+    }
+}
+
+/// An upper bound on the largest eigenvalue of a symmetric positive
+/// semi-definite 3x3 matrix given as (xx, yy, zz, xy, xz, yz), within
+/// about 1e-6 of it, and never above its trace or its largest absolute row
+/// sum. Newton's method on the characteristic polynomial from that start:
+/// right of the largest root the cubic is increasing and convex, so every
+/// iterate stays an upper bound (no trigonometry: this runs for every
+/// point whenever fracture changes the model).
+pub(crate) fn sym_max_eigenvalue(m: &[f64; 6]) -> f64 {
+    let [a, b, c, d, e, f] = *m;
+    let trace = a + b + c;
+    let rows =
+        (a.abs() + d.abs() + e.abs()).max(b.abs() + d.abs() + f.abs()).max(c.abs() + e.abs() + f.abs());
+    let mut x = trace.min(rows);
+    if !(x > 0.0) {
+        return 0.0;
+    }
+    // det(x I - M) = x^3 - trace x^2 + c2 x - det.
+    let c2 = a * b + a * c + b * c - d * d - e * e - f * f;
+    let det = a * (b * c - f * f) - d * (d * c - f * e) + e * (d * f - b * e);
+    for _ in 0..8 {
+        let p = ((x - trace) * x + c2) * x - det;
+        let dp = (3.0 * x - 2.0 * trace) * x + c2;
+        if !(p > 0.0 && dp > 0.0) {
+            break;
+        }
+        let next = x - p / dp;
+        if next >= x * (1.0 - 1e-7) {
+            x = next;
+            break;
+        }
+        x = next;
+    }
+    // Rounding in the cubic can step a few ulps past the root: pad it.
+    x * (1.0 + 1e-9)
 }
