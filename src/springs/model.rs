@@ -526,20 +526,56 @@ impl SpringModel {
     /// sums (half the trace of its block: larger, so conservative, and one
     /// eigenvalue per point fewer).
     fn row_sums(&self) -> (Vec<f64>, Vec<f64>) {
+        self.row_sums_at(None)
+    }
+
+    /// [`Self::row_sums`] at the points flagged in `only` (all: `None`);
+    /// the others are left 0. It visits only the springs and terms at a
+    /// flagged point, so an update after a few splits is cheap.
+    fn row_sums_at(&self, only: Option<&[bool]>) -> (Vec<f64>, Vec<f64>) {
+        let flagged = |p: usize| only.is_none_or(|f| f[p]);
         let mut kb = vec![[0.0; 6]; self.points];
         let mut c = vec![0.0; self.points];
         for s in 0..self.a.len() {
             let (a, b) = (self.a[s] as usize, self.b[s] as usize);
+            if !(flagged(a) || flagged(b)) {
+                continue;
+            }
             let d = self.rest[b] - self.rest[a];
             let l = d.norm();
             let outer = if l > 0.0 { sym_outer(&(d / l)) } else { [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] };
             for p in [a, b] {
-                sym_add(&mut kb[p], &outer, 2.0 * self.k[s]);
-                c[p] += self.c[s];
+                if flagged(p) {
+                    sym_add(&mut kb[p], &outer, 2.0 * self.k[s]);
+                    c[p] += self.c[s];
+                }
             }
         }
-        self.terms.add_bound_blocks(&self.rest, &mut kb, &mut c);
-        (kb.iter().map(|m| 0.5 * sym_max_eigenvalue(m)).collect(), c)
+        self.terms.add_bound_blocks(&self.rest, &mut kb, &mut c, only);
+        let k = (0..self.points)
+            .map(|p| if flagged(p) { 0.5 * sym_max_eigenvalue(&kb[p]) } else { 0.0 })
+            .collect();
+        (k, c)
+    }
+
+    /// The stable step of each point flagged in `only` (all: `None`), s,
+    /// written into `limits` (resized to the points; infinite for a point
+    /// no spring or term holds). See [`Self::critical_dt`].
+    pub fn point_limits(&self, only: Option<&[bool]>, limits: &mut Vec<f64>) {
+        let (k, c) = self.row_sums_at(only);
+        limits.resize(self.points, f64::INFINITY);
+        for i in 0..self.points {
+            if only.is_some_and(|f| !f[i]) {
+                continue;
+            }
+            limits[i] = if k[i] > 0.0 {
+                let w = (2.0 * k[i] * self.inv_mass[i]).sqrt();
+                let zeta = c[i] * self.inv_mass[i] / w;
+                2.0 / w * ((1.0 + zeta * zeta).sqrt() - zeta)
+            } else {
+                f64::INFINITY
+            };
+        }
     }
 
     /// Upper bound on the highest angular frequency of the undamped system,
@@ -557,15 +593,9 @@ impl SpringModel {
     /// 2 zeta_i omega_i = 2 c_i / m_i (the block bounds of M^-1 K and
     /// M^-1 D, `row_sums`); the smallest step over the points.
     pub fn critical_dt(&self) -> f64 {
-        let (k, c) = self.row_sums();
-        (0..self.points)
-            .filter(|&i| k[i] > 0.0)
-            .map(|i| {
-                let w = (2.0 * k[i] * self.inv_mass[i]).sqrt();
-                let zeta = c[i] * self.inv_mass[i] / w;
-                2.0 / w * ((1.0 + zeta * zeta).sqrt() - zeta)
-            })
-            .fold(f64::INFINITY, f64::min)
+        let mut limits = vec![];
+        self.point_limits(None, &mut limits);
+        limits.into_iter().fold(f64::INFINITY, f64::min)
     }
 }
 

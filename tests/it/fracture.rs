@@ -221,8 +221,9 @@ fn hit(j: f64) -> Loads {
     }
 }
 
-/// Runs a fracture of the 20 cm plate; checks mass and momentum through
-/// every fracture pass; returns the object.
+/// Runs a fracture of the 20 cm plate; checks mass, momentum and the
+/// incrementally updated stable step through every fracture pass; returns
+/// the object.
 fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
     let mat = material("ceramic_tile");
     let mut obj = Breakable::new(mesh, &mat, setup).unwrap();
@@ -238,6 +239,9 @@ fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
         let m = obj.sim.model.total_mass();
         assert!((m - m0).abs() <= 1e-12 * m0);
         assert!(obj.sim.state.x.iter().all(|x| x.coords.iter().all(|c| c.is_finite())));
+        // The limit the simulator updates point by point after splits is
+        // the one a full computation gives, bit for bit.
+        assert_eq!(obj.sim.critical_dt(), obj.sim.model.critical_dt(), "at {} s", obj.sim.state.time);
     }
     obj
 }
@@ -515,4 +519,25 @@ fn a_window_that_allows_split_passes_ends_at_the_quiet_time_after_the_load() {
     assert!(strict_at >= at, "strict {strict_at} s, loose {at} s");
     assert!(strict.splits >= loose.splits);
     assert!(strict_at > at, "cracks stopped within {quiet} s: the case does not tell the rules apart");
+}
+
+#[test]
+#[ignore]
+fn probe_step_study() {
+    let mesh = plate(12);
+    for mode in [Mode::Coarse, Mode::Fine, Mode::Large] {
+        for frac in [0.9, 0.7, 0.5, 0.35, 0.2, 0.1] {
+            let mut setup = tile_setup(0.008, mode, 3);
+            setup.stability_fraction = frac;
+            let mut obj = run_plate(&mesh, &setup, 2.0, 0.002);
+            let h = obj.max_substep();
+            let frags = obj.fragments();
+            eprintln!(
+                "{mode:?} frac {frac}: step {h:.3e} s, splits {}, fragments {}, largest {:.3}",
+                obj.fracture.stats.splits,
+                frags.len(),
+                frags[0].mass / obj.sim.model.total_mass()
+            );
+        }
+    }
 }
