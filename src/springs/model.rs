@@ -690,8 +690,9 @@ pub(crate) fn sym_add(m: &mut [f64; 6], s: &[f64; 6], w: f64) {
 
 /// An upper bound on the largest eigenvalue of a symmetric positive
 /// semi-definite 3x3 matrix given as (xx, yy, zz, xy, xz, yz), within
-/// about 1e-6 of it, and never above its trace or its largest absolute row
-/// sum. Newton's method on the characteristic polynomial from that start:
+/// about 1e-6 of it for a simple largest eigenvalue (up to 0.4% above it
+/// for a double one), and never above its trace or its largest absolute
+/// row sum (times 1 + 1e-6). Newton's method on the characteristic polynomial from that start:
 /// right of the largest root the cubic is increasing and convex, so every
 /// iterate stays an upper bound (no trigonometry: this runs for every
 /// point whenever fracture changes the model).
@@ -701,7 +702,7 @@ pub(crate) fn sym_max_eigenvalue(m: &[f64; 6]) -> f64 {
     let rows =
         (a.abs() + d.abs() + e.abs()).max(b.abs() + d.abs() + f.abs()).max(c.abs() + e.abs() + f.abs());
     let mut x = trace.min(rows);
-    if !(x > 0.0) {
+    if x.is_nan() || x <= 0.0 {
         return 0.0;
     }
     // det(x I - M) = x^3 - trace x^2 + c2 x - det.
@@ -710,7 +711,7 @@ pub(crate) fn sym_max_eigenvalue(m: &[f64; 6]) -> f64 {
     for _ in 0..8 {
         let p = ((x - trace) * x + c2) * x - det;
         let dp = (3.0 * x - 2.0 * trace) * x + c2;
-        if !(p > 0.0 && dp > 0.0) {
+        if p.is_nan() || dp.is_nan() || p <= 0.0 || dp <= 0.0 {
             break;
         }
         let next = x - p / dp;
@@ -720,6 +721,131 @@ pub(crate) fn sym_max_eigenvalue(m: &[f64; 6]) -> f64 {
         }
         x = next;
     }
-    // Rounding in the cubic can step a few ulps past the root: pad it.
-    x * (1.0 + 1e-9)
+    // Near a double root (a point whose springs spread evenly in a plane)
+    // the rounding of the cubic can let a step end up to about 1e-8 below
+    // the root: pad it.
+    x * (1.0 + 1e-6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, Matrix3, SymmetricEigen};
+
+    /// A small deterministic generator (tests only).
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> f64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            (self.0 >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+
+    fn full(m: &[f64; 6]) -> Matrix3<f64> {
+        Matrix3::new(m[0], m[3], m[4], m[3], m[1], m[5], m[4], m[5], m[2])
+    }
+
+    /// The closed-form bound is an upper bound of the largest eigenvalue,
+    /// tight for simple ones, at most 0.4% above for double ones, on sums
+    /// of random rank-one blocks and on the degenerate cases of a shell
+    /// point (springs evenly in a plane; all along one line).
+    #[test]
+    fn block_eigenvalue_bound_is_tight_and_above() {
+        let mut rng = Lcg(7);
+        let mut cases: Vec<[f64; 6]> = vec![
+            [3.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+            [2.0, 2.0, 2.0, 0.0, 0.0, 0.0],
+            sym_outer(&V3::new(1.0, 2.0, 2.0).normalize()),
+            [0.0; 6],
+        ];
+        for _ in 0..2000 {
+            let mut m = [0.0; 6];
+            for _ in 0..1 + (rng.next() * 12.0) as usize {
+                let u = V3::new(rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5);
+                if u.norm() > 1e-3 {
+                    sym_add(&mut m, &sym_outer(&u.normalize()), 1e3 * rng.next());
+                }
+            }
+            cases.push(m);
+        }
+        for m in &cases {
+            let exact = SymmetricEigen::new(full(m)).eigenvalues.max();
+            let bound = sym_max_eigenvalue(m);
+            let scale = exact.abs().max(1e-300);
+            assert!(bound >= exact - 1e-12 * scale, "{m:?}: {bound} below {exact}");
+            assert!(bound <= exact * 1.004 + 1e-12, "{m:?}: {bound} far above {exact}");
+            assert!(bound <= (m[0] + m[1] + m[2]) * (1.0 + 1e-6) + 1e-300);
+        }
+    }
+
+    /// omega_max from the block bound is at least the highest angular
+    /// frequency of M^-1 K (dense eigenvalues of a random spring net), and
+    /// at most Gershgorin's row-sum bound.
+    #[test]
+    fn block_bound_holds_on_a_spring_net() {
+        let mut rng = Lcg(11);
+        for _ in 0..20 {
+            let n = 8;
+            let rest: Vec<P3> = (0..n).map(|_| P3::new(rng.next(), rng.next(), rng.next())).collect();
+            let (mut a, mut b, mut k) = (vec![], vec![], vec![]);
+            for i in 0..n as u32 {
+                for j in i + 1..n as u32 {
+                    if rng.next() < 0.6 {
+                        a.push(i);
+                        b.push(j);
+                        k.push(1.0 + 100.0 * rng.next());
+                    }
+                }
+            }
+            let mass: Vec<f64> = (0..n).map(|_| 0.5 + rng.next()).collect();
+            let ns = a.len();
+            let model = SpringModel {
+                points: n,
+                outer: n,
+                inv_mass: mass.iter().map(|m| 1.0 / m).collect(),
+                mass: mass.clone(),
+                rest_length: (0..ns).map(|s| (rest[b[s] as usize] - rest[a[s] as usize]).norm()).collect(),
+                rest: rest.clone(),
+                c: vec![0.0; ns],
+                kind: vec![SpringKind::Outer; ns],
+                a: a.clone(),
+                b: b.clone(),
+                k: k.clone(),
+                triangles: vec![],
+                outer_springs: ns,
+                surface: vec![true; n],
+                damping_ratio: 0.0,
+                terms: Default::default(),
+                mass_scaling: Default::default(),
+            };
+            let mut kk = DMatrix::<f64>::zeros(3 * n, 3 * n);
+            let mut gersh = vec![0.0; n];
+            for s in 0..ns {
+                let (i, j) = (a[s] as usize, b[s] as usize);
+                let u = (rest[j] - rest[i]).normalize();
+                let block = u * u.transpose() * k[s];
+                for (p, q, sign) in [(i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)] {
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            kk[(3 * p + r, 3 * q + c)] += sign * block[(r, c)];
+                        }
+                    }
+                }
+                gersh[i] += k[s];
+                gersh[j] += k[s];
+            }
+            // M^-1/2 K M^-1/2: symmetric, the same eigenvalues as M^-1 K.
+            let mut sym = kk.clone();
+            for p in 0..3 * n {
+                for q in 0..3 * n {
+                    sym[(p, q)] /= (mass[p / 3] * mass[q / 3]).sqrt();
+                }
+            }
+            let lambda = SymmetricEigen::new(sym).eigenvalues.max();
+            let omega = model.omega_max();
+            let g = (0..n).map(|i| 2.0 * gersh[i] / mass[i]).fold(0.0, f64::max).sqrt();
+            assert!(omega * omega >= lambda * (1.0 - 1e-12), "{omega}^2 below {lambda}");
+            assert!(omega <= g * (1.0 + 1e-6), "{omega} above Gershgorin's {g}");
+        }
+    }
 }

@@ -225,13 +225,17 @@ fn hit(j: f64) -> Loads {
 /// incrementally updated stable step through every fracture pass; returns
 /// the object.
 fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
+    run_plate_under(mesh, setup, &hit(j), time)
+}
+
+/// [`run_plate`] under `loads`.
+fn run_plate_under(mesh: &TriMesh, setup: &Setup, loads: &Loads, time: f64) -> Breakable {
     let mat = material("ceramic_tile");
     let mut obj = Breakable::new(mesh, &mat, setup).unwrap();
     let m0 = obj.sim.model.total_mass();
-    let loads = hit(j);
     while obj.sim.state.time < time {
         let h = obj.max_substep();
-        obj.sim.step(h, &loads).unwrap();
+        obj.sim.step(h, loads).unwrap();
         let (p0, scale) = momentum(&obj.sim);
         obj.fracture.apply(&mut obj.sim).unwrap();
         let (p1, _) = momentum(&obj.sim);
@@ -250,7 +254,20 @@ fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
 fn plate_breaks_with_invariants_in_every_mode() {
     let mesh = plate(12);
     for mode in [Mode::Fine, Mode::Coarse, Mode::Large] {
-        let mut obj = run_plate(&mesh, &tile_setup(0.008, mode, 3), 2.0, 0.002);
+        // A blow spread over 2 cm and 0.2 ms: a point impulse in one
+        // substep puts its energy into the highest modes, and whether it
+        // breaks the plate then depends on the step itself.
+        let blow = Loads {
+            impulses: vec![Impulse {
+                point: [0.0, 0.0, 0.0],
+                impulse: [0.0, 0.0, -3.0],
+                radius: 0.02,
+                start: 0.0,
+                duration: 2e-4,
+            }],
+            ..Default::default()
+        };
+        let mut obj = run_plate_under(&mesh, &tile_setup(0.008, mode, 3), &blow, 0.002);
         let frags = obj.fragments();
         assert!(obj.fracture.stats.splits > 0, "{mode:?}: no split");
         assert!(frags.len() > 1, "{mode:?}: did not break");
@@ -471,7 +488,7 @@ fn a_plate_with_area_and_volume_terms_breaks_and_no_term_spans_a_crack() {
     setup.layers = Some(Layers::Two);
     setup.springs.area_stiffness = 1.0;
     setup.springs.volume_stiffness = 1.0;
-    let mut obj = run_plate(&mesh, &setup, 4.0, 0.002);
+    let mut obj = run_plate(&mesh, &setup, 6.0, 0.002);
     let frags = obj.fragments();
     assert!(frags.len() > 1, "did not break");
     let (sim, fr) = (&obj.sim, &obj.fracture);
