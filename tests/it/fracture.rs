@@ -538,23 +538,39 @@ fn a_window_that_allows_split_passes_ends_at_the_quiet_time_after_the_load() {
     assert!(strict_at > at, "cracks stopped within {quiet} s: the case does not tell the rules apart");
 }
 
+/// The study behind BENCHMARKS' "Is the larger step as accurate?": the
+/// plate's fragments against the substep (fractions of the stable step),
+/// under a spread blow and under a point impulse. Prints; asserts only
+/// that every run stays finite with its mass (`run_plate_under`).
 #[test]
-#[ignore]
-fn probe_step_study() {
+#[ignore = "study: cargo test --release --test it -- fracture::step_study --ignored --nocapture"]
+fn step_study() {
     let mesh = plate(12);
-    for mode in [Mode::Coarse, Mode::Fine, Mode::Large] {
-        for frac in [0.9, 0.7, 0.5, 0.35, 0.2, 0.1] {
-            let mut setup = tile_setup(0.008, mode, 3);
-            setup.stability_fraction = frac;
-            let mut obj = run_plate(&mesh, &setup, 2.0, 0.002);
-            let h = obj.max_substep();
-            let frags = obj.fragments();
-            eprintln!(
-                "{mode:?} frac {frac}: step {h:.3e} s, splits {}, fragments {}, largest {:.3}",
-                obj.fracture.stats.splits,
-                frags.len(),
-                frags[0].mass / obj.sim.model.total_mass()
-            );
+    let blow = |j: f64, radius: f64, duration: f64| Loads {
+        impulses: vec![Impulse {
+            point: [0.0, 0.0, 0.0],
+            impulse: [0.0, 0.0, -j],
+            radius,
+            start: 0.0,
+            duration,
+        }],
+        ..Default::default()
+    };
+    for (name, loads) in [("spread 3 N*s", blow(3.0, 0.02, 2e-4)), ("point 2 N*s", blow(2.0, 0.0, 0.0))] {
+        for mode in [Mode::Coarse, Mode::Fine, Mode::Large] {
+            for frac in [0.9, 0.45, 0.1, 0.05, 0.025] {
+                let mut setup = tile_setup(0.008, mode, 3);
+                setup.stability_fraction = frac;
+                let mut obj = run_plate_under(&mesh, &setup, &loads, 0.002);
+                let h = obj.max_substep();
+                let frags = obj.fragments();
+                eprintln!(
+                    "{name}, {mode:?}, {frac} of the limit: step {h:.3e} s, splits {}, fragments {}, largest {:.3}",
+                    obj.fracture.stats.splits,
+                    frags.len(),
+                    frags[0].mass / obj.sim.model.total_mass()
+                );
+            }
         }
     }
 }
