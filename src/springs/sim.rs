@@ -627,7 +627,10 @@ impl Simulator {
     /// [`SpringModel::critical_dt`], kept per point. After a change of the
     /// model only the points whose mass or rest position changed, the ends
     /// of springs that changed, and the points of terms at any of those
-    /// are computed again (the same values as a full computation).
+    /// are computed again: the same values as a full computation (checked
+    /// after every fracture pass in tests/it/fracture.rs). A term that a
+    /// split removed could only leave a point's limit below the full one,
+    /// never above it.
     pub fn critical_dt(&mut self) -> f64 {
         if let Some(c) = self.critical {
             return c;
