@@ -438,14 +438,19 @@ impl Limits {
     /// (new points, changed masses and rest positions, both the old and
     /// the new ends of changed, new or removed springs), and updates the copy.
     fn changed(&mut self, m: &SpringModel, flags: &mut [bool]) {
-        let n = self.mass.len().min(m.points);
+        self.mass.truncate(m.points);
+        self.rest.truncate(m.points);
         for i in 0..m.points {
-            if i >= n || m.mass[i] != self.mass[i] || m.rest[i] != self.rest[i] {
-                flags[i] = true;
+            if i >= self.mass.len() {
+                self.mass.push(m.mass[i]);
+                self.rest.push(m.rest[i]);
+            } else if m.mass[i] != self.mass[i] || m.rest[i] != self.rest[i] {
+                (self.mass[i], self.rest[i]) = (m.mass[i], m.rest[i]);
+            } else {
+                continue;
             }
+            flags[i] = true;
         }
-        self.mass.clone_from(&m.mass);
-        self.rest.clone_from(&m.rest);
         let old = self.a.len();
         for s in old.min(m.a.len())..old {
             for p in [self.a[s], self.b[s]] {
