@@ -730,16 +730,8 @@ pub(crate) fn sym_max_eigenvalue(m: &[f64; 6]) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::geom::testing::XorShift;
     use nalgebra::{DMatrix, Matrix3, SymmetricEigen};
-
-    /// A small deterministic generator (tests only).
-    struct Lcg(u64);
-    impl Lcg {
-        fn next(&mut self) -> f64 {
-            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
-            (self.0 >> 11) as f64 / (1u64 << 53) as f64
-        }
-    }
 
     fn full(m: &[f64; 6]) -> Matrix3<f64> {
         Matrix3::new(m[0], m[3], m[4], m[3], m[1], m[5], m[4], m[5], m[2])
@@ -751,7 +743,7 @@ mod tests {
     /// point (springs evenly in a plane; all along one line).
     #[test]
     fn block_eigenvalue_bound_is_tight_and_above() {
-        let mut rng = Lcg(7);
+        let mut rng = XorShift(7);
         let mut cases: Vec<[f64; 6]> = vec![
             [3.0, 3.0, 0.0, 0.0, 0.0, 0.0],
             [2.0, 2.0, 2.0, 0.0, 0.0, 0.0],
@@ -760,10 +752,10 @@ mod tests {
         ];
         for _ in 0..2000 {
             let mut m = [0.0; 6];
-            for _ in 0..1 + (rng.next() * 12.0) as usize {
-                let u = V3::new(rng.next() - 0.5, rng.next() - 0.5, rng.next() - 0.5);
+            for _ in 0..1 + (rng.unit() * 12.0) as usize {
+                let u = V3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5);
                 if u.norm() > 1e-3 {
-                    sym_add(&mut m, &sym_outer(&u.normalize()), 1e3 * rng.next());
+                    sym_add(&mut m, &sym_outer(&u.normalize()), 1e3 * rng.unit());
                 }
             }
             cases.push(m);
@@ -783,21 +775,21 @@ mod tests {
     /// at most Gershgorin's row-sum bound.
     #[test]
     fn block_bound_holds_on_a_spring_net() {
-        let mut rng = Lcg(11);
+        let mut rng = XorShift(11);
         for _ in 0..20 {
             let n = 8;
-            let rest: Vec<P3> = (0..n).map(|_| P3::new(rng.next(), rng.next(), rng.next())).collect();
+            let rest: Vec<P3> = (0..n).map(|_| P3::new(rng.unit(), rng.unit(), rng.unit())).collect();
             let (mut a, mut b, mut k) = (vec![], vec![], vec![]);
             for i in 0..n as u32 {
                 for j in i + 1..n as u32 {
-                    if rng.next() < 0.6 {
+                    if rng.unit() < 0.6 {
                         a.push(i);
                         b.push(j);
-                        k.push(1.0 + 100.0 * rng.next());
+                        k.push(1.0 + 100.0 * rng.unit());
                     }
                 }
             }
-            let mass: Vec<f64> = (0..n).map(|_| 0.5 + rng.next()).collect();
+            let mass: Vec<f64> = (0..n).map(|_| 0.5 + rng.unit()).collect();
             let ns = a.len();
             let model = SpringModel {
                 points: n,
