@@ -577,7 +577,13 @@ impl Simulator {
         }
         let mut rep = StepReport::default();
         let sub = match self.integrator {
-            Integrator::SymplecticEuler => (dt / (0.9 * self.critical_dt())).ceil().max(1.0) as u32,
+            // A step a rounding above 0.9 of the limit (a caller's t + h - t)
+            // is still one substep: without the tolerance, about half of the
+            // pipeline's substeps ran as two (measured on the demo's hits:
+            // 1.07-1.84 force passes per substep).
+            Integrator::SymplecticEuler => {
+                (dt / (0.9 * self.critical_dt()) * (1.0 - 1e-6)).ceil().max(1.0) as u32
+            }
             Integrator::ImplicitEuler { .. } => 1,
         };
         let h = dt / sub as f64;
