@@ -585,3 +585,17 @@ fn mass_scaling_raises_the_stable_step_within_its_budget_and_keeps_the_conservat
         }
     }
 }
+
+/// A step of 0.9 of the stable step, give or take a rounding (what
+/// `Breakable::advance` passes: (t + h) - t), is one substep; a step
+/// clearly above it is split.
+#[test]
+fn a_step_a_rounding_above_the_limit_is_one_substep() {
+    let mut sim = Simulator::new(dumbbell(1.0, 100.0, 0.1), Integrator::SymplecticEuler);
+    let h = 0.9 * sim.critical_dt();
+    let loads = Loads::default();
+    for dt in [h, h * (1.0 + 1e-12), (7.0 + h) - 7.0] {
+        assert_eq!(sim.step(dt, &loads).unwrap().substeps, 1, "dt = {dt:e} s against {h:e} s");
+    }
+    assert_eq!(sim.step(h * 1.01, &loads).unwrap().substeps, 2);
+}
