@@ -226,7 +226,6 @@ pub fn run(
     bar.set_length(steps);
     observe(session);
     let mut next = 0;
-    let mut windows_interrupted = 0;
     for _ in 0..steps {
         if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
             rep.interrupted = true;
@@ -253,7 +252,6 @@ pub fn run(
             Ok(s) => s,
             Err(Error::Interrupted { .. }) => {
                 rep.interrupted = true;
-                windows_interrupted = 1;
                 break;
             }
             Err(e) => return Err(e),
@@ -275,6 +273,5 @@ pub fn run(
     rep.wall_s = t0.elapsed().as_secs_f64();
     rep.speed = if rep.wall_s > 0.0 { rep.sim_time / rep.wall_s } else { 0.0 };
     rep.stats = session.stats().clone();
-    rep.stats.windows_interrupted += windows_interrupted;
     Ok(rep)
 }

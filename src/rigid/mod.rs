@@ -957,15 +957,11 @@ impl RigidWorld {
         let Some(rec) = self.records.get(&body.0) else {
             return Err(RigidError::Params(format!("break_body: no body {body}")));
         };
-        let object = rec.object;
-        let collider = self.world.bodies.get(rec.handle).and_then(|rb| rb.colliders().first().copied());
-        let parent = match (rec.collider_kind, collider.and_then(|h| self.world.colliders.get(h))) {
-            (kind @ ColliderKind::Decomposition { .. }, Some(c)) => Some(shapes::Inherited {
-                shape: c.shared_shape().clone(),
-                placement: convert::to_isometry(c.position()),
-                kind,
-                mass: rec.mass,
-            }),
+        let (object, kind, mass) = (rec.object, rec.collider_kind, rec.mass);
+        let parent = match (kind, self.collider(body)) {
+            (ColliderKind::Decomposition { .. }, Some((shape, pose))) => {
+                Some(shapes::Inherited { shape, placement: convert::to_isometry(&pose), kind, mass })
+            }
             _ => None,
         };
         self.remove(body);

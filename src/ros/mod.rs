@@ -702,7 +702,6 @@ fn sim_loop_inner(
             Err(e @ Error::Interrupted { .. }) => {
                 // The stop came during a hit: shut down as after any step.
                 tracing::info!("{e}");
-                totals.windows_interrupted += 1;
                 break;
             }
             Err(e) => return Err(e),

@@ -387,7 +387,8 @@ pub struct Stats {
     /// late subscriber then misses the first part of the scene).
     pub marker_history_overflows: u64,
     /// Spring windows abandoned because a stop was asked for
-    /// ([`crate::world::World::set_interrupt`]; counted by the node).
+    /// ([`crate::world::World::set_interrupt`]): steps that failed with
+    /// `Error::Interrupted`.
     pub windows_interrupted: u64,
 }
 
@@ -745,6 +746,14 @@ impl Session {
     /// projectiles launched), then [`SessionParams::step`] seconds of the
     /// world, and the messages that result.
     pub fn step(&mut self) -> Result<StepOutput, Error> {
+        let r = self.step_inner();
+        if let Err(Error::Interrupted { .. }) = &r {
+            self.stats.windows_interrupted += 1;
+        }
+        r
+    }
+
+    fn step_inner(&mut self) -> Result<StepOutput, Error> {
         let t0 = Instant::now();
         let start = self.time();
         let mut res = StepOutput { start, ..Default::default() };

@@ -15,13 +15,9 @@ import os
 import sys
 import time
 
+from impact_peer import vec  # "x,y,z" -> three floats, as the other peers take them
+
 T0 = time.monotonic()
-
-
-def vec(s):
-    v = [float(c) for c in s.split(",")]
-    assert len(v) == 3, s
-    return v
 
 
 def main():
