@@ -3,8 +3,9 @@
 //! (tests/data/cow.obj, 10.4 m long) and the 600-vertex wall of `bench
 //! accuracy` (a 1.0 x 0.1 x 0.7 m box), one material, one impact (every
 //! point within 5% of the diagonal of the highest vertex gets `speed` m/s
-//! downwards), a fixed simulated time, no gravity, no ground. Each run's
-//! wall time is the median of three.
+//! downwards), a fixed simulated time, no gravity, no ground, one thread
+//! for each. Wall times are medians: of three runs for rapier, of 5 to 201
+//! (at least 0.5 s in all) for shatter's millisecond runs.
 //!
 //! The material is soft (E 10 kPa, nu 0.3, 1,100 kg/m^3, failure strain
 //! 0.3 in both): rapier's constraints take natural frequencies capped by its
@@ -138,34 +139,72 @@ fn median3<T, F: FnMut() -> Result<(f64, T), Error>>(mut f: F) -> Result<(f64, T
     Ok((w[1], out))
 }
 
-fn shatter_run(o: &Object, opts: &SoftBenchOptions, fraction: f64) -> Result<Figures, Error> {
-    let setup = Setup {
-        resolution: Resolution::Input,
-        shell: ShellParams { thickness: o.thickness, ..Default::default() },
-        stability_fraction: fraction,
-        ..Default::default()
-    };
-    let mat = material();
-    let mut b = Breakable::new(&o.mesh, &mat, &setup)?;
-    let (p, dir, r) = impact(&o.mesh);
-    // The same kick as rapier's: every point within r (both layers) gets
-    // the speed (a springs::Impulse would spread its momentum with a
-    // linear falloff, three times the speed at its centre).
-    for i in 0..b.sim.model.points {
-        if (b.sim.model.rest[i] - p).norm() <= r {
-            b.sim.state.v[i] += dir * opts.speed;
+/// shatter's runs of one case: at least this many...
+const SHATTER_MIN_RUNS: usize = 5;
+/// ...and more until they add up to this much wall time, s...
+const SHATTER_MIN_WALL_S: f64 = 0.5;
+/// ...but never more than this many.
+const SHATTER_MAX_RUNS: usize = 201;
+
+/// shatter on `o` at `fraction` of its stability limit, on one thread (as
+/// rapier runs): the object is prepared once (shell and spring model, not
+/// timed, as rapier's soft body is built outside its timing), then its
+/// copies are hit and advanced by the simulated time and their fragments
+/// extracted, the median wall time of those runs ([`SHATTER_MIN_RUNS`] to
+/// [`SHATTER_MAX_RUNS`], at least [`SHATTER_MIN_WALL_S`] in all; a single
+/// run for the reference).
+fn shatter_run(o: &Object, opts: &SoftBenchOptions, fraction: f64, timed: bool) -> Result<Figures, Error> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build()
+        .map_err(|e| Error::Internal(format!("bench soft: one-thread pool: {e}")))?;
+    pool.install(|| {
+        let setup = Setup {
+            resolution: Resolution::Input,
+            shell: ShellParams { thickness: o.thickness, ..Default::default() },
+            stability_fraction: fraction,
+            ..Default::default()
+        };
+        let mat = material();
+        let prepared = Breakable::new(&o.mesh, &mat, &setup)?;
+        let (p, dir, r) = impact(&o.mesh);
+        let (mut walls, mut total) = (vec![], 0.0);
+        loop {
+            let mut b = prepared.clone();
+            // The same kick as rapier's: every point within r (both layers)
+            // gets the speed (a springs::Impulse would spread its momentum
+            // with a linear falloff, three times the speed at its centre).
+            for i in 0..b.sim.model.points {
+                if (b.sim.model.rest[i] - p).norm() <= r {
+                    b.sim.state.v[i] += dir * opts.speed;
+                }
+            }
+            b.sim.topology_changed();
+            let t0 = Instant::now();
+            b.advance(opts.time, &Loads::default())?;
+            let frags = b.fragments().len();
+            let wall = t0.elapsed().as_secs_f64();
+            walls.push(wall);
+            total += wall;
+            let enough = walls.len() >= SHATTER_MAX_RUNS
+                || (walls.len() >= SHATTER_MIN_RUNS && total >= SHATTER_MIN_WALL_S);
+            if !timed || enough {
+                walls.sort_by(f64::total_cmp);
+                let m = &prepared.sim.model;
+                let x = &b.sim.state.x;
+                let disp =
+                    (0..b.sim.model.points).map(|i| (x[i] - b.sim.model.rest[i]).norm()).fold(0.0, f64::max);
+                return Ok((
+                    m.points,
+                    m.triangles.len(),
+                    m.total_mass(),
+                    walls[walls.len() / 2],
+                    frags,
+                    disp,
+                ));
+            }
         }
-    }
-    b.sim.topology_changed();
-    let m = &b.sim.model;
-    let (points, elements, mass) = (m.points, m.triangles.len(), m.total_mass());
-    let t0 = Instant::now();
-    b.advance(opts.time, &Loads::default())?;
-    let frags = b.fragments().len();
-    let wall = t0.elapsed().as_secs_f64();
-    let x = &b.sim.state.x;
-    let disp = (0..b.sim.model.points).map(|i| (x[i] - b.sim.model.rest[i]).norm()).fold(0.0, f64::max);
-    Ok((points, elements, mass, wall, frags, disp))
+    })
 }
 
 fn row(
@@ -205,11 +244,10 @@ pub fn run(config: &Config, opts: &SoftBenchOptions, progress: bool) -> Result<V
     let mat = material();
     for o in &objs {
         bar.set_message(format!("{}: shatter", o.name));
-        let (_, _, _, rwall, rfrags, rdisp) = shatter_run(o, opts, REFERENCE_FRACTION)?;
+        let (_, _, _, rwall, rfrags, rdisp) = shatter_run(o, opts, REFERENCE_FRACTION, false)?;
         bar.inc(1);
         for f in FRACTIONS {
-            let (wall, (pts, els, mass, _, frags, disp)) =
-                median3(|| shatter_run(o, opts, f).map(|x| (x.3, x)))?;
+            let (pts, els, mass, wall, frags, disp) = shatter_run(o, opts, f, true)?;
             let system =
                 if f == 0.9 { "shatter".to_string() } else { format!("shatter, dt {f} of the limit") };
             rows.push(row(
@@ -264,21 +302,27 @@ pub fn run(config: &Config, opts: &SoftBenchOptions, progress: bool) -> Result<V
 /// The Markdown table of `rows`, with shatter's rate over each rapier row's.
 pub fn table(rows: &[SoftRow]) -> String {
     let mut s = String::from(
-        "| object | system | points | elements | wall s | sim s / wall s | shatter's rate / this | fragments (ref) | max displacement m (ref) | error: fragments, displacement |\n\
+        "| object | system | points | elements | wall ms | sim s / wall s | as accurate shatter's rate / this | fragments (ref) | max displacement m (ref) | error: fragments, displacement |\n\
          |---|---|---|---|---|---|---|---|---|---|\n",
     );
     for r in rows {
-        let ours =
-            rows.iter().find(|q| q.object == r.object && q.system == "shatter").map_or(f64::NAN, |q| q.rate);
+        let ratio = if r.system.starts_with("shatter") {
+            "-".to_string()
+        } else {
+            match as_accurate(rows, r) {
+                Some(q) => format!("{:.0}x ({})", q.rate / r.rate, q.system),
+                None => "none as accurate".into(),
+            }
+        };
         s += &format!(
             "| {} | {} | {} | {} | {:.3} | {:.3} | {} | {} ({}) | {:.4} ({:.4}) | {}, {:.1}% |\n",
             r.object,
             r.system,
             r.points,
             r.elements,
-            r.wall_s,
+            r.wall_s * 1e3,
             r.rate,
-            if r.system == "shatter" { "1".into() } else { format!("{:.2}x", ours / r.rate) },
+            ratio,
             r.fragments,
             r.ref_fragments,
             r.max_displacement,
@@ -288,4 +332,63 @@ pub fn table(rows: &[SoftRow]) -> String {
         );
     }
     s
+}
+
+/// The fastest shatter row on `other`'s object whose errors (fragments and
+/// displacement, each against its own reference) are both at most
+/// `other`'s; None if no shatter row is as accurate.
+pub fn as_accurate<'a>(rows: &'a [SoftRow], other: &SoftRow) -> Option<&'a SoftRow> {
+    rows.iter()
+        .filter(|q| q.object == other.object && q.system.starts_with("shatter"))
+        .filter(|q| {
+            q.fragment_error <= other.fragment_error && q.displacement_error <= other.displacement_error
+        })
+        .max_by(|a, b| a.rate.total_cmp(&b.rate))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(system: &str, rate: f64, fragment_error: usize, displacement_error: f64) -> SoftRow {
+        SoftRow {
+            object: "wall".into(),
+            system: system.into(),
+            points: 0,
+            elements: 0,
+            mass: 1.0,
+            wall_s: 0.1 / rate,
+            rate,
+            fragments: 1,
+            max_displacement: 0.0,
+            ref_fragments: 1,
+            ref_max_displacement: 0.0,
+            ref_wall_s: 0.0,
+            fragment_error,
+            displacement_error,
+        }
+    }
+
+    #[test]
+    fn the_comparison_takes_the_fastest_shatter_run_at_least_as_accurate() {
+        let rows = vec![
+            row("shatter", 30.0, 2, 0.77),
+            row("shatter, dt 0.45 of the limit", 19.0, 0, 0.026),
+            row("shatter, dt 0.225 of the limit", 9.5, 0, 0.019),
+            row("rapier surface", 6.0, 0, 0.006),
+            row("rapier volume", 0.14, 1, 0.047),
+            row("rapier other", 0.2, 0, 0.02),
+        ];
+        // Both errors must be at most the other's: the default step is
+        // faster but less accurate than rapier's volume.
+        assert_eq!(as_accurate(&rows, &rows[4]).unwrap().system, "shatter, dt 0.45 of the limit");
+        assert_eq!(as_accurate(&rows, &rows[5]).unwrap().system, "shatter, dt 0.225 of the limit");
+        assert!(as_accurate(&rows, &rows[3]).is_none());
+        let t = table(&rows);
+        assert!(t.contains("| 136x (shatter, dt 0.45 of the limit) |"), "{t}");
+        assert!(t.contains("| none as accurate |"), "{t}");
+        // Another object's rows do not count.
+        let other = SoftRow { object: "cow".into(), ..rows[4].clone() };
+        assert!(as_accurate(&rows, &other).is_none());
+    }
 }

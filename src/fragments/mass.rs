@@ -140,7 +140,9 @@ pub fn of_closed_surface(
     let mut six_volume = 0.0; // sum of det
     let mut rounding_scale = 0.0; // sum of |a| |b x c|
     let mut first = V3::zeros(); // sum of det * (a + b + c)
-    let mut second = Matrix3::zeros(); // sum of det * (sum v v^T + s s^T)
+                                 // sum of det * (sum v v^T + s s^T), its upper triangle (xx, xy, xz,
+                                 // yy, yz, zz): each entry is summed exactly as the full matrix would be.
+    let mut upper = [0.0f64; 6];
     let mut area_sum = V3::zeros(); // sum of (b - a) x (c - a)
     let mut area_abs = 0.0;
     for tri in triangles {
@@ -151,13 +153,17 @@ pub fn of_closed_surface(
         let det = a.dot(&bc);
         let s = a + b + c;
         six_volume += det;
-        rounding_scale += a.norm() * bc.norm();
+        rounding_scale += (a.norm_squared() * bc.norm_squared()).sqrt();
         first += s * det;
-        second += (a * a.transpose() + b * b.transpose() + c * c.transpose() + s * s.transpose()) * det;
+        for (k, (i, j)) in [(0, 0), (0, 1), (0, 2), (1, 1), (1, 2), (2, 2)].into_iter().enumerate() {
+            upper[k] += (a[i] * a[j] + b[i] * b[j] + c[i] * c[j] + s[i] * s[j]) * det;
+        }
         let n = (b - a).cross(&(c - a));
         area_sum += n;
         area_abs += n.norm();
     }
+    let [xx, xy, xz, yy, yz, zz] = upper;
+    let second = Matrix3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz);
     let residual = if area_abs > 0.0 { area_sum.norm() / area_abs } else { 0.0 };
     if residual > CLOSURE_TOLERANCE {
         return Err(MassError::NotClosed { residual });

@@ -74,19 +74,41 @@ pub fn closed_shell(shell: &crate::shell::Shell) -> TriMesh {
 /// Returns the triangles and the number of side triangles.
 fn close(outer: &[[u32; 3]], n: u32) -> (Vec<[u32; 3]>, usize) {
     let mut triangles = Vec::with_capacity(2 * outer.len() + 16);
-    let mut directed: Vec<(u32, u32)> = Vec::with_capacity(3 * outer.len());
+    // The directed edges of S by their first vertex (counting sort: each
+    // vertex's targets in start[a]..start[a + 1] of `to`).
+    let mut start = vec![0u32; n as usize + 1];
     for &[a, b, c] in outer {
         triangles.push([a, b, c]);
         triangles.push([c + n, b + n, a + n]);
-        directed.extend([(a, b), (b, c), (c, a)]);
+        for v in [a, b, c] {
+            start[v as usize + 1] += 1;
+        }
     }
-    directed.sort_unstable();
+    for i in 0..n as usize {
+        start[i + 1] += start[i];
+    }
+    let mut fill = start.clone();
+    let mut to = vec![0u32; 3 * outer.len()];
+    for &[a, b, c] in outer {
+        for (p, q) in [(a, b), (b, c), (c, a)] {
+            to[fill[p as usize] as usize] = q;
+            fill[p as usize] += 1;
+        }
+    }
+    let targets = |a: u32| start[a as usize] as usize..start[a as usize + 1] as usize;
+    // A directed edge (a, b) without its reverse (b, a) is on the boundary;
+    // visited in (a, b) order, so the side triangles come out sorted.
     let mut side = 0;
-    for &(a, b) in &directed {
-        if directed.binary_search(&(b, a)).is_err() {
-            triangles.push([a, a + n, b + n]);
-            triangles.push([a, b + n, b]);
-            side += 2;
+    for a in 0..n {
+        to[targets(a)].sort_unstable();
+    }
+    for a in 0..n {
+        for &b in &to[targets(a)] {
+            if !to[targets(b)].contains(&a) {
+                triangles.push([a, a + n, b + n]);
+                triangles.push([a, b + n, b]);
+                side += 2;
+            }
         }
     }
     (triangles, side)
@@ -98,14 +120,25 @@ pub fn extract(fr: &Fracture, sim: &Simulator, density: f64, placement: Placemen
     let m = &sim.model;
     let groups = fr.components.groups();
     let mut out: Vec<Fragment> = Vec::with_capacity(groups.len());
+    // Point -> local index in the piece at hand, NONE outside it (reset
+    // after each piece).
+    let mut local_of = vec![NONE; m.points];
     for tris in groups {
         if tris.is_empty() {
             continue;
         }
-        // Outer vertices of the piece, in first-use order made canonical by sorting.
-        let mut outer: Vec<u32> = tris.iter().flat_map(|&t| m.triangles[t as usize]).collect();
+        // Outer vertices of the piece, ascending (each once: `local_of`
+        // holds NONE for a vertex not yet seen in this piece).
+        let mut outer: Vec<u32> = Vec::with_capacity(tris.len() / 2 + 3);
+        for &t in &tris {
+            for p in m.triangles[t as usize] {
+                if local_of[p as usize] == NONE {
+                    local_of[p as usize] = 0;
+                    outer.push(p);
+                }
+            }
+        }
         outer.sort_unstable();
-        outer.dedup();
         let mut points = outer.clone();
         points.extend(outer.iter().map(|&p| fr.partner[p as usize]).filter(|&q| q != NONE));
         let pm: Vec<f64> = points.iter().map(|&p| m.mass[p as usize]).collect();
@@ -119,7 +152,9 @@ pub fn extract(fr: &Fracture, sim: &Simulator, density: f64, placement: Placemen
         let pose = best_fit_pose(&prest, &px, &pm);
         // Local indices: outer vertex i -> i, its inner position -> n + i.
         let n = outer.len();
-        let local = |p: u32| outer.binary_search(&p).map(|i| i as u32).unwrap_or(0);
+        for (i, &p) in outer.iter().enumerate() {
+            local_of[p as usize] = i as u32;
+        }
         let mut positions = Vec::with_capacity(2 * n);
         for &p in &outer {
             positions.push(match placement {
@@ -137,7 +172,11 @@ pub fn extract(fr: &Fracture, sim: &Simulator, density: f64, placement: Placemen
                 }
             });
         }
-        let local_tris: Vec<[u32; 3]> = tris.iter().map(|&t| m.triangles[t as usize].map(local)).collect();
+        let local_tris: Vec<[u32; 3]> =
+            tris.iter().map(|&t| m.triangles[t as usize].map(|p| local_of[p as usize])).collect();
+        for &p in &outer {
+            local_of[p as usize] = NONE;
+        }
         let (triangles, side) = close(&local_tris, n as u32);
         let surface = TriMesh { positions, triangles, colors: vec![] };
         let solid = of_closed_surface(&surface.positions, &surface.triangles, density).ok();

@@ -872,13 +872,19 @@ impl Simulator {
             force_b.resize(m.points, V3::zeros());
             let (fa, fb) = (&mut *force, &mut *force_b);
             let (oa, ob) = (&mut *over, &mut *over_b);
-            let (ea, eb) = rayon::join(
-                || {
-                    fa.iter_mut().for_each(|f| *f = V3::zeros());
-                    spring_pass(m, x, v, 0..half, fa, watch, oa)
-                },
-                || spring_pass(m, x, v, half..ns, fb, watch, ob),
-            );
+            let mut first = || {
+                fa.iter_mut().for_each(|f| *f = V3::zeros());
+                spring_pass(m, x, v, 0..half, fa, watch, oa)
+            };
+            let mut second = || spring_pass(m, x, v, half..ns, fb, watch, ob);
+            // On one thread, one after the other: a join from outside a
+            // pool hands the work to the pool's thread and back, at a cost
+            // of a few microseconds a step.
+            let (ea, eb) = if rayon::current_num_threads() > 1 {
+                rayon::join(first, second)
+            } else {
+                (first(), second())
+            };
             for (f, g) in force.iter_mut().zip(force_b.iter()) {
                 *f += g;
             }
