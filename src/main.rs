@@ -821,12 +821,17 @@ fn run(cli: Cli) -> Result<(), Error> {
             }
         }
         Command::Bench { which: Bench::Convert { dir, runs, json: as_json } } => {
+            let rigid = g.config()?.session.world.rigid;
             let set = app::bench::fracture_fragments(&dir)?;
-            let row = shatter::rigid::bench::convert(&set.fragments, set.density, runs)?;
+            let row = shatter::rigid::bench::convert(&set.fragments, set.density, runs, &rigid)?;
             let broken = match &set.intact {
-                Some(intact) => {
-                    Some(shatter::rigid::bench::break_object(intact, &set.fragments, set.density, runs)?)
-                }
+                Some(intact) => Some(shatter::rigid::bench::break_object(
+                    intact,
+                    &set.fragments,
+                    set.density,
+                    runs,
+                    &rigid,
+                )?),
                 None => None,
             };
             if as_json {
@@ -856,12 +861,15 @@ fn run(cli: Cli) -> Result<(), Error> {
                             if b.inherited { "kept" } else { "did not keep" }
                         );
                         emitln!(
-                            "- its collider: {} parts, covering its vertices to {:.4} m; one made for it: {} \
-                             parts, to {:.4} m",
+                            "- its collider: {} parts, covering its vertices to {:.4} m, standing off it by up \
+                             to {:.4} m; one made for it ({}): {} parts, to {:.4} m, standing off by up to {:.4} m",
                             b.largest.parts,
                             b.largest.outside_m,
+                            b.largest.standoff_m,
+                            b.largest_fresh_collider,
                             b.largest_fresh.parts,
-                            b.largest_fresh.outside_m
+                            b.largest_fresh.outside_m,
+                            b.largest_fresh.standoff_m
                         );
                         emitln!(
                             "- its collider reaches up to {:.4} m (mean {:.4} m) beyond the one made for it, \

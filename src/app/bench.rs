@@ -596,7 +596,7 @@ pub fn fracture_fragments(dir: &Path) -> Result<FractureSet, Error> {
     for (k, e) in listed.fragments.iter().enumerate() {
         mass += e.mass;
         volume += e.volume;
-        out.push((k, obj(&dir.join(&e.file))?, e.pose));
+        out.push((k, obj(&dir.join(&e.file))?, e.pose, e.side_triangles));
     }
     if !(volume > 0.0 && mass > 0.0) {
         return Err(Error::Usage(format!("{}: no fragment has a volume", report_path.display())));
@@ -610,11 +610,14 @@ pub fn fracture_fragments(dir: &Path) -> Result<FractureSet, Error> {
     };
     let fragments = out
         .into_iter()
-        .filter_map(|(k, m, pose)| {
+        .filter_map(|(k, m, pose, side)| {
             let mut f = crate::rigid::bench::resting_fragment(k as u32, m, density)?;
             if let Some(p) = pose {
                 f.pose = p.isometry();
             }
+            // With its side count, a fragment has its shell elements back
+            // (if the OBJ kept its vertex and triangle order).
+            f.side_triangles = side.unwrap_or(0);
             Some(f)
         })
         .collect();

@@ -67,6 +67,10 @@ pub struct FragmentEntry {
     pub volume: f64,
     /// Triangles of its closed surface.
     pub triangles: usize,
+    /// Of them, side triangles (crack faces and rim), the last ones in its
+    /// OBJ; absent in reports written before it was added.
+    #[serde(default)]
+    pub side_triangles: Option<usize>,
     /// Linear velocity of the centre of mass, m/s.
     pub linear_velocity: [f64; 3],
     /// Angular velocity, rad/s.
@@ -350,6 +354,7 @@ fn entry(f: &Fragment, file: String) -> FragmentEntry {
         centroid: f.motion.com.into(),
         volume: f.solid.map(|s| s.volume).unwrap_or(0.0),
         triangles: f.surface.triangles.len(),
+        side_triangles: Some(f.side_triangles),
         linear_velocity: f.motion.linear.into(),
         angular_velocity: f.motion.angular.into(),
         bbox: [bb.min, bb.max],

@@ -58,6 +58,38 @@ pub struct Fragment {
     pub solid: Option<MassProperties>,
 }
 
+impl Fragment {
+    /// The shell elements of its surface, when it is laid out as
+    /// [`extract`] and [`closed_shell`] lay it out (outer vertices
+    /// 0..n, their inner copies n..2n; each outer triangle followed by its
+    /// inner copy wound the other way; side triangles last): per outer
+    /// triangle (a, b, c), the prism [a, b, c, a + n, b + n, c + n]
+    /// (indices into `surface.positions`). `None` for any other surface.
+    pub fn shell_elements(&self) -> Option<Vec<[u32; 6]>> {
+        shell_elements(&self.surface, self.side_triangles)
+    }
+}
+
+/// [`Fragment::shell_elements`] of a closed surface `surface` with
+/// `side_triangles` side triangles at its end.
+pub fn shell_elements(surface: &TriMesh, side_triangles: usize) -> Option<Vec<[u32; 6]>> {
+    let (p, t) = (surface.positions.len(), &surface.triangles);
+    if !p.is_multiple_of(2) || t.len() < side_triangles || !(t.len() - side_triangles).is_multiple_of(2) {
+        return None;
+    }
+    let n = (p / 2) as u32;
+    let pairs = (t.len() - side_triangles) / 2;
+    let mut out = Vec::with_capacity(pairs);
+    for k in 0..pairs {
+        let ([a, b, c], inner) = (t[2 * k], t[2 * k + 1]);
+        if a >= n || b >= n || c >= n || inner != [c + n, b + n, a + n] {
+            return None;
+        }
+        out.push([a, b, c, a + n, b + n, c + n]);
+    }
+    (!out.is_empty()).then_some(out)
+}
+
 /// The closed surface of a whole, unbroken thick shell: S, S' wound the
 /// other way, and side quads on the boundary edges of S (the rim of an open
 /// mesh), m. Its volume is the shell's.
@@ -197,4 +229,32 @@ pub fn extract(fr: &Fracture, sim: &Simulator, density: f64, placement: Placemen
         f.id = i as u32;
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::P3;
+
+    #[test]
+    fn shell_elements_are_read_off_the_closed_layout_only() {
+        // One element: an outer triangle, its inner copy 0.1 below, closed
+        // by the side quads of its three (boundary) edges.
+        let outer = [P3::new(0.0, 0.0, 0.0), P3::new(1.0, 0.0, 0.0), P3::new(0.0, 1.0, 0.0)];
+        let mut positions = outer.to_vec();
+        positions.extend(outer.iter().map(|p| p - crate::geom::V3::z() * 0.1));
+        let (triangles, side) = close(&[[0, 1, 2]], 3);
+        let surface = TriMesh { positions, triangles, colors: vec![] };
+        assert_eq!(side, 6);
+        assert!(of_closed_surface(&surface.positions, &surface.triangles, 1.0).is_ok());
+        assert_eq!(shell_elements(&surface, side), Some(vec![[0, 1, 2, 3, 4, 5]]));
+        // Another side count, another order, an odd vertex count: none.
+        assert_eq!(shell_elements(&surface, 0), None);
+        let mut swapped = surface.clone();
+        swapped.triangles.swap(0, 1);
+        assert_eq!(shell_elements(&swapped, side), None);
+        let mut odd = surface.clone();
+        odd.positions.push(P3::origin());
+        assert_eq!(shell_elements(&odd, side), None);
+    }
 }

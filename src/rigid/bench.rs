@@ -213,9 +213,14 @@ fn median(mut v: Vec<f64>) -> f64 {
 /// bodies of a fresh world with the default parameters and no budget
 /// limit: the whole batch `runs` times, then each fragment alone, for the
 /// split by collider kind. Wall-clock figures: run it on an idle machine.
-pub fn convert(fragments: &[Fragment], density: f64, runs: usize) -> Result<ConvertRow, super::RigidError> {
+pub fn convert(
+    fragments: &[Fragment],
+    density: f64,
+    runs: usize,
+    params: &RigidParams,
+) -> Result<ConvertRow, super::RigidError> {
     let n = fragments.len().max(1);
-    let params = RigidParams { max_fragments: n, max_fragments_per_object: n, ..RigidParams::default() };
+    let params = RigidParams { max_fragments: n, max_fragments_per_object: n, ..params.clone() };
     let runs = runs.max(1);
     let mut totals = Vec::with_capacity(runs);
     let mut bodies = 0;
@@ -264,6 +269,7 @@ fn kind_name(kind: super::ColliderKind) -> &'static str {
         super::ColliderKind::Box => "box",
         super::ColliderKind::Hull => "hull",
         super::ColliderKind::Decomposition { .. } => "decomposition",
+        super::ColliderKind::ShellParts { .. } => "shell parts",
         super::ColliderKind::Ball => "ball",
     }
 }
@@ -288,8 +294,11 @@ pub struct BreakRow {
     /// The largest fragment's collider against its surface.
     pub largest: ColliderFit,
     /// The same for a collider chosen for the largest fragment's own
-    /// surface (a fresh V-HACD where it inherited one), for comparison.
+    /// surface (a fresh decomposition where it inherited one), for
+    /// comparison.
     pub largest_fresh: ColliderFit,
+    /// That collider's kind.
+    pub largest_fresh_collider: String,
     /// How far the largest fragment's collider reaches beyond the fresh
     /// one: largest and mean distance of its parts' vertices outside it, m.
     pub beyond_fresh_m: [f64; 2],
@@ -306,6 +315,10 @@ pub struct ColliderFit {
     /// Largest distance from a vertex of the surface to the collider, for
     /// vertices outside it, m (0: it covers them all).
     pub outside_m: f64,
+    /// Largest distance from the surface of the centre of a face of one of
+    /// the collider's convex parts, over the centres outside the surface, m:
+    /// how far the collider stands off the object where it bridges a dent.
+    pub standoff_m: f64,
 }
 
 /// The collider of body `id` (shape and world placement) and how it
@@ -322,7 +335,41 @@ fn fit(
         .map(|p| shape.distance_to_point(&pose, super::convert::point(p), true))
         .fold(0.0, f64::max);
     let parts = shape.as_compound().map_or(1, |c| c.shapes().len());
-    Some((shape, pose, ColliderFit { parts, outside_m }))
+    let standoff_m = standoff(&shape, &pose, surface);
+    Some((shape, pose, ColliderFit { parts, outside_m, standoff_m }))
+}
+
+/// [`ColliderFit::standoff_m`] of collider `shape` at `pose` against the
+/// closed, outward surface `surface` (m); 0 for a surface parry cannot
+/// orient (then nothing is known to be outside).
+fn standoff(shape: &rapier3d::prelude::SharedShape, pose: &rapier3d::math::Pose, surface: &TriMesh) -> f64 {
+    use rapier3d::parry::{
+        query::PointQuery,
+        shape::{TriMesh as ParryMesh, TriMeshFlags},
+    };
+    let points = surface.positions.iter().map(super::convert::point).collect();
+    let Ok(mesh) = ParryMesh::with_flags(points, surface.triangles.clone(), TriMeshFlags::ORIENTED) else {
+        return 0.0;
+    };
+    let parts: Vec<(rapier3d::math::Pose, rapier3d::prelude::SharedShape)> = match shape.as_compound() {
+        Some(c) => c.shapes().to_vec(),
+        None => vec![(rapier3d::math::Pose::IDENTITY, shape.clone())],
+    };
+    let mut worst = 0.0f64;
+    for (part_pose, part) in &parts {
+        let Some(poly) = part.as_convex_polyhedron() else { continue };
+        for face in poly.faces() {
+            let first = face.first_vertex_or_edge as usize;
+            let ids = &poly.vertices_adj_to_face()[first..first + face.num_vertices_or_edges as usize];
+            let centre = ids.iter().map(|&k| poly.points()[k as usize]).sum::<rapier3d::math::Vector>()
+                / ids.len() as f64;
+            let projected = mesh.project_local_point(*pose * (*part_pose * centre), true);
+            if !projected.is_inside {
+                worst = worst.max((projected.point - *pose * (*part_pose * centre)).length());
+            }
+        }
+    }
+    worst
 }
 
 /// How far collider `a` (at `pa`) reaches beyond collider `b` (at `pb`):
@@ -358,15 +405,17 @@ fn beyond(
 /// `density`, kg/m^3) into `fragments` (their poses from that rest shape)
 /// as the world does it: the object is added (untimed apart), then
 /// [`RigidWorld::break_body`] replaces it, `runs` times in fresh worlds
-/// with the default parameters and no budget limit. Wall-clock figures.
+/// with parameters `params` without their budget limits. Wall-clock
+/// figures.
 pub fn break_object(
     intact: &TriMesh,
     fragments: &[Fragment],
     density: f64,
     runs: usize,
+    params: &RigidParams,
 ) -> Result<BreakRow, super::RigidError> {
     let n = fragments.len().max(1);
-    let params = RigidParams { max_fragments: n, max_fragments_per_object: n, ..RigidParams::default() };
+    let params = RigidParams { max_fragments: n, max_fragments_per_object: n, ..params.clone() };
     let (mut object_ms, mut break_ms) = (Vec::new(), Vec::new());
     let mut row = BreakRow {
         object_collider: String::new(),
@@ -377,6 +426,7 @@ pub fn break_object(
         largest_share: 0.0,
         largest: ColliderFit::default(),
         largest_fresh: ColliderFit::default(),
+        largest_fresh_collider: String::new(),
         beyond_fresh_m: [0.0; 2],
         fresh_beyond_m: [0.0; 2],
     };
@@ -402,7 +452,10 @@ pub fn break_object(
         kept = added.bodies[k].and_then(|id| fit(&world, id, &big.surface));
     }
     let mut fresh = RigidWorld::new(&params)?;
-    let made = fresh.add_fragment(0, big, density)?.bodies[0].and_then(|id| fit(&fresh, id, &big.surface));
+    let made_id = fresh.add_fragment(0, big, density)?.bodies[0];
+    row.largest_fresh_collider =
+        made_id.and_then(|id| fresh.collider_kind(id)).map_or("none", kind_name).into();
+    let made = made_id.and_then(|id| fit(&fresh, id, &big.surface));
     if let (Some((sa, pa, fa)), Some((sb, pb, fb))) = (kept, made) {
         (row.largest, row.largest_fresh) = (fa, fb);
         row.beyond_fresh_m = beyond(&sa, &pa, &sb, &pb);
@@ -432,7 +485,7 @@ mod tests {
     fn convert_counts_bodies_by_kind() {
         let mut frags = pebbles(5, 0.5, 4);
         frags.push(resting_fragment(9, primitives::icosphere(1), 2400.0).unwrap());
-        let row = convert(&frags, 2400.0, 2).unwrap();
+        let row = convert(&frags, 2400.0, 2, &RigidParams::default()).unwrap();
         assert_eq!((row.fragments, row.bodies), (6, 6));
         let kinds: Vec<_> = row.by_kind.iter().map(|r| (r.kind.as_str(), r.bodies, r.max_vertices)).collect();
         // The unit icosphere (2 m across) is above the decomposition size but convex.
@@ -482,6 +535,7 @@ mod tests {
             for f in &frags {
                 std::hint::black_box(super::super::shapes::prepare(
                     &f.surface,
+                    None,
                     &f.solid.unwrap(),
                     &params,
                     None,

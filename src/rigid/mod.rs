@@ -20,8 +20,10 @@
 //!   decomposition above [`RigidParams::decomposition_size`] when the hull
 //!   overestimates the volume by more than [`RigidParams::concavity`] and
 //!   stands off it somewhere by more than [`RigidParams::concavity_depth`]
-//!   of its size (a thin chip with slightly twisted sides keeps its hull).
-//!   Triangle meshes are only used for the fixed scene.
+//!   of its size (a thin chip with slightly twisted sides keeps its hull);
+//!   a concave piece of a thick shell is decomposed instead into the hulls
+//!   of groups of its own shell elements ([`RigidParams::shell_parts`],
+//!   `rigid/parts.rs`). Triangle meshes are only used for the fixed scene.
 //! * Fragments of one hit born inside each other (their convex colliders
 //!   fill the notches of the interlocking crack between them) do not collide
 //!   with each other until their bounding boxes come apart
@@ -52,6 +54,7 @@
 pub mod bench;
 mod convert;
 mod hooks;
+mod parts;
 mod shapes;
 mod siblings;
 pub mod soft;
@@ -130,6 +133,13 @@ pub struct RigidParams {
     /// the chips were (at most 1 - this share of the object's volume).
     /// Above 1: never.
     pub inherit_decomposition: f64,
+    /// A concave fragment made of shell elements (any piece of a thick
+    /// shell) is decomposed into the convex hulls of groups of its
+    /// elements, split at medians until each group passes the concavity
+    /// rule (default true): it covers the piece exactly, in microseconds
+    /// where V-HACD takes milliseconds. False, or a fragment without shell
+    /// elements: V-HACD.
+    pub shell_parts: bool,
     /// Voxel resolution of V-HACD, voxels along the longest side (default 32).
     pub vhacd_resolution: u32,
     /// Most convex parts of one decomposition (default 16).
@@ -208,6 +218,7 @@ impl Default for RigidParams {
             concavity: 0.2,
             concavity_depth: 0.03,
             inherit_decomposition: 0.95,
+            shell_parts: true,
             vhacd_resolution: 32,
             max_convex_parts: 16,
             margin_fraction: 0.02,
@@ -394,6 +405,12 @@ pub enum ColliderKind {
     Hull,
     /// V-HACD convex decomposition with this many parts.
     Decomposition {
+        /// Number of convex parts.
+        parts: usize,
+    },
+    /// Convex hulls of this many groups of the fragment's shell elements
+    /// (a concave shell piece, [`RigidParams::shell_parts`]).
+    ShellParts {
         /// Number of convex parts.
         parts: usize,
     },
@@ -856,7 +873,7 @@ impl RigidWorld {
     ) -> Result<BodyId, RigidError> {
         let solid = of_closed_surface(&surface.positions, &surface.triangles, density)
             .map_err(|e| RigidError::mass(format!("object {object}"), e))?;
-        let prep = shapes::prepare(surface, &solid, &self.params, None);
+        let prep = shapes::prepare(surface, None, &solid, &self.params, None);
         Ok(self.insert(object, Kind::Object, prep, dynamic, V3::zeros(), V3::zeros()))
     }
 
@@ -959,7 +976,7 @@ impl RigidWorld {
         };
         let (object, kind, mass) = (rec.object, rec.collider_kind, rec.mass);
         let parent = match (kind, self.collider(body)) {
-            (ColliderKind::Decomposition { .. }, Some((shape, pose))) => {
+            (ColliderKind::Decomposition { .. } | ColliderKind::ShellParts { .. }, Some((shape, pose))) => {
                 Some(shapes::Inherited { shape, placement: convert::to_isometry(&pose), kind, mass })
             }
             _ => None,
@@ -1042,8 +1059,14 @@ impl RigidWorld {
             let (linvel, angvel) = conserving_velocities(f, &solid);
             // The largest fragment comes first: only it can hold the share.
             let inherited = parent.take().filter(|p| f.mass >= self.params.inherit_decomposition * p.mass);
-            let prep =
-                shapes::prepare(&f.surface, &solid, &self.params, inherited.as_ref().map(|p| (p, &f.pose)));
+            let elements = if self.params.shell_parts { f.shell_elements() } else { None };
+            let prep = shapes::prepare(
+                &f.surface,
+                elements.as_deref(),
+                &solid,
+                &self.params,
+                inherited.as_ref().map(|p| (p, &f.pose)),
+            );
             let id = self.insert(object, Kind::Fragment(f.id), prep, true, linvel, angvel);
             if inherited.is_some() {
                 report.inherited = Some(id);

@@ -1,7 +1,7 @@
 //! From a closed surface to what a rapier body needs: the principal frame of
 //! its exact mass properties, and a collider chosen by size (oriented box for
-//! debris, convex hull for most, V-HACD convex decomposition for large
-//! concave pieces). Triangle meshes are never built here: they are only for
+//! debris, convex hull for most, a convex decomposition for large concave
+//! pieces: of their shell elements (`parts.rs`), else V-HACD). Triangle meshes are never built here: they are only for
 //! the fixed scene.
 
 use nalgebra::{Isometry3, Matrix3, Rotation3, SymmetricEigen, Translation3, UnitQuaternion};
@@ -88,6 +88,7 @@ pub(crate) fn resolvably_concave(
     size: f64,
     params: &RigidParams,
 ) -> bool {
+    let deep = params.concavity_depth * size;
     let hull_volume = hull.mass_properties(1.0).mass();
     if !(hull_volume > 0.0 && 1.0 - volume / hull_volume > params.concavity) {
         return false;
@@ -98,8 +99,15 @@ pub(crate) fn resolvably_concave(
     // A dent under a hull face is at most about the face's size from the
     // face's own corners (which are points of the fragment), so the deepest
     // ones are under the largest faces: the 32 largest are measured.
-    let mut faces: Vec<(f64, Vector)> = poly
-        .faces()
+    let mut faces: Vec<(f64, Vector)> = hull_faces(poly).into_iter().map(|(area, c, _)| (area, c)).collect();
+    faces.sort_by(|a, b| b.0.total_cmp(&a.0));
+    faces.iter().take(32).any(|&(_, centre)| farther_than(points, triangles, centre, deep))
+}
+
+/// The faces of `poly`: area (m^2), centre (the mean of its corners, m)
+/// and corners.
+fn hull_faces(poly: &rapier3d::parry::shape::ConvexPolyhedron) -> Vec<(f64, Vector, Vec<Vector>)> {
+    poly.faces()
         .iter()
         .map(|face| {
             let first = face.first_vertex_or_edge as usize;
@@ -107,12 +115,31 @@ pub(crate) fn resolvably_concave(
             let c: Vec<Vector> = ids.iter().map(|&k| poly.points()[k as usize]).collect();
             let area: f64 =
                 (1..c.len() - 1).map(|k| 0.5 * (c[k] - c[0]).cross(c[k + 1] - c[0]).length()).sum();
-            (area, c.iter().sum::<Vector>() / c.len() as f64)
+            (area, c.iter().sum::<Vector>() / c.len() as f64, c)
         })
-        .collect();
+        .collect()
+}
+
+/// A stricter, purely geometric form of [`resolvably_concave`]'s depth
+/// rule, for the groups of [`super::parts::shell_parts`]: whether `far`
+/// (farther than `deep`, m, from the group) holds somewhere on the faces of
+/// `hull` (m), probing the centre of every face that reaches farther than
+/// `deep` from its centre, largest first, and points halfway from the
+/// centre to each corner of the faces that reach more than twice as far.
+/// No volume test: a notch in a large plate adds little volume to its hull,
+/// and a group of a thin plate bridges it with narrow side faces, never
+/// among the largest.
+pub(crate) fn stands_off(hull: &SharedShape, deep: f64, far: impl Fn(Vector) -> bool) -> bool {
+    let Some(poly) = hull.as_convex_polyhedron() else {
+        return false;
+    };
+    let mut faces = hull_faces(poly);
     faces.sort_by(|a, b| b.0.total_cmp(&a.0));
-    let deep = params.concavity_depth * size;
-    faces.iter().take(32).any(|&(_, centre)| farther_than(points, triangles, centre, deep))
+    faces.iter().any(|(_, centre, corners)| {
+        let reach = corners.iter().map(|c| (c - centre).length()).fold(0.0, f64::max);
+        reach > deep
+            && (far(*centre) || (reach > 2.0 * deep && corners.iter().any(|c| far((*centre + *c) * 0.5))))
+    })
 }
 
 /// Whether `p` is farther than `d` (m) from every triangle of `triangles`
@@ -127,12 +154,15 @@ fn farther_than(points: &[Vector], triangles: &[[u32; 3]], p: Vector, d: f64) ->
 }
 
 /// Prepares a body of closed surface `surface` (world frame, m) with exact
-/// mass properties `solid`. With `inherited` (a broken body's
+/// mass properties `solid`; a concave one made of shell elements
+/// `elements` (prisms, indices into `surface.positions`) gets
+/// [`super::parts::shell_parts`] instead of V-HACD. With `inherited` (a broken body's
 /// decomposition, and the fragment's rigid transform from its rest shape to
 /// `surface`), the collider is that decomposition, so moved, instead of one
 /// chosen for `surface`.
 pub(crate) fn prepare(
     surface: &TriMesh,
+    elements: Option<&[[u32; 6]]>,
     solid: &MassProperties,
     params: &RigidParams,
     inherited: Option<(&Inherited, &Isometry3<f64>)>,
@@ -171,6 +201,20 @@ pub(crate) fn prepare(
         if size > params.decomposition_size
             && resolvably_concave(&local, &surface.triangles, &chosen.0, solid.volume, size, params)
         {
+            let parts = elements.and_then(|e| super::parts::shell_parts(&local, e, size, params));
+            if let Some((shape, parts)) = parts.filter(|p| p.1 > 1) {
+                return Prepared {
+                    frame,
+                    principal,
+                    mass: solid.mass,
+                    shape,
+                    shape_pose: Pose::IDENTITY,
+                    kind: ColliderKind::ShellParts { parts },
+                    size,
+                    skin,
+                    reach,
+                };
+            }
             let vhacd = VHACDParameters {
                 resolution: params.vhacd_resolution,
                 max_convex_hulls: params.max_convex_parts,

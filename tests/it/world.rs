@@ -207,9 +207,10 @@ fn a_blow_onto_a_table_leaves_no_fragment_inside_it() {
             *n = if depth > 1e-3 { *n + 1 } else { 0 };
             assert!(
                 *n < 60,
-                "step {step}: fragment {} ({} kg) has had a vertex more than 1 mm inside the table top for {n} steps ({depth} m deep)",
+                "step {step}: fragment {} ({} kg, {:?}) has had a vertex more than 1 mm inside the table top for {n} steps ({depth} m deep)",
                 f.id,
-                f.mass
+                f.mass,
+                w.rigid.collider_kind(f.body)
             );
         }
     }
