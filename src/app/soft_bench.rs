@@ -299,7 +299,8 @@ pub fn run(config: &Config, opts: &SoftBenchOptions, progress: bool) -> Result<V
     Ok(rows)
 }
 
-/// The Markdown table of `rows`, with shatter's rate over each rapier row's.
+/// The Markdown table of `rows`: for each rapier row, the rate of the
+/// fastest shatter row at least as accurate ([`as_accurate`]) over its own.
 pub fn table(rows: &[SoftRow]) -> String {
     let mut s = String::from(
         "| object | system | points | elements | wall ms | sim s / wall s | as accurate shatter's rate / this | fragments (ref) | max displacement m (ref) | error: fragments, displacement |\n\
