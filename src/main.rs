@@ -366,9 +366,18 @@ enum Bench {
     },
     /// Spring-integrator throughput on the cow (one and two layers).
     Springs {
-        /// Steps per measurement.
+        /// Symplectic steps per run.
         #[arg(long, default_value_t = 2000)]
         steps: usize,
+        /// Implicit steps per run (0: skip the implicit rows).
+        #[arg(long, default_value_t = 20)]
+        implicit_steps: usize,
+        /// Runs per row (the median is reported).
+        #[arg(long, default_value_t = 5)]
+        runs: usize,
+        /// Threads (the goals are for one core).
+        #[arg(long, default_value_t = 1)]
+        threads: usize,
     },
     /// Thick-shell construction on cow, spot, a 12k-triangle model and the bunny
     /// (the paper's Table 1 form).
@@ -1003,9 +1012,10 @@ fn run(cli: Cli) -> Result<(), Error> {
                 emit!("{}", app::render::bench_table(&rows));
             }
         }
-        Command::Bench { which: Bench::Springs { steps } } => {
+        Command::Bench { which: Bench::Springs { steps, implicit_steps, runs, threads } } => {
             let cfg = g.config()?;
-            let rows = app::bench::springs(&cfg, steps)?;
+            let opts = app::bench::SpringsBenchOptions { steps, implicit_steps, runs, threads };
+            let rows = app::bench::springs(&cfg, &opts)?;
             emitln!("| model | layers | points | springs | integrator | dt s | steps/s | ns/spring/step | CG iterations |");
             emitln!("|---|---|---|---|---|---|---|---|---|");
             for r in rows {

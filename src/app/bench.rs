@@ -276,9 +276,25 @@ pub struct SpringsBench {
     pub cg_iterations: f64,
 }
 
-/// Runs `steps` steps of each integrator on the cow's shell (one and two
-/// layers, porcelain) after a small impulse, and reports the throughput.
-pub fn springs(config: &Config, steps: usize) -> Result<Vec<SpringsBench>, Error> {
+/// What `bench springs` runs.
+#[derive(Debug, Clone)]
+pub struct SpringsBenchOptions {
+    /// Symplectic steps per run.
+    pub steps: usize,
+    /// Implicit steps per run (each costs hundreds of explicit ones).
+    pub implicit_steps: usize,
+    /// Runs per row; the median is reported.
+    pub runs: usize,
+    /// Threads of the pool the steps run in (the goals are for one).
+    pub threads: usize,
+}
+
+/// Runs each integrator on the cow's shell (one and two layers, porcelain)
+/// after a small impulse, as the fracture pipeline runs it (the strain watch
+/// of the fracture stage on, no extra strain pass, a checkpoint every 32
+/// steps), in a pool of `opts.threads`, and reports the median throughput
+/// of `opts.runs` runs, each from the same start.
+pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<SpringsBench>, Error> {
     use crate::springs::{self, Impulse, Integrator, Layers, Loads, Simulator, SpringParams};
     let dir = crate::app::source_dir().join("tests/data");
     let s = scene::load(&dir.join("cow.obj"), config)?;
@@ -288,6 +304,10 @@ pub fn springs(config: &Config, steps: usize) -> Result<Vec<SpringsBench>, Error
         &crate::shell::ShellParams { thickness: 0.01, relative: true, ..Default::default() },
     )?;
     let mat = config.materials.get("porcelain", "")?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.max(1))
+        .build()
+        .map_err(|e| Error::Internal(format!("bench springs: thread pool: {e}")))?;
     let mut out = vec![];
     for layers in [Layers::One, Layers::Two] {
         let model = springs::build(&sh, mat, &SpringParams { layers, ..Default::default() })
@@ -295,12 +315,21 @@ pub fn springs(config: &Config, steps: usize) -> Result<Vec<SpringsBench>, Error
         for integ in
             [Integrator::SymplecticEuler, Integrator::ImplicitEuler { tolerance: 1e-6, max_iterations: 200 }]
         {
-            let dt = match integ {
-                Integrator::SymplecticEuler => 0.9 * 0.9 * model.critical_dt(),
-                _ => 1.0 / 240.0,
+            let (dt, steps) = match integ {
+                Integrator::SymplecticEuler => (0.9 * 0.9 * model.critical_dt(), opts.steps),
+                _ => (1.0 / 240.0, opts.implicit_steps),
             };
-            let mut sim = Simulator::new(model.clone(), integ);
-            let p = sim.state.x[0];
+            if steps == 0 {
+                continue;
+            }
+            let mut start = Simulator::new(model.clone(), integ);
+            start.track_strain = false;
+            let watch = crate::fracture::Fracture::new(&start, &sh, mat, &Default::default())
+                .map_err(|e| Error::Internal(e.to_string()))?
+                .watch();
+            start.strain_watch = Some(watch);
+            start.checkpoint_every = 32;
+            let p = start.state.x[0];
             let loads = Loads {
                 impulses: vec![Impulse {
                     point: [p.x, p.y, p.z],
@@ -311,12 +340,21 @@ pub fn springs(config: &Config, steps: usize) -> Result<Vec<SpringsBench>, Error
                 }],
                 ..Default::default()
             };
-            let mut cg = 0u64;
-            let t0 = Instant::now();
-            for _ in 0..steps {
-                cg += sim.step(dt, &loads).map_err(|e| Error::Internal(e.to_string()))?.cg_iterations as u64;
+            let (mut walls, mut cg) = (vec![], 0u64);
+            for _ in 0..opts.runs.max(1) {
+                let mut sim = start.clone();
+                cg = 0;
+                let secs = pool.install(|| -> Result<f64, Error> {
+                    let t0 = Instant::now();
+                    for _ in 0..steps {
+                        cg += sim.step(dt, &loads).map_err(|e| Error::Internal(e.to_string()))?.cg_iterations
+                            as u64;
+                    }
+                    Ok(t0.elapsed().as_secs_f64())
+                })?;
+                walls.push(secs);
             }
-            let secs = t0.elapsed().as_secs_f64();
+            let secs = median(&mut walls);
             out.push(SpringsBench {
                 model: "cow".into(),
                 layers: format!("{layers:?}").to_lowercase(),

@@ -10,6 +10,7 @@
 //! optional area- and volume-preserving terms (Teschner 2004) in [`terms`].
 
 pub mod model;
+mod pass;
 pub mod region;
 pub mod sim;
 pub mod terms;

@@ -20,6 +20,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::model::{SpringError, SpringKind, SpringModel};
+use super::pass::{scatter_pass, ForcePass};
 use super::region::{Region, RegionParams};
 use crate::geom::{P3, V3};
 
@@ -147,48 +148,6 @@ fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64
 /// Models with fewer springs run their force pass on one thread (the
 /// fork-join would cost more than it saves).
 const PARALLEL_SPRINGS: usize = 4096;
-
-/// Adds the forces of springs `range` into `force` (N: +f on the first end,
-/// -f on the second; a spring of zero length adds nothing), listing into
-/// `over` the outer springs beyond `watch`'s thresholds with their strains;
-/// the largest outer strain among them (unitless; -inf without a watch or
-/// without outer springs). One square root and one division per spring:
-/// the strain's division is only done for springs that can be listed or
-/// raise the maximum (this loop is the spring stage's cost).
-#[inline]
-fn spring_pass(
-    m: &SpringModel,
-    x: &[P3],
-    v: &[V3],
-    range: std::ops::Range<usize>,
-    force: &mut [V3],
-    watch: Option<StrainWatch>,
-    over: &mut Vec<(u32, f64)>,
-) -> f64 {
-    over.clear();
-    let mut best = f64::NEG_INFINITY;
-    for s in range {
-        let Some((a, b, l, u)) = spring_axis(m, x, s) else { continue };
-        let l0 = m.rest_length[s];
-        let stretch = l - l0;
-        let f = m.k[s] * stretch + m.c[s] * (v[b] - v[a]).dot(&u);
-        force[a] += u * f;
-        force[b] -= u * f;
-        if let Some(w) = watch {
-            // Rest lengths are positive: e > t  <=>  l - l0 > t l0.
-            if m.kind[s] == SpringKind::Outer
-                && (stretch > best * l0 || stretch > w.tension * l0 || stretch < -w.compression * l0)
-            {
-                let e = stretch / l0;
-                best = best.max(e);
-                if e > w.tension || e < -w.compression {
-                    over.push((s as u32, e));
-                }
-            }
-        }
-    }
-    best
-}
 
 /// Fraction of impulse `imp` that falls in the substep [t, t + h).
 #[inline]
@@ -467,6 +426,8 @@ pub struct Simulator {
     force_b: Vec<V3>,
     /// The watched springs of the second half.
     over_b: Vec<(u32, f64)>,
+    /// The spring force pass and its per-point lists.
+    pass: ForcePass,
 }
 
 impl Simulator {
@@ -495,6 +456,7 @@ impl Simulator {
             impulse_weights: vec![],
             force_b: vec![],
             over_b: vec![],
+            pass: ForcePass::default(),
         }
     }
 
@@ -551,6 +513,7 @@ impl Simulator {
         self.last_finite.clone_from(&self.state);
         self.steps_since_checkpoint = 0;
         self.critical = None;
+        self.pass.invalidate();
         if let Some(r) = &mut self.region {
             r.sync(&self.model);
             // The state may have been moved from outside (a new hit): held
@@ -786,6 +749,7 @@ impl Simulator {
             spring_evaluations,
             force_b,
             over_b,
+            pass,
             ..
         } = self;
         let (x, v) = (&state.x, &state.v);
@@ -861,38 +825,35 @@ impl Simulator {
             external[i] = loads.gravity * m.mass[i];
         }
         *spring_evaluations += m.a.len() as u64;
-        // The springs in two fixed halves, each summed into its own buffer
-        // (on two threads for large models), then added: the same bits
-        // whatever the thread count.
+        // The springs in two fixed halves, each summed from zero, then
+        // added (on two threads for large models): the same bits whatever
+        // the thread count.
         let watch = *strain_watch;
         let ns = m.a.len();
-        let best = if ns >= PARALLEL_SPRINGS {
-            let half = ns / 2;
-            force_b.clear();
-            force_b.resize(m.points, V3::zeros());
-            let (fa, fb) = (&mut *force, &mut *force_b);
-            let (oa, ob) = (&mut *over, &mut *over_b);
-            let mut first = || {
-                fa.iter_mut().for_each(|f| *f = V3::zeros());
-                spring_pass(m, x, v, 0..half, fa, watch, oa)
-            };
-            let mut second = || spring_pass(m, x, v, half..ns, fb, watch, ob);
-            // On one thread, one after the other: a join from outside a
-            // pool hands the work to the pool's thread and back, at a cost
-            // of a few microseconds a step.
-            let (ea, eb) = if rayon::current_num_threads() > 1 {
-                rayon::join(first, second)
-            } else {
-                (first(), second())
-            };
-            for (f, g) in force.iter_mut().zip(force_b.iter()) {
-                *f += g;
+        let half = if ns >= PARALLEL_SPRINGS { ns / 2 } else { usize::MAX };
+        // On one thread, one after the other: a join from outside a pool
+        // hands the work to the pool's thread and back, at a cost of a few
+        // microseconds a step.
+        let parallel = half != usize::MAX && rayon::current_num_threads() > 1;
+        let best = match pass.run(m, x, v, force, watch, over, half, parallel) {
+            Some(best) => best,
+            // A spring of zero length: the scatter pass skips it.
+            None if half != usize::MAX => {
+                force.iter_mut().for_each(|f| *f = V3::zeros());
+                let ea = scatter_pass(m, x, v, 0..half, force, watch, over);
+                force_b.clear();
+                force_b.resize(m.points, V3::zeros());
+                let eb = scatter_pass(m, x, v, half..ns, force_b, watch, over_b);
+                for (f, g) in force.iter_mut().zip(force_b.iter()) {
+                    *f += g;
+                }
+                over.extend_from_slice(over_b);
+                ea.max(eb)
             }
-            over.extend_from_slice(over_b);
-            ea.max(eb)
-        } else {
-            force.iter_mut().for_each(|f| *f = V3::zeros());
-            spring_pass(m, x, v, 0..ns, force, watch, over)
+            None => {
+                force.iter_mut().for_each(|f| *f = V3::zeros());
+                scatter_pass(m, x, v, 0..ns, force, watch, over)
+            }
         };
         if watch.is_some() {
             *watched_max_strain = best;
