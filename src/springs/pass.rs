@@ -24,14 +24,12 @@ use crate::geom::{P3, V3};
 /// the strain's division is only done for springs that can be listed or
 /// raise the maximum.
 pub(super) fn scatter_pass(
-    m: &SpringModel,
-    x: &[P3],
-    v: &[V3],
+    on: Springs,
     range: std::ops::Range<usize>,
     force: &mut [V3],
-    watch: Option<StrainWatch>,
     over: &mut Vec<(u32, f64)>,
 ) -> f64 {
+    let Springs { m, x, v, watch } = on;
     over.clear();
     let mut best = f64::NEG_INFINITY;
     for s in range {
@@ -44,6 +42,20 @@ pub(super) fn scatter_pass(
         }
     }
     best
+}
+
+/// What a pass reads: the model, positions (m) and velocities (m/s) of its
+/// points, and the strain watch.
+#[derive(Clone, Copy)]
+pub(super) struct Springs<'a> {
+    /// The model (its springs; `points` bounds x and v).
+    pub m: &'a SpringModel,
+    /// Positions, m.
+    pub x: &'a [P3],
+    /// Velocities, m/s.
+    pub v: &'a [V3],
+    /// Strain thresholds of the outer springs to list, if any.
+    pub watch: Option<StrainWatch>,
 }
 
 /// Spring `s`'s force on its first end (N), its stretch l - l0 (m) and its
@@ -165,14 +177,10 @@ impl ForcePass {
     /// returns the largest strain, as [`scatter_pass`] does. The two halves
     /// run on two threads if `parallel`. None, with `force` unspecified,
     /// if a spring has zero length (the caller runs [`scatter_pass`]).
-    #[allow(clippy::too_many_arguments)]
     pub(super) fn run(
         &mut self,
-        m: &SpringModel,
-        x: &[P3],
-        v: &[V3],
+        on: Springs,
         force: &mut [V3],
-        watch: Option<StrainWatch>,
         over: &mut Vec<(u32, f64)>,
         half: usize,
         parallel: bool,
@@ -180,8 +188,9 @@ impl ForcePass {
         if parallel && rayon::current_thread_index().is_none() {
             // From outside the pool, one hand-over to it for both phases:
             // a join from outside wakes the pool's threads each time.
-            return rayon::scope(|_| self.run(m, x, v, force, watch, over, half, parallel));
+            return rayon::scope(|_| self.run(on, force, over, half, parallel));
         }
+        let Springs { m, x, v, .. } = on;
         let ns = m.a.len();
         if self.inc.springs != ns || self.inc.points != m.points || self.inc.half != half.min(ns) {
             self.inc.build(m, half);
@@ -193,8 +202,8 @@ impl ForcePass {
         let over_b = &mut self.over_b;
         over.clear();
         over_b.clear();
-        let mut first = || evaluate(m, x, v, 0, pa, watch, over);
-        let mut second = || evaluate(m, x, v, h, pb, watch, over_b);
+        let mut first = || evaluate(on, 0, pa, over);
+        let mut second = || evaluate(on, h, pb, over_b);
         let ((ea, ia), (eb, ib)) = if parallel { rayon::join(first, second) } else { (first(), second()) };
         if ia || ib {
             return None;
@@ -217,35 +226,26 @@ impl ForcePass {
 
 /// Evaluates springs `first..first + per.len()` into `per`, with the strain
 /// watch; the largest strain, and whether a spring had zero length.
-fn evaluate(
-    m: &SpringModel,
-    x: &[P3],
-    v: &[V3],
-    first: usize,
-    per: &mut [[f64; 4]],
-    watch: Option<StrainWatch>,
-    over: &mut Vec<(u32, f64)>,
-) -> (f64, bool) {
+fn evaluate(on: Springs, first: usize, per: &mut [[f64; 4]], over: &mut Vec<(u32, f64)>) -> (f64, bool) {
     #[cfg(target_arch = "x86_64")]
     if per.len() >= 8 && std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2.
-        return unsafe { avx2::evaluate(m, x, v, first, per, watch, over) };
+        return unsafe { avx2::evaluate(on, first, per, over) };
     }
-    evaluate_scalar(m, x, v, first, per, watch, over, f64::NEG_INFINITY)
+    evaluate_scalar(on, first, per, over, f64::NEG_INFINITY)
 }
 
-#[allow(clippy::too_many_arguments)]
+/// [`evaluate`] one spring at a time, continuing from the largest strain
+/// `best`.
 #[inline(always)]
 fn evaluate_scalar(
-    m: &SpringModel,
-    x: &[P3],
-    v: &[V3],
+    on: Springs,
     first: usize,
     per: &mut [[f64; 4]],
-    watch: Option<StrainWatch>,
     over: &mut Vec<(u32, f64)>,
     mut best: f64,
 ) -> (f64, bool) {
+    let Springs { m, x, v, watch } = on;
     for (j, out) in per.iter_mut().enumerate() {
         let s = first + j;
         let Some((fu, stretch, l0)) = spring_force(m, x, v, s) else { return (best, true) };
@@ -291,9 +291,8 @@ fn gather(inc: &Incidence, per: &[[f64; 4]], force: &mut [V3], p0: usize) {
 mod avx2 {
     use std::arch::x86_64::*;
 
-    use super::{evaluate_scalar, watch_one, Incidence};
-    use crate::geom::{P3, V3};
-    use crate::springs::{SpringModel, StrainWatch};
+    use super::{evaluate_scalar, watch_one, Incidence, Springs};
+    use crate::geom::V3;
 
     /// x, y and z of four points, one register each.
     #[inline(always)]
@@ -312,14 +311,12 @@ mod avx2 {
     /// The CPU must have AVX2.
     #[target_feature(enable = "avx2")]
     pub(super) unsafe fn evaluate(
-        m: &SpringModel,
-        x: &[P3],
-        v: &[V3],
+        on: Springs,
         first: usize,
         per: &mut [[f64; 4]],
-        watch: Option<StrainWatch>,
         over: &mut Vec<(u32, f64)>,
     ) -> (f64, bool) {
+        let Springs { m, x, v, watch } = on;
         let mut best = f64::NEG_INFINITY;
         let len4 = per.len() / 4 * 4;
         let r = first..first + len4;
@@ -394,7 +391,7 @@ mod avx2 {
                 }
             }
         }
-        evaluate_scalar(m, x, v, first + len4, &mut per[len4..], watch, over, best)
+        evaluate_scalar(on, first + len4, &mut per[len4..], over, best)
     }
 
     /// [`super::gather`] with one register per sum.
@@ -506,9 +503,9 @@ mod tests {
         let (n, ns) = (m.points, m.a.len());
         let half = half.min(ns);
         let (mut f, mut g, mut o, mut ob) = (vec![V3::zeros(); n], vec![V3::zeros(); n], vec![], vec![]);
-        let ea = scatter_pass(m, x, v, 0..half, &mut f, watch, &mut o);
+        let ea = scatter_pass(Springs { m, x, v, watch }, 0..half, &mut f, &mut o);
         if half < ns {
-            let eb = scatter_pass(m, x, v, half..ns, &mut g, watch, &mut ob);
+            let eb = scatter_pass(Springs { m, x, v, watch }, half..ns, &mut g, &mut ob);
             for (a, b) in f.iter_mut().zip(&g) {
                 *a += b;
             }
@@ -529,9 +526,8 @@ mod tests {
                     for parallel in [false, true] {
                         let (f1, o1, b1) = reference(&m, &x, &v, half, watch);
                         let (mut f2, mut o2) = (vec![V3::zeros(); points], vec![]);
-                        let b2 = pass
-                            .run(&m, &x, &v, &mut f2, watch, &mut o2, half, parallel)
-                            .expect("no zero length");
+                        let on = Springs { m: &m, x: &x, v: &v, watch };
+                        let b2 = pass.run(on, &mut f2, &mut o2, half, parallel).expect("no zero length");
                         assert_eq!(bits(&f1), bits(&f2), "forces, seed {seed}, half {half}");
                         assert_eq!(o1, o2, "listed springs, seed {seed}, half {half}");
                         assert_eq!(b1.to_bits(), b2.to_bits(), "largest strain, seed {seed}");
@@ -553,16 +549,16 @@ mod tests {
         let mut pass = ForcePass::default();
         let mut f = vec![V3::zeros(); 100];
         let mut o = vec![];
-        pass.run(&m, &x, &v, &mut f, None, &mut o, 450, false).unwrap();
+        pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false).unwrap();
         // Re-pointed springs, then invalidated: the new ends are summed.
         for s in 0..900 {
             m.b[s] = (m.a[s] + 1 + (s as u32 % 97)) % 100;
         }
         pass.invalidate();
-        pass.run(&m, &x, &v, &mut f, None, &mut o, 450, false).unwrap();
+        pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false).unwrap();
         assert_eq!(bits(&f), bits(&reference(&m, &x, &v, 450, None).0));
         let (m, x, v) = net(8, 100, 900, true);
-        assert!(pass.run(&m, &x, &v, &mut f, None, &mut o, 450, false).is_none());
+        assert!(pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false).is_none());
     }
 
     #[cfg(target_arch = "x86_64")]
@@ -577,9 +573,15 @@ mod tests {
         let w = Some(StrainWatch { tension: 0.02, compression: f64::INFINITY });
         let (mut p1, mut p2) = (vec![[0.0; 4]; 2000], vec![[0.0; 4]; 2000]);
         let (mut o1, mut o2) = (vec![], vec![]);
-        let r1 = evaluate_scalar(&m, &x, &v, 3, &mut p1, w, &mut o1, f64::NEG_INFINITY);
+        let r1 = evaluate_scalar(
+            Springs { m: &m, x: &x, v: &v, watch: w },
+            3,
+            &mut p1,
+            &mut o1,
+            f64::NEG_INFINITY,
+        );
         // SAFETY: checked above.
-        let r2 = unsafe { avx2::evaluate(&m, &x, &v, 3, &mut p2, w, &mut o2) };
+        let r2 = unsafe { avx2::evaluate(Springs { m: &m, x: &x, v: &v, watch: w }, 3, &mut p2, &mut o2) };
         assert_eq!(
             p1.iter().flatten().map(|c| c.to_bits()).collect::<Vec<_>>(),
             p2.iter().flatten().map(|c| c.to_bits()).collect::<Vec<_>>()

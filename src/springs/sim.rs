@@ -20,7 +20,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::model::{SpringError, SpringKind, SpringModel};
-use super::pass::{scatter_pass, ForcePass};
+use super::pass::{scatter_pass, ForcePass, Springs};
 use super::region::{Region, RegionParams};
 use crate::geom::{P3, V3};
 
@@ -835,15 +835,16 @@ impl Simulator {
         // hands the work to the pool's thread and back, at a cost of a few
         // microseconds a step.
         let parallel = half != usize::MAX && rayon::current_num_threads() > 1;
-        let best = match pass.run(m, x, v, force, watch, over, half, parallel) {
+        let on = Springs { m, x, v, watch };
+        let best = match pass.run(on, force, over, half, parallel) {
             Some(best) => best,
             // A spring of zero length: the scatter pass skips it.
             None if half != usize::MAX => {
                 force.iter_mut().for_each(|f| *f = V3::zeros());
-                let ea = scatter_pass(m, x, v, 0..half, force, watch, over);
+                let ea = scatter_pass(on, 0..half, force, over);
                 force_b.clear();
                 force_b.resize(m.points, V3::zeros());
-                let eb = scatter_pass(m, x, v, half..ns, force_b, watch, over_b);
+                let eb = scatter_pass(on, half..ns, force_b, over_b);
                 for (f, g) in force.iter_mut().zip(force_b.iter()) {
                     *f += g;
                 }
@@ -852,7 +853,7 @@ impl Simulator {
             }
             None => {
                 force.iter_mut().for_each(|f| *f = V3::zeros());
-                scatter_pass(m, x, v, 0..ns, force, watch, over)
+                scatter_pass(on, 0..ns, force, over)
             }
         };
         if watch.is_some() {
