@@ -179,7 +179,7 @@ fn shatter_run(o: &Object, opts: &SoftBenchOptions, fraction: f64, timed: bool) 
                     b.sim.state.v[i] += dir * opts.speed;
                 }
             }
-            b.sim.topology_changed();
+            b.sim.state_changed();
             let t0 = Instant::now();
             b.advance(opts.time, &Loads::default())?;
             let frags = b.fragments().len();

@@ -170,6 +170,12 @@ impl ForcePass {
         self.inc.springs = usize::MAX;
     }
 
+    /// Builds the per-point lists for `m` split at `half` now (else the
+    /// next [`ForcePass::run`] does).
+    pub(super) fn prepare(&mut self, m: &SpringModel, half: usize) {
+        self.inc.build(m, half);
+    }
+
     /// Sets `force` to the springs' forces (N), as if springs `0..half` were
     /// added to it from zero by [`scatter_pass`], springs `half..` to a
     /// second buffer from zero, and the two summed (with `half` >= the

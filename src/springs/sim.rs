@@ -149,6 +149,16 @@ fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64
 /// fork-join would cost more than it saves).
 const PARALLEL_SPRINGS: usize = 4096;
 
+/// The first spring of the force pass's second half for `springs` springs
+/// (usize::MAX: one half).
+fn pass_half(springs: usize) -> usize {
+    if springs >= PARALLEL_SPRINGS {
+        springs / 2
+    } else {
+        usize::MAX
+    }
+}
+
 /// Fraction of impulse `imp` that falls in the substep [t, t + h).
 #[inline]
 fn impulse_fraction(imp: &Impulse, t: f64, h: f64) -> f64 {
@@ -431,10 +441,13 @@ pub struct Simulator {
 }
 
 impl Simulator {
-    /// At rest.
+    /// At rest. Builds what the first step needs (the force pass's
+    /// per-point lists), so that copies of a prepared simulator share it.
     pub fn new(model: SpringModel, integrator: Integrator) -> Simulator {
         let state = State::at_rest(&model);
         let n = model.points;
+        let mut pass = ForcePass::default();
+        pass.prepare(&model, pass_half(model.a.len()));
         Simulator {
             last_finite: state.clone(),
             state,
@@ -456,7 +469,7 @@ impl Simulator {
             impulse_weights: vec![],
             force_b: vec![],
             over_b: vec![],
-            pass: ForcePass::default(),
+            pass,
         }
     }
 
@@ -501,8 +514,10 @@ impl Simulator {
     }
 
     /// To be called after points or springs were added to `model` and
-    /// `state` (fracture): resizes the work buffers and takes the current
-    /// state as the last finite one.
+    /// `state` (fracture), or the model changed otherwise (masses, rest
+    /// positions): resizes the work buffers, drops what was derived from
+    /// the model (stability limit, the force pass's lists) and does what
+    /// [`Simulator::state_changed`] does.
     pub fn topology_changed(&mut self) {
         let n = self.model.points;
         debug_assert_eq!(self.state.x.len(), n);
@@ -510,14 +525,22 @@ impl Simulator {
         self.warm.resize(n, V3::zeros());
         self.force.resize(n, V3::zeros());
         self.external.resize(n, V3::zeros());
-        self.last_finite.clone_from(&self.state);
-        self.steps_since_checkpoint = 0;
         self.critical = None;
         self.pass.invalidate();
         if let Some(r) = &mut self.region {
             r.sync(&self.model);
-            // The state may have been moved from outside (a new hit): held
-            // points keep the velocities they have now.
+        }
+        self.state_changed();
+    }
+
+    /// To be called after `state` was set from outside with the model
+    /// unchanged (a new hit's velocities): takes it as the last finite one,
+    /// and an active region's held points keep the velocities they have
+    /// now.
+    pub fn state_changed(&mut self) {
+        self.last_finite.clone_from(&self.state);
+        self.steps_since_checkpoint = 0;
+        if let Some(r) = &mut self.region {
             r.held_moving = r.held_moving || self.state.v.iter().any(|v| *v != V3::zeros());
         }
     }
@@ -830,7 +853,7 @@ impl Simulator {
         // the thread count.
         let watch = *strain_watch;
         let ns = m.a.len();
-        let half = if ns >= PARALLEL_SPRINGS { ns / 2 } else { usize::MAX };
+        let half = pass_half(ns);
         // On one thread, one after the other: a join from outside a pool
         // hands the work to the pool's thread and back, at a cost of a few
         // microseconds a step.
