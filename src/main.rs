@@ -420,7 +420,8 @@ enum Bench {
         json: bool,
     },
     /// Rigid fragments falling onto a table (dt 1/240 s): steps/s, and the time
-    /// to turn the fragments into bodies.
+    /// to turn the fragments into bodies; rigid parameters from `--config`'s
+    /// `session.world.rigid`.
     Rigid {
         /// Fragment counts.
         #[arg(long, value_delimiter = ',', default_values_t = [10usize, 100, 1000])]
@@ -895,11 +896,12 @@ fn run(cli: Cli) -> Result<(), Error> {
         }
         Command::Bench { which: Bench::Rigid { fragments, steps, pile, json: as_json } } => {
             use shatter::rigid::bench::{bench_layout, Layout};
+            let rigid = g.config()?.session.world.rigid;
             let mut rows = vec![];
             for &n in &fragments {
-                rows.push(("spread", bench_layout(n, steps, Layout::Spread)));
+                rows.push(("spread", bench_layout(n, steps, Layout::Spread, &rigid)?));
                 if pile {
-                    rows.push(("pile", bench_layout(n, steps, Layout::Pile)));
+                    rows.push(("pile", bench_layout(n, steps, Layout::Pile, &rigid)?));
                 }
             }
             if as_json {

@@ -10,7 +10,7 @@ use std::time::Instant;
 use nalgebra::{Isometry3, Rotation3};
 use serde::Serialize;
 
-use super::{RigidParams, RigidWorld, StaticShape};
+use super::{RigidError, RigidParams, RigidWorld, StaticShape};
 use crate::{
     fragments::{of_closed_surface, Fragment, RigidMotion},
     geom::{P3, V3},
@@ -125,16 +125,21 @@ pub fn pebble_grid(n: usize, per_row: usize, z0: f64, seed: u64) -> Vec<Fragment
 }
 
 /// Drops `n` fragments onto a table ([`Layout::Spread`]) and steps
-/// `steps` times at 1/240 s.
+/// `steps` times at 1/240 s, with the default parameters.
 pub fn bench(n: usize, steps: usize) -> BenchRow {
-    bench_layout(n, steps, Layout::Spread)
+    bench_layout(n, steps, Layout::Spread, &RigidParams::default()).expect("default parameters are valid")
 }
 
-/// [`bench()`] with a choice of layout.
-pub fn bench_layout(n: usize, steps: usize, layout: Layout) -> BenchRow {
-    let params =
-        RigidParams { max_fragments: n.max(1), max_fragments_per_object: n.max(1), ..RigidParams::default() };
-    let mut world = RigidWorld::new(&params).expect("default parameters are valid");
+/// [`bench()`] with a choice of layout and parameters (`base`, with the
+/// debris budget raised to `n`): an error if they are invalid.
+pub fn bench_layout(
+    n: usize,
+    steps: usize,
+    layout: Layout,
+    base: &RigidParams,
+) -> Result<BenchRow, RigidError> {
+    let params = RigidParams { max_fragments: n.max(1), max_fragments_per_object: n.max(1), ..base.clone() };
+    let mut world = RigidWorld::new(&params)?;
     let per_row = match layout {
         Layout::Spread => (n as f64).sqrt().ceil() as usize,
         Layout::Pile => 10,
@@ -164,7 +169,7 @@ pub fn bench_layout(n: usize, steps: usize, layout: Layout) -> BenchRow {
     }
     let step_s = t1.elapsed().as_secs_f64();
     let rate = |k: usize, s: f64| if s > 0.0 { k as f64 / s } else { f64::INFINITY };
-    BenchRow {
+    Ok(BenchRow {
         n,
         steps,
         dt: params.dt,
@@ -174,7 +179,7 @@ pub fn bench_layout(n: usize, steps: usize, layout: Layout) -> BenchRow {
         busy_steps,
         busy_steps_per_s: rate(busy_steps, busy_s),
         sleeping: world.sleeping(),
-    }
+    })
 }
 
 /// Conversion of given fragments into bodies ([`convert`]).
@@ -499,7 +504,7 @@ mod tests {
     fn figures() {
         for layout in [Layout::Spread, Layout::Pile] {
             for n in [10, 100, 1000] {
-                let row = bench_layout(n, 480, layout);
+                let row = bench_layout(n, 480, layout, &RigidParams::default()).unwrap();
                 eprintln!("{layout:?} {}", serde_json::to_string(&row).unwrap());
             }
         }
