@@ -196,7 +196,10 @@ pub struct RigidParams {
     /// below which rapier keeps the pair's contact points instead of
     /// recomputing them (default 0: always recomputed). rapier's own
     /// default, 5 mm at this length unit, let a resting 10 g tile piece
-    /// sink 4-5 mm into the table on stale contact points.
+    /// sink 4-5 mm into the table on stale contact points; at 0.5-5 mm one
+    /// piece of four tile blows lay more than 1 mm inside the table for 55
+    /// steps, against 18 at 0. Never recycling costs a 1,000-fragment pile
+    /// about a third of its rate (BENCHMARKS.md).
     pub contact_recycle_distance: f64,
 }
 

@@ -115,6 +115,88 @@ fn cracks_stay_for_the_next_hit() {
     let _ = P3::origin();
 }
 
+/// How deep the deepest vertex of fragment `f` lies inside the table top
+/// (a box of `size`, m; `to_top` takes world coordinates to the box's
+/// frame), m; 0 if none is inside.
+fn depth_in_top(
+    w: &World,
+    f: &shatter::world::Piece,
+    to_top: &nalgebra::Isometry3<f64>,
+    size: [f64; 3],
+) -> f64 {
+    let placed = to_top * w.rigid.pose(f.body).unwrap() * f.frame;
+    f.surface
+        .positions
+        .iter()
+        .map(|v| placed * v)
+        .filter(|q| q.x.abs() < size[0] / 2.0 && q.y.abs() < size[1] / 2.0)
+        .map(|q| size[2] / 2.0 - q.z)
+        .filter(|d| *d < size[2])
+        .fold(0.0, f64::max)
+}
+
+/// Four blows onto the tile on the table (3 and 2 N*s at its centre, 2.5
+/// and 3.5 N*s 3 cm to either side) with the rigid parameters `params`:
+/// per hit, the fragment-steps over 240 rigid steps (1 s) with a vertex
+/// more than 1 mm inside the table top, and the longest such run of one
+/// fragment.
+fn sinking(params: &WorldParams) -> Vec<(usize, u32)> {
+    let cfg = Config::builtin();
+    let scene = shatter::scene::load(&default_scene(), &cfg).unwrap();
+    let table = scene.link("table").unwrap();
+    let top = &table.visuals[0];
+    let shatter::scene::Geometry::Box { size } = top.geometry else { panic!("the table top is a box") };
+    let to_top = (table.world_pose * top.origin).inverse();
+    let mut out = vec![];
+    for (j, dx) in [(3.0, 0.0), (2.0, 0.0), (2.5, 0.03), (3.5, -0.03)] {
+        let mut w = World::from_scene(&scene, &cfg, params).unwrap();
+        for _ in 0..30 {
+            w.step().unwrap();
+        }
+        let t = w.find("tile").unwrap();
+        let c = w.rigid.center_of_mass(w.objects[t].body.unwrap()).unwrap();
+        w.impact_spread(t, c + V3::new(dx, 0.0, 0.01), V3::new(0.0, 0.0, -j), 0.001, 0.008).unwrap();
+        let (mut steps, mut longest) = (0, 0);
+        let mut run = std::collections::BTreeMap::<u32, u32>::new();
+        for _ in 0..240 {
+            w.step().unwrap();
+            for f in &w.objects[t].fragments {
+                let depth = depth_in_top(&w, f, &to_top, size);
+                let n = run.entry(f.id).or_default();
+                *n = if depth > 1e-3 { *n + 1 } else { 0 };
+                steps += usize::from(*n > 0);
+                longest = longest.max(*n);
+            }
+        }
+        out.push((steps, longest));
+    }
+    out
+}
+
+/// No tile fragment of four different blows lies with a vertex more than
+/// 1 mm inside the table top for a quarter of a second, at the default
+/// contact settings; with `--nocapture`, the figures for other contact
+/// recycling distances (rapier keeps a pair's contact points while it
+/// drifted less than that: faster, and stale points let pieces sink).
+#[test]
+fn four_blows_onto_a_table_leave_no_fragment_sinking() {
+    let default = sinking(&WorldParams::default());
+    eprintln!("default ({} m): {default:?}", WorldParams::default().rigid.contact_recycle_distance);
+    for (k, &(_, longest)) in default.iter().enumerate() {
+        assert!(
+            longest < 60,
+            "blow {k}: a fragment lay more than 1 mm inside the table for {longest} steps: {default:?}"
+        );
+    }
+    if std::env::var_os("SHATTER_SINKING_FIGURES").is_some() {
+        for recycle in [0.0, 0.0005, 0.001, 0.005] {
+            let mut p = WorldParams::default();
+            p.rigid.contact_recycle_distance = recycle;
+            eprintln!("recycle {recycle} m: {:?}", sinking(&p));
+        }
+    }
+}
+
 /// A blow down onto the tile lying on the table: the table holds the shell
 /// during the spring window (the static surfaces it rests on become
 /// planes), so no fragment starts inside the table.
@@ -193,16 +275,7 @@ fn a_blow_onto_a_table_leaves_no_fragment_inside_it() {
                 "step {step}: fragment {} has had its centre of mass inside the table top for {n} steps, at {c}",
                 f.id
             );
-            let placed = to_top * w.rigid.pose(f.body).unwrap() * f.frame;
-            let depth = f
-                .surface
-                .positions
-                .iter()
-                .map(|v| placed * v)
-                .filter(|q| q.x.abs() < size[0] / 2.0 && q.y.abs() < size[1] / 2.0)
-                .map(|q| size[2] / 2.0 - q.z)
-                .filter(|d| *d < size[2])
-                .fold(0.0, f64::max);
+            let depth = depth_in_top(&w, f, &to_top, size);
             let n = corner_for.entry(f.id).or_default();
             *n = if depth > 1e-3 { *n + 1 } else { 0 };
             assert!(
