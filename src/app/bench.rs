@@ -295,14 +295,10 @@ pub struct SpringsBenchOptions {
 /// steps), in a pool of `opts.threads`, and reports the median throughput
 /// of `opts.runs` runs, each from the same start.
 pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<SpringsBench>, Error> {
-    use crate::springs::{self, Impulse, Integrator, Layers, Loads, Simulator, SpringParams};
+    use crate::pipeline::{Breakable, Resolution, Setup};
+    use crate::springs::{Impulse, Integrator, Layers, Loads};
     let dir = crate::app::source_dir().join("tests/data");
     let s = scene::load(&dir.join("cow.obj"), config)?;
-    let m = mesh::prepare("cow", &s.links[0].mesh, &config.mesh)?.mesh;
-    let sh = crate::shell::build(
-        &m,
-        &crate::shell::ShellParams { thickness: 0.01, relative: true, ..Default::default() },
-    )?;
     let mat = config.materials.get("porcelain", "")?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(opts.threads.max(1))
@@ -310,8 +306,15 @@ pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<Spring
         .map_err(|e| Error::Internal(format!("bench springs: thread pool: {e}")))?;
     let mut out = vec![];
     for layers in [Layers::One, Layers::Two] {
-        let model = springs::build(&sh, mat, &SpringParams { layers, ..Default::default() })
-            .map_err(|e| Error::Internal(e.to_string()))?;
+        // The simulator as the fracture pipeline sets it up.
+        let setup = Setup {
+            resolution: Resolution::Input,
+            shell: crate::shell::ShellParams { thickness: 0.01, relative: true, ..Default::default() },
+            layers: Some(layers),
+            ..Default::default()
+        };
+        let prepared = Breakable::new(&s.links[0].mesh, mat, &setup)?.sim;
+        let model = &prepared.model;
         for integ in
             [Integrator::SymplecticEuler, Integrator::ImplicitEuler { tolerance: 1e-6, max_iterations: 200 }]
         {
@@ -322,13 +325,8 @@ pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<Spring
             if steps == 0 {
                 continue;
             }
-            let mut start = Simulator::new(model.clone(), integ);
-            start.track_strain = false;
-            let watch = crate::fracture::Fracture::new(&start, &sh, mat, &Default::default())
-                .map_err(|e| Error::Internal(e.to_string()))?
-                .watch();
-            start.strain_watch = Some(watch);
-            start.checkpoint_every = 32;
+            let mut start = prepared.clone();
+            start.integrator = integ;
             let p = start.state.x[0];
             let loads = Loads {
                 impulses: vec![Impulse {

@@ -390,9 +390,6 @@ impl Breakable {
         if let Some(ar) = &setup.active_region {
             sim.enable_region(region_params(ar, &sim.model, material, fracture.tensile_strain)?)?;
         }
-        // The stability limit now, not at the first substep of a hit (and
-        // copies of this object keep it).
-        sim.critical_dt();
         times.springs_build_s = t2.elapsed().as_secs_f64();
         if !(setup.stability_fraction > 0.0 && setup.stability_fraction <= 1.0) {
             return Err(Error::Springs(springs::SpringError::Input(format!(

@@ -289,29 +289,11 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
             _ => merged.push(e),
         }
     }
-    let mut model = SpringModel {
-        points,
-        outer: n,
-        inv_mass: mass.iter().map(|x| 1.0 / x).collect(),
-        mass,
-        rest,
-        a: vec![],
-        b: vec![],
-        rest_length: vec![],
-        k: vec![],
-        c: vec![],
-        kind: vec![],
-        triangles: m.triangles.clone(),
-        outer_springs: 0,
-        mass_scaling: MassScaling::default(),
-        surface: (0..points).map(|i| i < n).collect(),
-        damping_ratio: params.damping_ratio,
-        terms: Terms {
-            params: params.terms(),
-            material: (e_mod, material.poisson_ratio),
-            ..Default::default()
-        },
-    };
+    let mut model = SpringModel::unconnected(mass, rest, n);
+    model.triangles = m.triangles.clone();
+    model.damping_ratio = params.damping_ratio;
+    model.terms =
+        Terms { params: params.terms(), material: (e_mod, material.poisson_ratio), ..Default::default() };
     let zeta = params.damping_ratio;
     let push = |model: &mut SpringModel, a: u32, b: u32, k: f64, kind: SpringKind| {
         let l = (model.rest[a as usize] - model.rest[b as usize]).norm();
@@ -381,6 +363,31 @@ pub fn build(shell: &Shell, material: &Material, params: &SpringParams) -> Resul
 }
 
 impl SpringModel {
+    /// Points of masses `mass` (kg) at `rest` (m) and no springs, the first
+    /// `outer` of them on S: no triangles, zero damping ratio, no terms.
+    pub(crate) fn unconnected(mass: Vec<f64>, rest: Vec<P3>, outer: usize) -> SpringModel {
+        let points = mass.len();
+        SpringModel {
+            points,
+            outer,
+            inv_mass: mass.iter().map(|x| 1.0 / x).collect(),
+            mass,
+            rest,
+            a: vec![],
+            b: vec![],
+            rest_length: vec![],
+            k: vec![],
+            c: vec![],
+            kind: vec![],
+            triangles: vec![],
+            outer_springs: 0,
+            mass_scaling: MassScaling::default(),
+            surface: (0..points).map(|i| i < outer).collect(),
+            damping_ratio: 0.0,
+            terms: Terms::default(),
+        }
+    }
+
     /// Damping coefficient (N*s/m) of a spring of stiffness `k` (N/m) between
     /// points `a` and `b`: 2 zeta sqrt(k m_ab), m_ab their reduced mass.
     pub fn damping_for(&self, k: f64, a: usize, b: usize) -> f64 {

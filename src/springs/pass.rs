@@ -5,8 +5,8 @@
 //! [`ForcePass`] evaluates every spring once into a per-spring force, then
 //! sums each point's springs from a per-point incidence list kept in spring
 //! order. That is the same sum, in the same order, as adding each spring to
-//! its two ends one spring after the other ([`scatter_pass`], the reference
-//! and the fallback), so the bits are the same; but the evaluation has no
+//! its two ends one spring after the other ([`scatter_pass`], the reference,
+//! and the fallback for a spring of zero length), so the bits are the same; but the evaluation has no
 //! stores to shared points, which serialised the scatter through memory
 //! (neighbouring springs share an end), and it runs four springs at a time on
 //! x86-64 CPUs with AVX2 (detected at run time; the same operations in the
@@ -33,8 +33,7 @@ pub(super) fn scatter_pass(
     over.clear();
     let mut best = f64::NEG_INFINITY;
     for s in range {
-        let (a, b) = (m.a[s] as usize, m.b[s] as usize);
-        let Some((fu, stretch, l0)) = spring_force(m, x, v, s) else { continue };
+        let Some((a, b, fu, stretch, l0)) = spring_force(m, x, v, s) else { continue };
         force[a] += fu;
         force[b] -= fu;
         if let Some(w) = watch {
@@ -58,22 +57,25 @@ pub(super) struct Springs<'a> {
     pub watch: Option<StrainWatch>,
 }
 
-/// Spring `s`'s force on its first end (N), its stretch l - l0 (m) and its
-/// rest length l0 (m); None at zero length.
-#[inline(always)]
-fn spring_force(m: &SpringModel, x: &[P3], v: &[V3], s: usize) -> Option<(V3, f64, f64)> {
+/// Spring `s` at positions `x`: its ends, its length (m) and the unit vector
+/// from its first end to its second; `None` for a spring of zero length.
+#[inline]
+pub(super) fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64, V3)> {
     let (a, b) = (m.a[s] as usize, m.b[s] as usize);
     let d = x[b] - x[a];
     let l = d.norm();
-    // Also false for NaN.
-    if l.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
-        return None;
-    }
-    let u = d * (1.0 / l);
+    (l > 0.0).then(|| (a, b, l, d * (1.0 / l)))
+}
+
+/// Spring `s`'s ends, its force on its first end (N), its stretch l - l0
+/// (m) and its rest length l0 (m); None at zero length.
+#[inline(always)]
+fn spring_force(m: &SpringModel, x: &[P3], v: &[V3], s: usize) -> Option<(usize, usize, V3, f64, f64)> {
+    let (a, b, l, u) = spring_axis(m, x, s)?;
     let l0 = m.rest_length[s];
     let stretch = l - l0;
     let f = m.k[s] * stretch + m.c[s] * (v[b] - v[a]).dot(&u);
-    Some((u * f, stretch, l0))
+    Some((a, b, u * f, stretch, l0))
 }
 
 /// The strain check of spring `s` (rest lengths are positive, so
@@ -161,7 +163,10 @@ pub(super) struct ForcePass {
     inc: Incidence,
     /// Per spring, its force on its first end (x, y, z, 0), N.
     per: Vec<[f64; 4]>,
+    /// The second half's watched springs.
     over_b: Vec<(u32, f64)>,
+    /// The second half's forces in the scatter fallback, N.
+    force_b: Vec<V3>,
 }
 
 impl ForcePass {
@@ -170,19 +175,13 @@ impl ForcePass {
         self.inc.springs = usize::MAX;
     }
 
-    /// Builds the per-point lists for `m` split at `half` now (else the
-    /// next [`ForcePass::run`] does).
-    pub(super) fn prepare(&mut self, m: &SpringModel, half: usize) {
-        self.inc.build(m, half);
-    }
-
     /// Sets `force` to the springs' forces (N), as if springs `0..half` were
     /// added to it from zero by [`scatter_pass`], springs `half..` to a
     /// second buffer from zero, and the two summed (with `half` >= the
     /// spring count: one sum); lists the watched springs in `over` and
     /// returns the largest strain, as [`scatter_pass`] does. The two halves
-    /// run on two threads if `parallel`. None, with `force` unspecified,
-    /// if a spring has zero length (the caller runs [`scatter_pass`]).
+    /// run on two threads if `parallel`. With a spring of zero length
+    /// (which the wide loop does not skip), by [`ForcePass::scatter`].
     pub(super) fn run(
         &mut self,
         on: Springs,
@@ -190,7 +189,7 @@ impl ForcePass {
         over: &mut Vec<(u32, f64)>,
         half: usize,
         parallel: bool,
-    ) -> Option<f64> {
+    ) -> f64 {
         if parallel && rayon::current_thread_index().is_none() {
             // From outside the pool, one hand-over to it for both phases:
             // a join from outside wakes the pool's threads each time.
@@ -212,7 +211,7 @@ impl ForcePass {
         let mut second = || evaluate(on, h, pb, over_b);
         let ((ea, ia), (eb, ib)) = if parallel { rayon::join(first, second) } else { (first(), second()) };
         if ia || ib {
-            return None;
+            return self.scatter(on, force, over, h);
         }
         over.extend_from_slice(over_b);
         let inc = &self.inc;
@@ -226,7 +225,28 @@ impl ForcePass {
             sum(fa, 0);
             sum(fb, n / 2);
         }
-        Some(ea.max(eb))
+        ea.max(eb)
+    }
+
+    /// What [`ForcePass::run`] computes, by [`scatter_pass`]: springs
+    /// `0..half` into `force` from zero, the rest into a second buffer
+    /// from zero, then added.
+    fn scatter(&mut self, on: Springs, force: &mut [V3], over: &mut Vec<(u32, f64)>, half: usize) -> f64 {
+        let (n, ns) = (on.m.points, on.m.a.len());
+        let half = half.min(ns);
+        force[..n].iter_mut().for_each(|f| *f = V3::zeros());
+        let ea = scatter_pass(on, 0..half, force, over);
+        if half == ns {
+            return ea;
+        }
+        self.force_b.clear();
+        self.force_b.resize(n, V3::zeros());
+        let eb = scatter_pass(on, half..ns, &mut self.force_b, &mut self.over_b);
+        for (f, g) in force.iter_mut().zip(&self.force_b) {
+            *f += g;
+        }
+        over.extend_from_slice(&self.over_b);
+        ea.max(eb)
     }
 }
 
@@ -254,7 +274,7 @@ fn evaluate_scalar(
     let Springs { m, x, v, watch } = on;
     for (j, out) in per.iter_mut().enumerate() {
         let s = first + j;
-        let Some((fu, stretch, l0)) = spring_force(m, x, v, s) else { return (best, true) };
+        let Some((_, _, fu, stretch, l0)) = spring_force(m, x, v, s) else { return (best, true) };
         *out = [fu.x, fu.y, fu.z, 0.0];
         if let Some(w) = watch {
             watch_one(m, s, stretch, l0, w, &mut best, over);
@@ -456,25 +476,8 @@ mod tests {
         let x: Vec<P3> = (0..points).map(|_| P3::new(r.next(), r.next(), r.next())).collect();
         let v: Vec<V3> =
             (0..points).map(|_| V3::new(r.next() - 0.5, r.next() - 0.5, r.next() - 0.5)).collect();
-        let mut m = SpringModel {
-            points,
-            outer: points,
-            mass: vec![1.0; points],
-            inv_mass: vec![1.0; points],
-            rest: x.clone(),
-            a: vec![],
-            b: vec![],
-            rest_length: vec![],
-            k: vec![],
-            c: vec![],
-            kind: vec![],
-            triangles: vec![],
-            outer_springs: 0,
-            surface: vec![true; points],
-            damping_ratio: 0.05,
-            terms: Default::default(),
-            mass_scaling: Default::default(),
-        };
+        let mut m = SpringModel::unconnected(vec![1.0; points], x.clone(), points);
+        m.damping_ratio = 0.05;
         for s in 0..springs {
             let a = (r.next() * points as f64) as u32 % points as u32;
             let b = match s % 7 {
@@ -533,7 +536,7 @@ mod tests {
                         let (f1, o1, b1) = reference(&m, &x, &v, half, watch);
                         let (mut f2, mut o2) = (vec![V3::zeros(); points], vec![]);
                         let on = Springs { m: &m, x: &x, v: &v, watch };
-                        let b2 = pass.run(on, &mut f2, &mut o2, half, parallel).expect("no zero length");
+                        let b2 = pass.run(on, &mut f2, &mut o2, half, parallel);
                         assert_eq!(bits(&f1), bits(&f2), "forces, seed {seed}, half {half}");
                         assert_eq!(o1, o2, "listed springs, seed {seed}, half {half}");
                         assert_eq!(b1.to_bits(), b2.to_bits(), "largest strain, seed {seed}");
@@ -555,16 +558,23 @@ mod tests {
         let mut pass = ForcePass::default();
         let mut f = vec![V3::zeros(); 100];
         let mut o = vec![];
-        pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false).unwrap();
+        pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false);
         // Re-pointed springs, then invalidated: the new ends are summed.
         for s in 0..900 {
             m.b[s] = (m.a[s] + 1 + (s as u32 % 97)) % 100;
         }
         pass.invalidate();
-        pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false).unwrap();
+        pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false);
         assert_eq!(bits(&f), bits(&reference(&m, &x, &v, 450, None).0));
+        // Springs of zero length (NaN in the wide loop): the scatter's bits,
+        // which skip them.
         let (m, x, v) = net(8, 100, 900, true);
-        assert!(pass.run(Springs { m: &m, x: &x, v: &v, watch: None }, &mut f, &mut o, 450, false).is_none());
+        assert!((0..900).any(|s| m.a[s] == m.b[s]), "a test net without a zero-length spring");
+        let watch = Some(StrainWatch { tension: 0.05, compression: 0.08 });
+        let b = pass.run(Springs { m: &m, x: &x, v: &v, watch }, &mut f, &mut o, 450, false);
+        let (f1, o1, b1) = reference(&m, &x, &v, 450, watch);
+        assert_eq!(bits(&f), bits(&f1));
+        assert_eq!((o, b.to_bits()), (o1, b1.to_bits()));
     }
 
     #[cfg(target_arch = "x86_64")]

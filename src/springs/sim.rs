@@ -20,7 +20,7 @@ use std::time::Instant;
 use serde::{Deserialize, Serialize};
 
 use super::model::{SpringError, SpringKind, SpringModel};
-use super::pass::{scatter_pass, ForcePass, Springs};
+use super::pass::{spring_axis, ForcePass, Springs};
 use super::region::{Region, RegionParams};
 use crate::geom::{P3, V3};
 
@@ -135,29 +135,9 @@ impl Obstacle {
     }
 }
 
-/// Spring `s` at positions `x`: its ends, its length (m) and the unit vector
-/// from its first end to its second; `None` for a spring of zero length.
-#[inline]
-fn spring_axis(m: &SpringModel, x: &[P3], s: usize) -> Option<(usize, usize, f64, V3)> {
-    let (a, b) = (m.a[s] as usize, m.b[s] as usize);
-    let d = x[b] - x[a];
-    let l = d.norm();
-    (l > 0.0).then(|| (a, b, l, d * (1.0 / l)))
-}
-
 /// Models with fewer springs run their force pass on one thread (the
 /// fork-join would cost more than it saves).
 const PARALLEL_SPRINGS: usize = 4096;
-
-/// The first spring of the force pass's second half for `springs` springs
-/// (usize::MAX: one half).
-fn pass_half(springs: usize) -> usize {
-    if springs >= PARALLEL_SPRINGS {
-        springs / 2
-    } else {
-        usize::MAX
-    }
-}
 
 /// Fraction of impulse `imp` that falls in the substep [t, t + h).
 #[inline]
@@ -434,20 +414,15 @@ pub struct Simulator {
     impulse_weights: Vec<Option<ImpulseCache>>,
     /// The second half of the springs' forces (two-thread force pass), N.
     force_b: Vec<V3>,
-    /// The watched springs of the second half.
-    over_b: Vec<(u32, f64)>,
     /// The spring force pass and its per-point lists.
     pass: ForcePass,
 }
 
 impl Simulator {
-    /// At rest. Builds what the first step needs (the force pass's
-    /// per-point lists), so that copies of a prepared simulator share it.
+    /// At rest.
     pub fn new(model: SpringModel, integrator: Integrator) -> Simulator {
         let state = State::at_rest(&model);
         let n = model.points;
-        let mut pass = ForcePass::default();
-        pass.prepare(&model, pass_half(model.a.len()));
         Simulator {
             last_finite: state.clone(),
             state,
@@ -468,8 +443,7 @@ impl Simulator {
             region: None,
             impulse_weights: vec![],
             force_b: vec![],
-            over_b: vec![],
-            pass,
+            pass: ForcePass::default(),
         }
     }
 
@@ -771,7 +745,6 @@ impl Simulator {
             watched_max_strain,
             spring_evaluations,
             force_b,
-            over_b,
             pass,
             ..
         } = self;
@@ -853,32 +826,13 @@ impl Simulator {
         // the thread count.
         let watch = *strain_watch;
         let ns = m.a.len();
-        let half = pass_half(ns);
+        let half = if ns >= PARALLEL_SPRINGS { ns / 2 } else { usize::MAX };
         // On one thread, one after the other: a join from outside a pool
         // hands the work to the pool's thread and back, at a cost of a few
         // microseconds a step.
         let parallel = half != usize::MAX && rayon::current_num_threads() > 1;
         let on = Springs { m, x, v, watch };
-        let best = match pass.run(on, force, over, half, parallel) {
-            Some(best) => best,
-            // A spring of zero length: the scatter pass skips it.
-            None if half != usize::MAX => {
-                force.iter_mut().for_each(|f| *f = V3::zeros());
-                let ea = scatter_pass(on, 0..half, force, over);
-                force_b.clear();
-                force_b.resize(m.points, V3::zeros());
-                let eb = scatter_pass(on, half..ns, force_b, over_b);
-                for (f, g) in force.iter_mut().zip(force_b.iter()) {
-                    *f += g;
-                }
-                over.extend_from_slice(over_b);
-                ea.max(eb)
-            }
-            None => {
-                force.iter_mut().for_each(|f| *f = V3::zeros());
-                scatter_pass(on, 0..ns, force, over)
-            }
-        };
+        let best = pass.run(on, force, over, half, parallel);
         if watch.is_some() {
             *watched_max_strain = best;
         }
