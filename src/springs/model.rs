@@ -31,7 +31,11 @@
 use serde::{Deserialize, Serialize};
 
 use super::terms::{TermParams, Terms};
-use crate::{config::Material, geom::P3, shell::Shell};
+use crate::{
+    config::Material,
+    geom::{P3, V3},
+    shell::Shell,
+};
 
 /// How many layers of springs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Serialize, Default)]
@@ -516,23 +520,74 @@ impl SpringModel {
         self.mass.iter().sum()
     }
 
-    /// Per point: the stiffness (N/m) and damping (N*s/m) of every spring
-    /// and term at it, summed (the rows of K and D in Gershgorin's bound).
+    /// Per point i: half the largest eigenvalue of a 3x3 block B_i (N/m)
+    /// such that x^T K x <= sum_i x_i^T B_i x_i for every displacement x;
+    /// and the damping (N*s/m) of every spring and term at it, summed. A spring s adds
+    /// 2 k_s u u^T at each end (u its rest direction: (u.(x_a - x_b))^2 <=
+    /// 2 (u.x_a)^2 + 2 (u.x_b)^2), a term k C^2 / 2 adds k |g_i| sum_j |g_j|
+    /// g_i g_i^T / |g_i|^2 at its point i (g = dC/dx at rest; Cauchy-Schwarz).
+    /// So omega_max^2 <= max_i 2 (this) / m_i. The trace of B_i is twice
+    /// Gershgorin's row sum; its largest eigenvalue is smaller by the
+    /// spread of the springs' directions at the point (a point's springs
+    /// do not all pull one way). The damping is bounded by its plain row
+    /// sums (half the trace of its block: larger, so conservative, and one
+    /// eigenvalue per point fewer).
     fn row_sums(&self) -> (Vec<f64>, Vec<f64>) {
-        let mut k = vec![0.0; self.points];
+        self.row_sums_at(None)
+    }
+
+    /// [`Self::row_sums`] at the points flagged in `only` (all: `None`);
+    /// the others are left 0. It visits only the springs and terms at a
+    /// flagged point, so an update after a few splits is cheap.
+    fn row_sums_at(&self, only: Option<&[bool]>) -> (Vec<f64>, Vec<f64>) {
+        let flagged = |p: usize| only.is_none_or(|f| f[p]);
+        let mut kb = vec![[0.0; 6]; self.points];
         let mut c = vec![0.0; self.points];
         for s in 0..self.a.len() {
-            for p in [self.a[s] as usize, self.b[s] as usize] {
-                k[p] += self.k[s];
-                c[p] += self.c[s];
+            let (a, b) = (self.a[s] as usize, self.b[s] as usize);
+            if !(flagged(a) || flagged(b)) {
+                continue;
+            }
+            let d = self.rest[b] - self.rest[a];
+            let l = d.norm();
+            let outer = if l > 0.0 { sym_outer(&(d / l)) } else { [1.0, 1.0, 1.0, 0.0, 0.0, 0.0] };
+            for p in [a, b] {
+                if flagged(p) {
+                    sym_add(&mut kb[p], &outer, 2.0 * self.k[s]);
+                    c[p] += self.c[s];
+                }
             }
         }
-        self.terms.add_row_sums(&self.rest, &mut k, &mut c);
+        self.terms.add_bound_blocks(&self.rest, &mut kb, &mut c, only);
+        let k = (0..self.points)
+            .map(|p| if flagged(p) { 0.5 * sym_max_eigenvalue(&kb[p]) } else { 0.0 })
+            .collect();
         (k, c)
     }
 
+    /// The stable step of each point flagged in `only` (all: `None`), s,
+    /// written into `limits` (resized to the points; infinite for a point
+    /// no spring or term holds). See [`Self::critical_dt`].
+    pub fn point_limits(&self, only: Option<&[bool]>, limits: &mut Vec<f64>) {
+        let (k, c) = self.row_sums_at(only);
+        limits.resize(self.points, f64::INFINITY);
+        for i in 0..self.points {
+            if only.is_some_and(|f| !f[i]) {
+                continue;
+            }
+            limits[i] = if k[i] > 0.0 {
+                let w = (2.0 * k[i] * self.inv_mass[i]).sqrt();
+                let zeta = c[i] * self.inv_mass[i] / w;
+                2.0 / w * ((1.0 + zeta * zeta).sqrt() - zeta)
+            } else {
+                f64::INFINITY
+            };
+        }
+    }
+
     /// Upper bound on the highest angular frequency of the undamped system,
-    /// rad/s (Gershgorin on M^-1 K: omega^2 <= max_i 2 sum_{s at i} k_s / m_i).
+    /// rad/s: omega^2 <= max_i 2 k_i / m_i with k_i from the point's block
+    /// bound (see `row_sums`).
     pub fn omega_max(&self) -> f64 {
         let (sum, _) = self.row_sums();
         sum.iter().zip(&self.inv_mass).map(|(k, im)| 2.0 * k * im).fold(0.0, f64::max).sqrt()
@@ -541,19 +596,13 @@ impl SpringModel {
     /// Largest stable time step of symplectic Euler, s. For a damped
     /// oscillator x'' + 2 zeta omega x' + omega^2 x = 0 the method is stable
     /// for h omega <= 2 (sqrt(1 + zeta^2) - zeta) (2 / omega undamped; 74% of
-    /// that at zeta = 0.3). Per point, omega_i^2 = 2 sum k / m_i and
-    /// 2 zeta_i omega_i = 2 sum c / m_i (Gershgorin bounds of M^-1 K and
-    /// M^-1 C); the smallest step over the points.
+    /// that at zeta = 0.3). Per point, omega_i^2 = 2 k_i / m_i and
+    /// 2 zeta_i omega_i = 2 c_i / m_i (the block bounds of M^-1 K and
+    /// M^-1 D, `row_sums`); the smallest step over the points.
     pub fn critical_dt(&self) -> f64 {
-        let (k, c) = self.row_sums();
-        (0..self.points)
-            .filter(|&i| k[i] > 0.0)
-            .map(|i| {
-                let w = (2.0 * k[i] * self.inv_mass[i]).sqrt();
-                let zeta = c[i] * self.inv_mass[i] / w;
-                2.0 / w * ((1.0 + zeta * zeta).sqrt() - zeta)
-            })
-            .fold(f64::INFINITY, f64::min)
+        let mut limits = vec![];
+        self.point_limits(None, &mut limits);
+        limits.into_iter().fold(f64::INFINITY, f64::min)
     }
 }
 
@@ -632,4 +681,170 @@ pub fn choose_layers(shell: &Shell, brittle: bool) -> LayerChoice {
         (Layers::Two, format!("brittle but only {pct:.0}% curved in two directions: one layer would crumple"))
     };
     LayerChoice { layers, curved_fraction, reason }
+}
+
+/// The symmetric matrix u u^T as (xx, yy, zz, xy, xz, yz).
+pub(crate) fn sym_outer(u: &V3) -> [f64; 6] {
+    [u.x * u.x, u.y * u.y, u.z * u.z, u.x * u.y, u.x * u.z, u.y * u.z]
+}
+
+/// m += w s, symmetric 3x3 matrices as (xx, yy, zz, xy, xz, yz).
+pub(crate) fn sym_add(m: &mut [f64; 6], s: &[f64; 6], w: f64) {
+    for (a, b) in m.iter_mut().zip(s) {
+        *a += w * b;
+    }
+}
+
+/// An upper bound on the largest eigenvalue of a symmetric positive
+/// semi-definite 3x3 matrix given as (xx, yy, zz, xy, xz, yz), within
+/// about 1e-6 of it for a simple largest eigenvalue (up to 0.4% above it
+/// for a double one), and never above its trace or its largest absolute
+/// row sum (times 1 + 1e-6). Newton's method on the characteristic polynomial from that start:
+/// right of the largest root the cubic is increasing and convex, so every
+/// iterate stays an upper bound (no trigonometry: this runs for every
+/// point whenever fracture changes the model).
+pub(crate) fn sym_max_eigenvalue(m: &[f64; 6]) -> f64 {
+    let [a, b, c, d, e, f] = *m;
+    let trace = a + b + c;
+    let rows =
+        (a.abs() + d.abs() + e.abs()).max(b.abs() + d.abs() + f.abs()).max(c.abs() + e.abs() + f.abs());
+    let mut x = trace.min(rows);
+    if x.is_nan() || x <= 0.0 {
+        return 0.0;
+    }
+    // det(x I - M) = x^3 - trace x^2 + c2 x - det.
+    let c2 = a * b + a * c + b * c - d * d - e * e - f * f;
+    let det = a * (b * c - f * f) - d * (d * c - f * e) + e * (d * f - b * e);
+    for _ in 0..8 {
+        let p = ((x - trace) * x + c2) * x - det;
+        let dp = (3.0 * x - 2.0 * trace) * x + c2;
+        if p.is_nan() || dp.is_nan() || p <= 0.0 || dp <= 0.0 {
+            break;
+        }
+        let next = x - p / dp;
+        if next >= x * (1.0 - 1e-7) {
+            x = next;
+            break;
+        }
+        x = next;
+    }
+    // Near a double root (a point whose springs spread evenly in a plane)
+    // the rounding of the cubic can let a step end up to about 1e-8 below
+    // the root: pad it.
+    x * (1.0 + 1e-6)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geom::testing::XorShift;
+    use nalgebra::{DMatrix, Matrix3, SymmetricEigen};
+
+    fn full(m: &[f64; 6]) -> Matrix3<f64> {
+        Matrix3::new(m[0], m[3], m[4], m[3], m[1], m[5], m[4], m[5], m[2])
+    }
+
+    /// The closed-form bound is an upper bound of the largest eigenvalue,
+    /// tight for simple ones, at most 0.4% above for double ones, on sums
+    /// of random rank-one blocks and on the degenerate cases of a shell
+    /// point (springs evenly in a plane; all along one line).
+    #[test]
+    fn block_eigenvalue_bound_is_tight_and_above() {
+        let mut rng = XorShift(7);
+        let mut cases: Vec<[f64; 6]> = vec![
+            [3.0, 3.0, 0.0, 0.0, 0.0, 0.0],
+            [2.0, 2.0, 2.0, 0.0, 0.0, 0.0],
+            sym_outer(&V3::new(1.0, 2.0, 2.0).normalize()),
+            [0.0; 6],
+        ];
+        for _ in 0..2000 {
+            let mut m = [0.0; 6];
+            for _ in 0..1 + (rng.unit() * 12.0) as usize {
+                let u = V3::new(rng.unit() - 0.5, rng.unit() - 0.5, rng.unit() - 0.5);
+                if u.norm() > 1e-3 {
+                    sym_add(&mut m, &sym_outer(&u.normalize()), 1e3 * rng.unit());
+                }
+            }
+            cases.push(m);
+        }
+        for m in &cases {
+            let exact = SymmetricEigen::new(full(m)).eigenvalues.max();
+            let bound = sym_max_eigenvalue(m);
+            let scale = exact.abs().max(1e-300);
+            assert!(bound >= exact - 1e-12 * scale, "{m:?}: {bound} below {exact}");
+            assert!(bound <= exact * 1.004 + 1e-12, "{m:?}: {bound} far above {exact}");
+            assert!(bound <= (m[0] + m[1] + m[2]) * (1.0 + 1e-6) + 1e-300);
+        }
+    }
+
+    /// omega_max from the block bound is at least the highest angular
+    /// frequency of M^-1 K (dense eigenvalues of a random spring net), and
+    /// at most Gershgorin's row-sum bound.
+    #[test]
+    fn block_bound_holds_on_a_spring_net() {
+        let mut rng = XorShift(11);
+        for _ in 0..20 {
+            let n = 8;
+            let rest: Vec<P3> = (0..n).map(|_| P3::new(rng.unit(), rng.unit(), rng.unit())).collect();
+            let (mut a, mut b, mut k) = (vec![], vec![], vec![]);
+            for i in 0..n as u32 {
+                for j in i + 1..n as u32 {
+                    if rng.unit() < 0.6 {
+                        a.push(i);
+                        b.push(j);
+                        k.push(1.0 + 100.0 * rng.unit());
+                    }
+                }
+            }
+            let mass: Vec<f64> = (0..n).map(|_| 0.5 + rng.unit()).collect();
+            let ns = a.len();
+            let model = SpringModel {
+                points: n,
+                outer: n,
+                inv_mass: mass.iter().map(|m| 1.0 / m).collect(),
+                mass: mass.clone(),
+                rest_length: (0..ns).map(|s| (rest[b[s] as usize] - rest[a[s] as usize]).norm()).collect(),
+                rest: rest.clone(),
+                c: vec![0.0; ns],
+                kind: vec![SpringKind::Outer; ns],
+                a: a.clone(),
+                b: b.clone(),
+                k: k.clone(),
+                triangles: vec![],
+                outer_springs: ns,
+                surface: vec![true; n],
+                damping_ratio: 0.0,
+                terms: Default::default(),
+                mass_scaling: Default::default(),
+            };
+            let mut kk = DMatrix::<f64>::zeros(3 * n, 3 * n);
+            let mut gersh = vec![0.0; n];
+            for s in 0..ns {
+                let (i, j) = (a[s] as usize, b[s] as usize);
+                let u = (rest[j] - rest[i]).normalize();
+                let block = u * u.transpose() * k[s];
+                for (p, q, sign) in [(i, i, 1.0), (j, j, 1.0), (i, j, -1.0), (j, i, -1.0)] {
+                    for r in 0..3 {
+                        for c in 0..3 {
+                            kk[(3 * p + r, 3 * q + c)] += sign * block[(r, c)];
+                        }
+                    }
+                }
+                gersh[i] += k[s];
+                gersh[j] += k[s];
+            }
+            // M^-1/2 K M^-1/2: symmetric, the same eigenvalues as M^-1 K.
+            let mut sym = kk.clone();
+            for p in 0..3 * n {
+                for q in 0..3 * n {
+                    sym[(p, q)] /= (mass[p / 3] * mass[q / 3]).sqrt();
+                }
+            }
+            let lambda = SymmetricEigen::new(sym).eigenvalues.max();
+            let omega = model.omega_max();
+            let g = (0..n).map(|i| 2.0 * gersh[i] / mass[i]).fold(0.0, f64::max).sqrt();
+            assert!(omega * omega >= lambda * (1.0 - 1e-12), "{omega}^2 below {lambda}");
+            assert!(omega <= g * (1.0 + 1e-6), "{omega} above Gershgorin's {g}");
+        }
+    }
 }

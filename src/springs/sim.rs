@@ -370,6 +370,71 @@ pub struct StepReport {
     pub max_strain_spring: usize,
 }
 
+/// Per-point stable steps (s) and a copy of the model data they depend on.
+#[derive(Debug, Clone, Default)]
+struct Limits {
+    limit: Vec<f64>,
+    a: Vec<u32>,
+    b: Vec<u32>,
+    k: Vec<f64>,
+    c: Vec<f64>,
+    mass: Vec<f64>,
+    rest: Vec<P3>,
+}
+
+impl Limits {
+    /// Flags the points whose limit `m`'s changes since the copy can move
+    /// (new points, changed masses and rest positions, both the old and
+    /// the new ends of changed, new or removed springs), and updates the copy.
+    fn changed(&mut self, m: &SpringModel, flags: &mut [bool]) {
+        self.mass.truncate(m.points);
+        self.rest.truncate(m.points);
+        for i in 0..m.points {
+            if i >= self.mass.len() {
+                self.mass.push(m.mass[i]);
+                self.rest.push(m.rest[i]);
+            } else if m.mass[i] != self.mass[i] || m.rest[i] != self.rest[i] {
+                (self.mass[i], self.rest[i]) = (m.mass[i], m.rest[i]);
+            } else {
+                continue;
+            }
+            flags[i] = true;
+        }
+        let old = self.a.len();
+        for s in old.min(m.a.len())..old {
+            for p in [self.a[s], self.b[s]] {
+                if let Some(f) = flags.get_mut(p as usize) {
+                    *f = true;
+                }
+            }
+        }
+        self.a.truncate(m.a.len());
+        self.b.truncate(m.a.len());
+        self.k.truncate(m.a.len());
+        self.c.truncate(m.a.len());
+        for s in 0..m.a.len() {
+            let (a, b, k, c) = (m.a[s], m.b[s], m.k[s], m.c[s]);
+            if s >= old {
+                self.a.push(a);
+                self.b.push(b);
+                self.k.push(k);
+                self.c.push(c);
+            } else if a != self.a[s] || b != self.b[s] || k != self.k[s] || c != self.c[s] {
+                for p in [self.a[s], self.b[s]] {
+                    if let Some(f) = flags.get_mut(p as usize) {
+                        *f = true;
+                    }
+                }
+                (self.a[s], self.b[s], self.k[s], self.c[s]) = (a, b, k, c);
+            } else {
+                continue;
+            }
+            flags[a as usize] = true;
+            flags[b as usize] = true;
+        }
+    }
+}
+
 /// A running simulation.
 #[derive(Debug, Clone)]
 pub struct Simulator {
@@ -403,6 +468,9 @@ pub struct Simulator {
     /// The model's damped stability limit, s (cached; reset by
     /// [`Simulator::topology_changed`]).
     critical: Option<f64>,
+    /// Per-point limits and what they were computed from, so that after a
+    /// fracture pass only the points it touched are computed again.
+    limits: Option<Limits>,
     last_finite: State,
     warm: Vec<V3>,
     force: Vec<V3>,
@@ -437,6 +505,7 @@ impl Simulator {
             over: vec![],
             watched_max_strain: f64::NEG_INFINITY,
             critical: None,
+            limits: None,
             warm: vec![V3::zeros(); n],
             force: vec![V3::zeros(); n],
             external: vec![V3::zeros(); n],
@@ -519,9 +588,37 @@ impl Simulator {
         }
     }
 
-    /// The model's damped stability limit of symplectic Euler, s (cached).
+    /// The model's damped stability limit of symplectic Euler, s (cached):
+    /// [`SpringModel::critical_dt`], kept per point. After a change of the
+    /// model only the points whose mass or rest position changed, the ends
+    /// of springs that changed, and the points of terms at any of those
+    /// are computed again: the same values as a full computation (checked
+    /// after every fracture pass in tests/it/fracture.rs). A term that a
+    /// split removed could only leave a point's limit below the full one,
+    /// never above it.
     pub fn critical_dt(&mut self) -> f64 {
-        *self.critical.get_or_insert_with(|| self.model.critical_dt())
+        if let Some(c) = self.critical {
+            return c;
+        }
+        let m = &self.model;
+        let l = match &mut self.limits {
+            Some(l) if l.limit.len() <= m.points => {
+                let mut flags = vec![false; m.points];
+                l.changed(m, &mut flags);
+                m.terms.spread_flags(&mut flags);
+                m.point_limits(Some(&flags), &mut l.limit);
+                l
+            }
+            _ => {
+                let mut l = Limits::default();
+                l.changed(m, &mut vec![false; m.points]);
+                m.point_limits(None, &mut l.limit);
+                self.limits.insert(l)
+            }
+        };
+        let c = l.limit.iter().copied().fold(f64::INFINITY, f64::min);
+        self.critical = Some(c);
+        c
     }
 
     /// Advances by `dt` seconds under `loads`.

@@ -263,30 +263,54 @@ impl Terms {
         a + v
     }
 
-    /// Adds each term's share to the per-point Gershgorin sums of the
-    /// stiffness (`k`, N/m) and damping (`c`, N*s/m) matrices at the rest
-    /// positions: the Hessian of k C^2 / 2 at rest is k g g^T (g = dC/dx),
-    /// whose row block i has norm sum at most k |g_i| sum_j |g_j|.
-    pub fn add_row_sums(&self, rest: &[P3], k: &mut [f64], c: &mut [f64]) {
+    /// Adds each term's share to the per-point block bounds of the stiffness
+    /// matrix (`k`, N/m, symmetric 3x3 as xx, yy, zz, xy, xz, yz; see
+    /// `SpringModel::row_sums`) and to the damping row sums (`c`, N*s/m) at
+    /// the rest positions: the Hessian of k C^2 / 2 at rest is k g g^T
+    /// (g = dC/dx), and by Cauchy-Schwarz
+    /// (sum_i g_i.x_i)^2 <= sum_i (sum_j |g_j|) |g_i| (g_i.x_i / |g_i|)^2,
+    /// so point i gets k |g_i| sum_j |g_j| times g_i g_i^T / |g_i|^2 (half
+    /// its trace for the damping, as a spring's row sum counts).
+    /// Only the points flagged in `only` get their shares (all: `None`);
+    /// terms without a flagged point are skipped.
+    pub fn add_bound_blocks(&self, rest: &[P3], k: &mut [[f64; 6]], c: &mut [f64], only: Option<&[bool]>) {
+        use super::model::{sym_add, sym_outer};
+        let flagged = |q: u32| only.is_none_or(|f| f[q as usize]);
         let mut add = |p: &[u32], g: &[V3], tk: f64, tc: f64| {
             let total: f64 = g.iter().map(|g| g.norm()).sum();
             for (i, &q) in p.iter().enumerate() {
-                // The Gershgorin bound of the springs counts 2 k per spring
-                // (diagonal plus off-diagonal); halve to stay in that form.
-                k[q as usize] += 0.5 * tk * g[i].norm() * total;
-                c[q as usize] += 0.5 * tc * g[i].norm() * total;
+                let n = g[i].norm();
+                if n > 0.0 && flagged(q) {
+                    let outer = sym_outer(&(g[i] / n));
+                    sym_add(&mut k[q as usize], &outer, tk * n * total);
+                    c[q as usize] += 0.5 * tc * n * total;
+                }
             }
         };
-        for t in &self.areas {
+        for t in self.areas.iter().filter(|t| t.p.iter().any(|&q| flagged(q))) {
             if let Some((_, g)) = area_gradient(t.p.map(|i| rest[i as usize])) {
                 let g = g.map(|g| g / t.rest);
                 add(&t.p, &g, t.k, t.c);
             }
         }
-        for t in &self.volumes {
+        for t in self.volumes.iter().filter(|t| t.p.iter().any(|&q| flagged(q))) {
             let (_, g) = volume_gradient(t.p.map(|i| rest[i as usize]));
             let g = g.map(|g| g / t.rest);
             add(&t.p, &g, t.k, t.c);
+        }
+    }
+
+    /// Flags, in `flags`, every point of a term that has a point flagged
+    /// already (a term's stiffness and damping follow its points' masses).
+    pub fn spread_flags(&self, flags: &mut [bool]) {
+        let mut more = vec![];
+        for p in self.areas.iter().map(|t| &t.p[..]).chain(self.volumes.iter().map(|t| &t.p[..])) {
+            if p.iter().any(|&q| flags[q as usize]) {
+                more.extend_from_slice(p);
+            }
+        }
+        for q in more {
+            flags[q as usize] = true;
         }
     }
 

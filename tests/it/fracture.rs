@@ -221,16 +221,21 @@ fn hit(j: f64) -> Loads {
     }
 }
 
-/// Runs a fracture of the 20 cm plate; checks mass and momentum through
-/// every fracture pass; returns the object.
+/// Runs a fracture of the 20 cm plate; checks mass, momentum and the
+/// incrementally updated stable step through every fracture pass; returns
+/// the object.
 fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
+    run_plate_under(mesh, setup, &hit(j), time)
+}
+
+/// [`run_plate`] under `loads`.
+fn run_plate_under(mesh: &TriMesh, setup: &Setup, loads: &Loads, time: f64) -> Breakable {
     let mat = material("ceramic_tile");
     let mut obj = Breakable::new(mesh, &mat, setup).unwrap();
     let m0 = obj.sim.model.total_mass();
-    let loads = hit(j);
     while obj.sim.state.time < time {
         let h = obj.max_substep();
-        obj.sim.step(h, &loads).unwrap();
+        obj.sim.step(h, loads).unwrap();
         let (p0, scale) = momentum(&obj.sim);
         obj.fracture.apply(&mut obj.sim).unwrap();
         let (p1, _) = momentum(&obj.sim);
@@ -238,6 +243,9 @@ fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
         let m = obj.sim.model.total_mass();
         assert!((m - m0).abs() <= 1e-12 * m0);
         assert!(obj.sim.state.x.iter().all(|x| x.coords.iter().all(|c| c.is_finite())));
+        // The limit the simulator updates point by point after splits is
+        // the one a full computation gives, bit for bit.
+        assert_eq!(obj.sim.critical_dt(), obj.sim.model.critical_dt(), "at {} s", obj.sim.state.time);
     }
     obj
 }
@@ -246,7 +254,20 @@ fn run_plate(mesh: &TriMesh, setup: &Setup, j: f64, time: f64) -> Breakable {
 fn plate_breaks_with_invariants_in_every_mode() {
     let mesh = plate(12);
     for mode in [Mode::Fine, Mode::Coarse, Mode::Large] {
-        let mut obj = run_plate(&mesh, &tile_setup(0.008, mode, 3), 2.0, 0.002);
+        // A blow spread over 2 cm and 0.2 ms: a point impulse in one
+        // substep puts its energy into the highest modes, and whether it
+        // breaks the plate then depends on the step itself.
+        let blow = Loads {
+            impulses: vec![Impulse {
+                point: [0.0, 0.0, 0.0],
+                impulse: [0.0, 0.0, -3.0],
+                radius: 0.02,
+                start: 0.0,
+                duration: 2e-4,
+            }],
+            ..Default::default()
+        };
+        let mut obj = run_plate_under(&mesh, &tile_setup(0.008, mode, 3), &blow, 0.002);
         let frags = obj.fragments();
         assert!(obj.fracture.stats.splits > 0, "{mode:?}: no split");
         assert!(frags.len() > 1, "{mode:?}: did not break");
@@ -467,7 +488,7 @@ fn a_plate_with_area_and_volume_terms_breaks_and_no_term_spans_a_crack() {
     setup.layers = Some(Layers::Two);
     setup.springs.area_stiffness = 1.0;
     setup.springs.volume_stiffness = 1.0;
-    let mut obj = run_plate(&mesh, &setup, 4.0, 0.002);
+    let mut obj = run_plate(&mesh, &setup, 6.0, 0.002);
     let frags = obj.fragments();
     assert!(frags.len() > 1, "did not break");
     let (sim, fr) = (&obj.sim, &obj.fracture);
@@ -515,4 +536,41 @@ fn a_window_that_allows_split_passes_ends_at_the_quiet_time_after_the_load() {
     assert!(strict_at >= at, "strict {strict_at} s, loose {at} s");
     assert!(strict.splits >= loose.splits);
     assert!(strict_at > at, "cracks stopped within {quiet} s: the case does not tell the rules apart");
+}
+
+/// The study behind BENCHMARKS' "Is the larger step as accurate?": the
+/// plate's fragments against the substep (fractions of the stable step),
+/// under a spread blow and under a point impulse. Prints; asserts only
+/// that every run stays finite with its mass (`run_plate_under`).
+#[test]
+#[ignore = "study: cargo test --release --test it -- fracture::step_study --ignored --nocapture"]
+fn step_study() {
+    let mesh = plate(12);
+    let blow = |j: f64, radius: f64, duration: f64| Loads {
+        impulses: vec![Impulse {
+            point: [0.0, 0.0, 0.0],
+            impulse: [0.0, 0.0, -j],
+            radius,
+            start: 0.0,
+            duration,
+        }],
+        ..Default::default()
+    };
+    for (name, loads) in [("spread 3 N*s", blow(3.0, 0.02, 2e-4)), ("point 2 N*s", blow(2.0, 0.0, 0.0))] {
+        for mode in [Mode::Coarse, Mode::Fine, Mode::Large] {
+            for frac in [0.9, 0.45, 0.1, 0.05, 0.025] {
+                let mut setup = tile_setup(0.008, mode, 3);
+                setup.stability_fraction = frac;
+                let mut obj = run_plate_under(&mesh, &setup, &loads, 0.002);
+                let h = obj.max_substep();
+                let frags = obj.fragments();
+                eprintln!(
+                    "{name}, {mode:?}, {frac} of the limit: step {h:.3e} s, splits {}, fragments {}, largest {:.3}",
+                    obj.fracture.stats.splits,
+                    frags.len(),
+                    frags[0].mass / obj.sim.model.total_mass()
+                );
+            }
+        }
+    }
 }

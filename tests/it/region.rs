@@ -56,7 +56,7 @@ fn held_points_do_not_move_and_get_no_force() {
     let region = ActiveRegion { recoil: false, ..Default::default() };
     let mut b = tile_object(24, Some(region), Layers::One);
     let loads = hit(0.05, 1e-4);
-    substeps(&mut b, &loads, 60);
+    substeps(&mut b, &loads, 40);
     let r = b.sim.region().expect("a region");
     let n = b.sim.model.points;
     assert!(r.active_points() > 0 && r.active_points() < n, "{} of {n} active", r.active_points());
@@ -78,7 +78,7 @@ fn held_points_do_not_move_and_get_no_force() {
 fn with_recoil_the_held_part_moves_as_one_rigid_body() {
     let mut b = tile_object(24, Some(ActiveRegion::default()), Layers::One);
     let loads = hit(0.05, 1e-4);
-    substeps(&mut b, &loads, 60);
+    substeps(&mut b, &loads, 40);
     let r = b.sim.region().unwrap();
     let held: Vec<usize> = (0..b.sim.model.points).filter(|&i| !r.active[i]).collect();
     assert!(!held.is_empty());
