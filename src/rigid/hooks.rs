@@ -17,7 +17,10 @@
 //! [`RigidParams::contact_recycle_distance`]) remove most of the sinking
 //! for every body, and with them the rule made it worse over four tile
 //! hits (716 fragment-steps inside the table against 1,127;
-//! BENCHMARKS.md, "Fragments inside the table").
+//! BENCHMARKS.md, "Fragments inside the table"). Most of what remained
+//! was not softness but geometry: parry's contact polygon of a hull
+//! (fixed in vendor/parry3d-f64) and spinning bodies' far ends
+//! ([`RigidParams::max_spin_substeps`]).
 //!
 //! [`RigidParams::debris_mass_ratio`]: super::RigidParams::debris_mass_ratio
 //! [`RigidParams::static_contact_frequency`]: super::RigidParams::static_contact_frequency

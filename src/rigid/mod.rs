@@ -160,6 +160,19 @@ pub struct RigidParams {
     pub length_unit: f64,
     /// Solver iterations (substeps) per step (default 4).
     pub solver_iterations: usize,
+    /// Most collision substeps of one step for spinning bodies (default 8;
+    /// 1: never). rapier's contacts are speculative: points are found only
+    /// where two shapes are within the contact prediction distance (2 mm
+    /// at the default length unit) at the start of a step, and its CCD
+    /// skips pairs already touching. A fragment touching the table while it
+    /// spins swings its far end |w| r dt into the table with no contact
+    /// there (measured: a 29 g, 8.6 cm tile piece at 53 rad/s went 13 mm
+    /// into the top in one 1/240 s step). So a step in which a body
+    /// touching the fixed scene swings its farthest point further than
+    /// twice the prediction distance is split into as many equal substeps
+    /// as that takes, each with its own collision detection, up to this
+    /// many.
+    pub max_spin_substeps: usize,
     /// Penetration depth, m, above which two fragments of one hit that
     /// start inside each other (their convex colliders fill each other's
     /// notches along the crack) do not collide with each other until their
@@ -194,12 +207,15 @@ pub struct RigidParams {
     pub static_contact_frequency: f64,
     /// Largest drift of a contact pair since its last full update, m,
     /// below which rapier keeps the pair's contact points instead of
-    /// recomputing them (default 0: always recomputed). rapier's own
-    /// default, 5 mm at this length unit, let a resting 10 g tile piece
-    /// sink 4-5 mm into the table on stale contact points; at 0.5-5 mm one
-    /// piece of four tile blows lay more than 1 mm inside the table for 55
-    /// steps, against 18 at 0. Never recycling costs a 1,000-fragment pile
-    /// about a third of its rate (BENCHMARKS.md).
+    /// recomputing them (default 0.001; 0: always recomputed). With stock
+    /// parry, recycling let resting pieces sink on stale contact points
+    /// (rapier's own 5 mm: a 10 g tile piece 4-5 mm into the table; at
+    /// 0.5-5 mm one piece of four tile blows lay more than 1 mm inside for
+    /// 55 steps, against 18 at 0). With parry's contact polygon fixed
+    /// (vendor/README.md) and spin substeps, four tile blows leave 85
+    /// fragment-steps inside at 1 mm (longest 12) against 99 at 0 (longest
+    /// 7), and the 1,000-pebble pile runs 48-49 steps/s against 30-32
+    /// (BENCHMARKS.md, "parry's contact polygon and spinning chips").
     pub contact_recycle_distance: f64,
 }
 
@@ -231,11 +247,12 @@ impl Default for RigidParams {
             impact_speed: 0.5,
             length_unit: 0.1,
             solver_iterations: 4,
+            max_spin_substeps: 8,
             sibling_overlap: 0.0005,
             debris_mass_ratio: None,
             energy_guard: true,
             static_contact_frequency: 120.0,
-            contact_recycle_distance: 0.0,
+            contact_recycle_distance: 0.001,
         }
     }
 }
@@ -306,6 +323,11 @@ impl RigidParams {
         }
         if !(self.length_unit.is_finite() && self.length_unit > 0.0) {
             return bad("length_unit", self.length_unit, "must be finite and positive (m)");
+        }
+        if self.max_spin_substeps == 0 {
+            return Err(RigidError::Params(
+                "max_spin_substeps = 0: must be at least 1 (1: never split)".into(),
+            ));
         }
         if self.solver_iterations == 0 {
             return Err(RigidError::Params("solver_iterations = 0: must be at least 1".into()));
@@ -531,6 +553,9 @@ pub struct RigidStepReport {
     /// (their first), and released from colliding until apart
     /// ([`RigidParams::sibling_overlap`]).
     pub sibling_overlaps: usize,
+    /// Collision substeps the step ran as (1 unless a body touching the
+    /// fixed scene spun fast: [`RigidParams::max_spin_substeps`]).
+    pub substeps: usize,
     /// Bodies whose velocity the energy guard scaled down this step
     /// ([`RigidParams::energy_guard`]).
     pub energy_clamped: usize,
@@ -613,6 +638,41 @@ struct Record {
     collider_kind: ColliderKind,
     size: f64,
 }
+
+/// One impact per (body, other) pair from those of a step's substeps: the
+/// impulses summed (N*s), point and normal their impulse-weighted means,
+/// the largest approach speed; in the order the pairs first appear.
+fn merge_impacts(all: Vec<Impact>) -> Vec<Impact> {
+    let mut out: Vec<Impact> = Vec::with_capacity(all.len());
+    for i in all {
+        match out.iter_mut().find(|o| o.body == i.body && o.other == i.other) {
+            Some(o) => {
+                let total = o.impulse + i.impulse;
+                o.point = P3::from((o.point.coords * o.impulse + i.point.coords * i.impulse) / total);
+                let n = o.normal * o.impulse + i.normal * i.impulse;
+                if n.norm() > 0.0 {
+                    o.normal = n.normalize();
+                }
+                o.impulse = total;
+                o.speed = o.speed.max(i.speed);
+            }
+            None => out.push(i),
+        }
+    }
+    out
+}
+
+/// Farthest swing of a spinning body in contact with the fixed scene in one
+/// collision substep, in contact prediction distances: a feature outside
+/// the speculative band at the start of the substep gets at most one
+/// prediction distance (2 mm at the default length unit) into what it
+/// rests on, which rapier's soft contacts then push out. Measured on four
+/// tile blows onto the table (contacts never recycled): 99 fragment-steps
+/// more than 1 mm inside the top at this band, against 335 without
+/// substeps; a band of one prediction distance counted at any contact
+/// did little better but cost the 1,000-pebble pile 2.4x its rate
+/// (BENCHMARKS.md, "parry's contact polygon and spinning chips").
+const SPIN_SWING: f64 = 2.0;
 
 /// Budget key: (mass bits, id); positive f64 bits order like the values.
 type Key = (u64, u64);
@@ -1176,11 +1236,21 @@ impl RigidWorld {
         }
         fast.sort_unstable_by_key(|f| f.0);
         fast.dedup_by_key(|f| f.0);
+        let substeps = self.spin_substeps(&moving);
         let t1 = Instant::now();
         let before = self.siblings.len();
         let hooks =
             hooks::Hooks { siblings: &self.siblings, debris_mass_ratio: self.params.debris_mass_ratio };
-        self.world.step_with_events(&hooks, &());
+        let dt = self.params.dt;
+        self.world.integration_parameters.dt = dt / substeps as f64;
+        // Contact impulses are the last substep's: impacts are read after
+        // each substep and summed per pair.
+        let mut impacts = Vec::new();
+        for _ in 0..substeps {
+            self.world.step_with_events(&hooks, &());
+            self.impacts(&fast, stamp, &mut impacts);
+        }
+        self.world.integration_parameters.dt = dt;
         let (records, bodies) = (&self.records, &self.world.bodies);
         let collider_of = |id: u128| {
             let rec = records.get(&(id as u64))?;
@@ -1191,7 +1261,8 @@ impl RigidWorld {
         let t2 = Instant::now();
         self.steps += 1;
         self.time += self.params.dt;
-        let mut rep = RigidStepReport { time: self.time, sibling_overlaps: graced, ..Default::default() };
+        let mut rep =
+            RigidStepReport { time: self.time, sibling_overlaps: graced, substeps, ..Default::default() };
 
         // Quarantine: rapier's own detection (it disabled and rolled back the
         // body), then our scan of the bodies that moved.
@@ -1216,7 +1287,10 @@ impl RigidWorld {
         if self.params.energy_guard {
             self.guard_energy(&moving, stamp, &mut rep);
         }
-        self.impacts(&fast, stamp, &mut rep.impacts);
+        rep.impacts = merge_impacts(impacts);
+        // Not from a body frozen by this step's checks.
+        let frozen = |b: BodyId| self.records.get(&b.0).is_some_and(|r| r.quarantined);
+        rep.impacts.retain(|i| !frozen(i.body) && !matches!(i.other, Other::Body(b) if frozen(b)));
         rep.sleeping = self
             .slots
             .iter()
@@ -1241,6 +1315,51 @@ impl RigidWorld {
             bookkeeping_s: ((t1 - t0) + t2.elapsed()).as_secs_f64(),
         };
         rep
+    }
+
+    /// Collision substeps for this step ([`RigidParams::max_spin_substeps`]):
+    /// enough that no dynamic body in contact with the fixed scene swings
+    /// its farthest point (within its reach, at its pre-step angular speed)
+    /// further than [`SPIN_SWING`] prediction distances in one substep.
+    /// Contacts between moving bodies are left to rapier: a penetration there
+    /// is pushed out of both, where the fixed scene cannot give way.
+    fn spin_substeps(&self, moving: &[RigidBodyHandle]) -> usize {
+        let most = self.params.max_spin_substeps;
+        if most <= 1 {
+            return 1;
+        }
+        let w = &self.world;
+        let band = SPIN_SWING * w.integration_parameters.prediction_distance();
+        let mut k = 1usize;
+        for &h in moving {
+            let (Some(Some(slot)), Some(rb)) = (self.slots.get(slot_index(h)), w.bodies.get(h)) else {
+                continue;
+            };
+            if !slot.dynamic || slot.quarantined {
+                continue;
+            }
+            let swing = slot.prev.angvel.length() * slot.reach * self.params.dt;
+            if swing <= band * k as f64 {
+                continue;
+            }
+            let on_fixed = rb.colliders().iter().any(|&c| {
+                w.narrow_phase.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).any(|p| {
+                    let other = if p.collider1 == c { p.collider2 } else { p.collider1 };
+                    w.colliders
+                        .get(other)
+                        .and_then(|o| o.parent())
+                        .and_then(|b| w.bodies.get(b))
+                        .is_none_or(|b| b.is_fixed())
+                })
+            });
+            if on_fixed {
+                k = (swing / band).ceil() as usize;
+                if k >= most {
+                    return most;
+                }
+            }
+        }
+        k
     }
 
     /// Freezes a body: disabled (no collisions, no motion), zero velocity,
@@ -1731,5 +1850,82 @@ mod tests {
         cube.transform(&Isometry3::translation(0.0, 0.0, 0.3));
         let (parent, kind, inherited, _, _) = run(1.0, cube);
         assert_eq!((parent, kind, inherited), (ColliderKind::Hull, ColliderKind::Hull, false));
+    }
+
+    /// A plate whose underside is many facets within half a degree of each
+    /// other (as a chip of a tile is: the shell's surface at the moment it
+    /// broke off), set down on a table top at rest: it settles without
+    /// sinking into the top. Stock parry 0.31.1 built its contact polygon
+    /// from the best-aligned facet anywhere and that facet's first four
+    /// corners, so the plate rocked on one corner and sank
+    /// (vendor/README.md).
+    #[test]
+    fn a_plate_of_nearly_coplanar_facets_rests_on_a_table_without_sinking() {
+        use rapier3d::{math::Vector, parry::transformation::convex_hull};
+        let mut rng = crate::geom::testing::XorShift(0x9e37_79b9_7f4a_7c15);
+        // 9 x 6 cm, 4 mm thick; underside a 7 x 5 grid, up to 0.3 mm high.
+        let (lx, ly, t) = (0.09, 0.06, 0.004);
+        let mut pts = vec![];
+        for i in 0..7 {
+            for j in 0..5 {
+                let (x, y) = (lx * (i as f64 / 6.0 - 0.5), ly * (j as f64 / 4.0 - 0.5));
+                pts.push(Vector::new(x, y, 3e-4 * rng.unit()));
+                pts.push(Vector::new(x, y, t));
+            }
+        }
+        let (v, tris) = convex_hull(&pts);
+        let lowest = v.iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+        // The table's top at z = 0.75 m; the plate 0.1 mm above it.
+        let lift = 0.75 + 1e-4 - lowest;
+        let surface = TriMesh {
+            positions: v.iter().map(|p| P3::new(p.x + 0.02, p.y - 0.01, p.z + lift)).collect(),
+            triangles: tris,
+            colors: vec![],
+        };
+        let params = RigidParams { ground_height: None, ..Default::default() };
+        let mut world = RigidWorld::new(&params).unwrap();
+        let top = Isometry3::translation(0.0, 0.0, 0.73);
+        world.add_static_primitive("table", &top, &StaticShape::Box { size: [0.6, 0.6, 0.04] }).unwrap();
+        let f = bench::resting_fragment(0, surface.clone(), 2300.0).unwrap();
+        let id = world.add_fragments(0, &[f], 2300.0).unwrap().bodies[0].unwrap();
+        let mut deepest: f64 = 0.0;
+        for _ in 0..480 {
+            world.step();
+            let placed = world.pose(id).unwrap();
+            let z = surface.positions.iter().map(|p| (placed * p).z).fold(f64::INFINITY, f64::min);
+            deepest = deepest.max(0.75 - z);
+        }
+        // rapier's allowed penetration is 0.5 mm at the default length unit.
+        assert!(deepest < 6e-4, "the plate went {:.2} mm into the table top", deepest * 1e3);
+        assert!(world.is_sleeping(id), "the plate must come to rest");
+    }
+
+    /// A ball rolling along the ground into a resting object: its spin
+    /// splits the steps into collision substeps, and the impact is still
+    /// reported with the whole impulse of the step, not only the last
+    /// substep's (which is next to nothing once the two have come apart).
+    #[test]
+    fn a_rolling_ball_reports_its_impact_across_substeps() {
+        let mut world = RigidWorld::new(&RigidParams::default()).unwrap();
+        let mut cube = crate::mesh::primitives::cuboid([0.08; 3], &Default::default()).unwrap();
+        cube.transform(&Isometry3::translation(0.2, 0.0, 0.04));
+        let target = world.add_object(3, &cube, 500.0, true).unwrap();
+        let r = 0.025;
+        let ball = world.add_projectile(P3::new(0.0, 0.0, r), V3::new(2.5, 0.0, 0.0), 0.514, r).unwrap();
+        // Rolling: w = v / r about +y.
+        world.set_velocity(ball, V3::new(2.5, 0.0, 0.0), V3::new(0.0, 2.5 / r, 0.0));
+        let (m, _, _) = world.mass_properties(target).unwrap();
+        let (mut split, mut impulse, mut momentum) = (0, 0.0, 0.0f64);
+        for _ in 0..120 {
+            let rep = world.step();
+            split = split.max(rep.substeps);
+            impulse += rep.impacts.iter().filter(|i| i.body == target).map(|i| i.impulse).sum::<f64>();
+            momentum = momentum.max(m * world.velocity(target).unwrap().0.norm());
+        }
+        assert!(split > 1, "a rolling ball's steps are split: {split}");
+        // All the cube's momentum came from the ball (friction with the
+        // ground only takes it away): the impacts carry at least nearly all.
+        assert!(momentum > 0.1, "the ball must push the cube: {momentum} N*s");
+        assert!(impulse >= 0.9 * momentum, "impacts {impulse} N*s, the cube's momentum {momentum} N*s");
     }
 }

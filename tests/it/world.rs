@@ -175,9 +175,10 @@ fn sinking(params: &WorldParams) -> Vec<(usize, u32)> {
 
 /// No tile fragment of four different blows lies with a vertex more than
 /// 1 mm inside the table top for a quarter of a second, at the default
-/// contact settings; with `--nocapture`, the figures for other contact
-/// recycling distances (rapier keeps a pair's contact points while it
-/// drifted less than that: faster, and stale points let pieces sink).
+/// contact settings; with `SHATTER_SINKING_FIGURES` and `--nocapture`, the
+/// figures for other contact recycling distances (rapier keeps a pair's
+/// contact points while it drifted less than that: faster, and stale
+/// points let pieces sink), without spin substeps, and at added mass 0.
 #[test]
 fn four_blows_onto_a_table_leave_no_fragment_sinking() {
     let default = sinking(&WorldParams::default());
@@ -194,6 +195,12 @@ fn four_blows_onto_a_table_leave_no_fragment_sinking() {
             p.rigid.contact_recycle_distance = recycle;
             eprintln!("recycle {recycle} m: {:?}", sinking(&p));
         }
+        let mut p = WorldParams::default();
+        p.rigid.max_spin_substeps = 1;
+        eprintln!("no spin substeps: {:?}", sinking(&p));
+        let mut p = WorldParams::default();
+        p.setup.springs.added_mass = 0.0;
+        eprintln!("added mass 0: {:?}", sinking(&p));
     }
 }
 
