@@ -214,7 +214,7 @@ pub struct RigidParams {
     /// 55 steps, against 18 at 0). With parry's contact polygon fixed
     /// (vendor/README.md) and spin substeps, four tile blows leave 85
     /// fragment-steps inside at 1 mm (longest 12) against 99 at 0 (longest
-    /// 7), and the 1,000-pebble pile runs 48-49 steps/s against 30-32
+    /// 7), and the 1,000-pebble pile runs 48-55 steps/s against 30-32
     /// (BENCHMARKS.md, "parry's contact polygon and spinning chips").
     pub contact_recycle_distance: f64,
 }
@@ -1342,17 +1342,7 @@ impl RigidWorld {
             if swing <= band * k as f64 {
                 continue;
             }
-            let on_fixed = rb.colliders().iter().any(|&c| {
-                w.narrow_phase.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).any(|p| {
-                    let other = if p.collider1 == c { p.collider2 } else { p.collider1 };
-                    w.colliders
-                        .get(other)
-                        .and_then(|o| o.parent())
-                        .and_then(|b| w.bodies.get(b))
-                        .is_none_or(|b| b.is_fixed())
-                })
-            });
-            if on_fixed {
+            if self.active_contacts_fixed(rb).any(|fixed| fixed) {
                 k = (swing / band).ceil() as usize;
                 if k >= most {
                     return most;
@@ -1433,9 +1423,15 @@ impl RigidWorld {
     /// True if every active contact of the body's colliders is with a
     /// fixed collider (the static scene, the ground) or a fixed body.
     fn touches_only_fixed(&self, rb: &RigidBody) -> bool {
+        self.active_contacts_fixed(rb).all(|fixed| fixed)
+    }
+
+    /// For each active contact pair of the body's colliders: whether the
+    /// other side is fixed (a static collider or a fixed body).
+    fn active_contacts_fixed<'a>(&'a self, rb: &'a RigidBody) -> impl Iterator<Item = bool> + 'a {
         let w = &self.world;
-        rb.colliders().iter().all(|&c| {
-            w.narrow_phase.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).all(|p| {
+        rb.colliders().iter().flat_map(move |&c| {
+            w.narrow_phase.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).map(move |p| {
                 let other = if p.collider1 == c { p.collider2 } else { p.collider1 };
                 w.colliders
                     .get(other)
