@@ -1896,6 +1896,56 @@ mod tests {
         assert!(world.is_sleeping(id), "the plate must come to rest");
     }
 
+    /// The vendored support polygon on a face of more corners than its
+    /// stack buffers hold (96, so they spill to the heap): four corners of
+    /// that face, spanning it, and the one nearest the hint among them when
+    /// the hint lies at the rim.
+    #[test]
+    fn a_support_polygon_of_many_corners_spans_the_face() {
+        use rapier3d::math::Vector;
+        use rapier3d::parry::shape::{ConvexPolyhedron, PolygonalFeature, PolygonalFeatureMap};
+        let n = 96;
+        let mut pts = vec![];
+        for i in 0..n {
+            let a = std::f64::consts::TAU * i as f64 / n as f64;
+            let (x, y) = (0.05 * a.cos(), 0.05 * a.sin());
+            pts.push(Vector::new(x, y, 0.0));
+            pts.push(Vector::new(x, y, 0.01));
+        }
+        let hull = ConvexPolyhedron::from_convex_hull(&pts).unwrap();
+        for hint in [None, Some(Vector::new(0.0, -0.05, 0.0))] {
+            let mut f = PolygonalFeature::default();
+            match hint {
+                None => hull.local_support_feature(Vector::new(0.0, 0.0, -1.0), &mut f),
+                Some(h) => hull.local_support_feature_toward(Vector::new(0.0, 0.0, -1.0), h, &mut f),
+            }
+            assert_eq!(f.num_vertices, 4, "{hint:?}");
+            let corners = &f.vertices[..4];
+            assert!(corners.iter().all(|p| p.z == 0.0 && (p.x.hypot(p.y) - 0.05).abs() < 1e-12));
+            // Spanning: the quadrilateral's area is most of the disc's
+            // inscribed square's (2 r^2); with the hint at the rim, a short
+            // rim edge there and the two corners farthest from it, more
+            // than half of it.
+            let area: f64 = (0..4)
+                .map(|i| {
+                    let (p, q) = (corners[i], corners[(i + 1) % 4]);
+                    0.5 * (p.x * q.y - q.x * p.y)
+                })
+                .sum::<f64>()
+                .abs();
+            let least = if hint.is_some() { 0.5 } else { 0.9 };
+            assert!(area > least * 2.0 * 0.05 * 0.05, "{hint:?}: area {area}");
+            if let Some(h) = hint {
+                // The side facing the hint is a rim edge at it.
+                let nearest = corners.iter().map(|p| (*p - h).length()).fold(f64::INFINITY, f64::min);
+                assert!(
+                    nearest < 0.05 * std::f64::consts::TAU / n as f64,
+                    "nearest corner {nearest} m from the hint"
+                );
+            }
+        }
+    }
+
     /// A ball rolling along the ground into a resting object: its spin
     /// splits the steps into collision substeps, and the impact is still
     /// reported with the whole impulse of the step, not only the last
