@@ -36,12 +36,14 @@
 //! * Debris budget: at most [`RigidParams::max_fragments_per_object`] fragment
 //!   bodies per object and [`RigidParams::max_fragments`] in the scene; the
 //!   smallest beyond the budget are removed and reported with their mass.
-//! * Energy guard: a body touching only the fixed scene never leaves a step
-//!   with more energy (kinetic plus gravitational) than it entered it,
-//!   beyond rapier's allowed penetration times its weight; its velocity is
-//!   scaled down if it would ([`RigidParams::energy_guard`]). rapier's
-//!   per-point restitution made 18 of 20 tumbling pebbles gain energy at
-//!   restitution 0.9.
+//! * Energy guard: a contact group (bodies touching each other and the
+//!   fixed scene, nothing else that moves) never leaves a step with more
+//!   energy (kinetic plus gravitational) than it entered it, beyond
+//!   rapier's allowed penetration times its weight and its free-flight
+//!   drift; its velocities are scaled down if it would, keeping a free
+//!   group's momentum ([`RigidParams::energy_guard`]). rapier's per-point
+//!   restitution made 18 of 20 tumbling pebbles gain energy on the ground
+//!   at restitution 0.9, and pairs of them up to 17% meeting in free space.
 //! * Non-finite state (NaN velocities, poses) is caught at each step: the body
 //!   is frozen (disabled, rolled back to its last finite pose) and reported;
 //!   it never reaches other bodies.
@@ -60,7 +62,7 @@ mod siblings;
 pub mod soft;
 
 use std::{
-    collections::{BTreeMap, BTreeSet},
+    collections::{BTreeMap, BTreeSet, HashSet},
     time::Instant,
 };
 
@@ -190,13 +192,17 @@ pub struct RigidParams {
     /// `contact_recycle_distance`), which remove most of the sinking for
     /// every body. See `rigid/hooks.rs`.
     pub debris_mass_ratio: Option<f64>,
-    /// Energy guard (default true): after each step, a dynamic body whose
-    /// contacts are all with the fixed scene, and whose energy (kinetic
-    /// plus gravitational) rose by more than m |g| times rapier's allowed
-    /// penetration, has its velocity scaled back to its energy before the
-    /// step. rapier's end-of-step restitution, applied per contact point,
-    /// adds energy to tumbling bodies at high restitution (see
-    /// [`RigidStepReport::energy_clamped`]).
+    /// Energy guard (default true): after each step, a contact group (the
+    /// dynamic bodies of the step joined by contacts with each other, or a
+    /// body on its own) that touches nothing else that moves, and whose
+    /// energy (kinetic plus gravitational) rose by more than M |g| times
+    /// rapier's allowed penetration plus 1e-3 of its kinetic energy, has
+    /// its velocities scaled back to its energy before the step: all alike
+    /// if it touches the fixed scene or is one body, else their part
+    /// relative to its centre of mass (its momentum is kept). rapier's
+    /// end-of-step restitution, applied per contact point, adds energy to
+    /// tumbling bodies at high restitution, on the ground and against each
+    /// other (see [`RigidStepReport::energy_clamped`]).
     pub energy_guard: bool,
     /// Natural frequency of contacts with the fixed scene, Hz (default 120;
     /// rapier's is 60). rapier's contacts are soft: a spring of stiffness
@@ -1382,62 +1388,137 @@ impl RigidWorld {
     }
 
     /// The energy guard ([`RigidParams::energy_guard`]) over the bodies
-    /// that could move this step.
+    /// that could move this step, by contact group: the dynamic bodies of
+    /// this step joined by active contacts with each other. A group in
+    /// contact with nothing that moves but its own bodies (the fixed scene
+    /// does no work) must not leave the step with more energy, kinetic plus
+    /// gravitational, than it entered it with, beyond M |g| times rapier's
+    /// allowed penetration. If it does, its velocities are scaled back: all
+    /// of them alike if it touches the fixed scene (or is one body), else
+    /// only their part relative to the group's centre of mass, so that its
+    /// momentum is kept. A group touching a body that is not part of this
+    /// step (asleep before it, kinematic, frozen) is left alone. Besides
+    /// the penetration allowance, a rise of [`DRIFT`] of the kinetic energy
+    /// is allowed: rapier's integration of free tumbling bodies (its
+    /// gyroscopic term) changes their energy by up to 3e-4 of it per step
+    /// with no contact at all (100 pebbles spinning at up to 60 rad/s),
+    /// and scaling a body's velocity for that would change its momentum.
     fn guard_energy(&mut self, moving: &[RigidBodyHandle], stamp: u64, rep: &mut RigidStepReport) {
         let g = self.params.gravity;
         let slop = self.world.integration_parameters.allowed_linear_error();
+        let weight = |m: f64| m * V3::from(g).norm() * slop;
+        let eligible = |h: RigidBodyHandle| {
+            matches!(
+                (self.slots.get(slot_index(h)), self.world.bodies.get(h)),
+                (Some(Some(slot)), Some(rb)) if slot.dynamic
+                    && !slot.quarantined
+                    && slot.stamp == stamp
+                    && rb.is_dynamic()
+                    && rb.is_enabled()
+            )
+        };
+        let state = |h: RigidBodyHandle| {
+            let rb = &self.world.bodies[h];
+            let Some(Some(slot)) = self.slots.get(slot_index(h)) else { unreachable!("an eligible body") };
+            (rb, energy(rb, BodyState::of(&slot.prev), g), energy(rb, BodyState::now(rb), g))
+        };
+        // Seeds: a group's gain beyond its allowance means one of its bodies
+        // gained beyond its own share of it.
+        let mut seen: HashSet<RigidBodyHandle> = HashSet::new();
+        let mut scaled: Vec<(RigidBodyHandle, Vector, Vector)> = Vec::new();
+        let (mut group, mut queue) = (Vec::new(), Vec::new());
         for &h in moving {
-            let (Some(Some(slot)), Some(rb)) = (self.slots.get(slot_index(h)), self.world.bodies.get(h))
-            else {
-                continue;
-            };
-            if !slot.dynamic
-                || slot.quarantined
-                || slot.stamp != stamp
-                || !rb.is_dynamic()
-                || !rb.is_enabled()
-            {
+            if seen.contains(&h) || !eligible(h) {
                 continue;
             }
-            let m = rb.mass();
-            let before = energy(rb, BodyState::of(&slot.prev), g);
-            let after = energy(rb, BodyState::now(rb), g);
-            let gain = after.0 + after.1 - before.0 - before.1;
-            let gained = gain > m * V3::from(g).norm() * slop;
-            if !gained || !self.touches_only_fixed(rb) {
+            let (rb, before, after) = state(h);
+            if after.0 + after.1 - before.0 - before.1 <= weight(rb.mass()) + DRIFT * before.0 {
+                continue;
+            }
+            // The seed's contact group, breadth first.
+            group.clear();
+            queue.clear();
+            queue.push(h);
+            seen.insert(h);
+            let (mut open, mut on_fixed) = (false, false);
+            while let Some(b) = queue.pop() {
+                group.push(b);
+                for other in self.active_contacts(&self.world.bodies[b]) {
+                    match other {
+                        None => on_fixed = true,
+                        Some(o) if self.world.bodies.get(o).is_none_or(|o| o.is_fixed()) => on_fixed = true,
+                        Some(o) if eligible(o) => {
+                            if seen.insert(o) {
+                                queue.push(o);
+                            }
+                        }
+                        Some(_) => open = true,
+                    }
+                }
+            }
+            if open {
+                continue;
+            }
+            let (mut m, mut p, mut e0, mut k0, mut k1, mut u1) = (0.0, Vector::ZERO, 0.0, 0.0, 0.0, 0.0);
+            for &b in &group {
+                let (rb, before, after) = state(b);
+                m += rb.mass();
+                p += rb.linvel() * rb.mass();
+                e0 += before.0 + before.1;
+                k0 += before.0;
+                (k1, u1) = (k1 + after.0, u1 + after.1);
+            }
+            if k1 + u1 - e0 <= weight(m) + DRIFT * k0 {
                 continue;
             }
             // Kinetic energy that keeps the total at its value before the step.
-            let kinetic = (before.0 + before.1 - after.1).max(0.0);
-            let scale = if after.0 > 0.0 { (kinetic / after.0).sqrt() } else { 0.0 };
-            let (v, w) = (rb.linvel() * scale, rb.angvel() * scale);
-            if let Some(rb) = self.world.bodies.get_mut(h) {
+            let kinetic = (e0 - u1).max(0.0);
+            if on_fixed || group.len() == 1 {
+                let scale = if k1 > 0.0 { (kinetic / k1).sqrt() } else { 0.0 };
+                for &b in &group {
+                    let rb = &self.world.bodies[b];
+                    scaled.push((b, rb.linvel() * scale, rb.angvel() * scale));
+                }
+            } else {
+                // The centre of mass's motion is kept; the rest is scaled.
+                let vc = p / m;
+                let kc = 0.5 * m * vc.length_squared();
+                let (rest, target) = (k1 - kc, (kinetic - kc).max(0.0));
+                let scale = if rest > 0.0 { (target / rest).sqrt().min(1.0) } else { 0.0 };
+                for &b in &group {
+                    let rb = &self.world.bodies[b];
+                    scaled.push((b, vc + (rb.linvel() - vc) * scale, rb.angvel() * scale));
+                }
+            }
+            rep.energy_clamped += group.len();
+            rep.energy_removed += k1 - kinetic;
+        }
+        for (b, v, w) in scaled {
+            if let Some(rb) = self.world.bodies.get_mut(b) {
                 rb.set_linvel(v, false);
                 rb.set_angvel(w, false);
             }
-            rep.energy_clamped += 1;
-            rep.energy_removed += after.0 - kinetic;
         }
-    }
-
-    /// True if every active contact of the body's colliders is with a
-    /// fixed collider (the static scene, the ground) or a fixed body.
-    fn touches_only_fixed(&self, rb: &RigidBody) -> bool {
-        self.active_contacts_fixed(rb).all(|fixed| fixed)
     }
 
     /// For each active contact pair of the body's colliders: whether the
     /// other side is fixed (a static collider or a fixed body).
     fn active_contacts_fixed<'a>(&'a self, rb: &'a RigidBody) -> impl Iterator<Item = bool> + 'a {
+        let bodies = &self.world.bodies;
+        self.active_contacts(rb).map(move |o| o.and_then(|b| bodies.get(b)).is_none_or(|b| b.is_fixed()))
+    }
+
+    /// For each active contact pair of the body's colliders: the body on
+    /// the other side (None: a collider of the static scene).
+    fn active_contacts<'a>(
+        &'a self,
+        rb: &'a RigidBody,
+    ) -> impl Iterator<Item = Option<RigidBodyHandle>> + 'a {
         let w = &self.world;
         rb.colliders().iter().flat_map(move |&c| {
             w.narrow_phase.contact_pairs_with(c).filter(|p| p.has_any_active_contact()).map(move |p| {
                 let other = if p.collider1 == c { p.collider2 } else { p.collider1 };
-                w.colliders
-                    .get(other)
-                    .and_then(|o| o.parent())
-                    .and_then(|b| w.bodies.get(b))
-                    .is_none_or(|b| b.is_fixed())
+                w.colliders.get(other).and_then(|o| o.parent())
             })
         })
     }
@@ -1748,6 +1829,11 @@ impl BodyState {
         BodyState { rotation: s.pose.rotation, linvel: s.linvel, angvel: s.angvel, com: s.com }
     }
 }
+
+/// The energy guard's allowance for rises of kinetic energy that no
+/// contact made, as a fraction of the kinetic energy before the step
+/// ([`RigidWorld::guard_energy`]).
+const DRIFT: f64 = 1e-3;
 
 /// Kinetic and gravitational energy of body `rb` (its mass properties) in
 /// state `at`, under gravity `g` (m/s^2), J.

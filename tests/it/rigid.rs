@@ -271,6 +271,101 @@ fn bouncing_energy_never_increases() {
     assert!(gained_without >= 10, "without the guard {gained_without} of 20 gain energy at restitution 0.9");
 }
 
+/// Two tumbling pebbles thrown at each other in free space (no gravity, no
+/// ground; 40 pairs, 1 m apart, closing at 2 m/s, spinning at up to 60
+/// rad/s): at restitution 0.9 rapier's per-point restitution made pairs
+/// gain up to 17% of their kinetic energy in the step they met (measured;
+/// below, at least one pair gains 5% without the guard). With the guard,
+/// no pair gains more than rapier's free-flight drift (the guard's
+/// allowance, 1e-3 of the kinetic energy per step), and each pair keeps
+/// its momentum, since only the motion relative to its centre of mass is
+/// scaled.
+#[test]
+fn colliding_pairs_gain_no_energy_and_keep_their_momentum() {
+    let run = |restitution: f64, guard: bool| {
+        let n = 40;
+        let p = RigidParams {
+            restitution,
+            energy_guard: guard,
+            gravity: [0.0; 3],
+            ground_height: None,
+            max_fragments: 2 * n,
+            max_fragments_per_object: 2 * n,
+            ..params()
+        };
+        let mut world = RigidWorld::new(&p).unwrap();
+        let mut seed = 0x2545_f491_4f6c_dd1d_u64;
+        let mut unit = move || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let base = pebbles(2 * n, 0.0, 11);
+        let mut ids = vec![];
+        for (k, f) in base.iter().enumerate() {
+            let (pair, side) = ((k / 2) as f64, if k % 2 == 0 { -1.0 } else { 1.0 });
+            let c = f.surface.positions.iter().fold(V3::zeros(), |a, q| a + q.coords)
+                / f.surface.positions.len() as f64;
+            let at = V3::new(pair + 0.03 * side, 0.004 * unit(), 0.004 * unit());
+            let mut surface = f.surface.clone();
+            surface.positions.iter_mut().for_each(|q| *q = P3::from(q.coords - c + at));
+            let frag = resting_fragment(k as u32, surface, 2400.0).unwrap();
+            let id = world.add_fragment(0, &frag, 2400.0).unwrap().bodies[0].unwrap();
+            let spin = V3::new(unit(), unit(), unit()) * 60.0;
+            assert!(world.set_velocity(id, V3::new(-side, 0.0, 0.0), spin));
+            ids.push(id);
+        }
+        // A pair's kinetic energy (J), momentum (N*s) and mass (kg).
+        let state = |w: &RigidWorld, i: usize| {
+            let (mut e, mut p, mut mass) = (0.0, V3::zeros(), 0.0);
+            for &id in &ids[2 * i..2 * i + 2] {
+                let (m, _, inertia) = w.mass_properties(id).unwrap();
+                let (v, om) = w.velocity(id).unwrap();
+                e += 0.5 * m * v.norm_squared() + 0.5 * om.dot(&(inertia * om));
+                p += v * m;
+                mass += m;
+            }
+            (e, p, mass)
+        };
+        let start: Vec<_> = (0..n).map(|i| state(&world, i)).collect();
+        let mut last = start.clone();
+        let (mut worst_gain, mut worst_momentum) = (f64::NEG_INFINITY, 0.0f64);
+        // 0.2 s: they meet and part, and do not reach the next pair.
+        for _ in 0..48 {
+            world.step();
+            for i in 0..n {
+                let (e, p, mass) = state(&world, i);
+                worst_gain = worst_gain.max((e - last[i].0) / last[i].0);
+                // Against the pair's mass at its closing speed, 1 m/s.
+                worst_momentum = worst_momentum.max((p - start[i].1).norm() / mass);
+                last[i] = (e, p, mass);
+            }
+        }
+        let lost = (0..n).filter(|&i| last[i].0 < 0.99 * start[i].0).count();
+        assert!(lost >= n / 2, "only {lost} of {n} pairs met");
+        (worst_gain, worst_momentum)
+    };
+    for restitution in [0.2, 0.9, 1.0] {
+        let (gain, momentum) = run(restitution, true);
+        assert!(
+            gain <= 1e-3,
+            "restitution {restitution}: a pair gained {:.2}% of its energy in a step",
+            gain * 100.0
+        );
+        assert!(
+            momentum < 1e-9,
+            "restitution {restitution}: a pair's momentum changed by {momentum:e} of its mass times 1 m/s"
+        );
+    }
+    let (gain, _) = run(0.9, false);
+    assert!(
+        gain > 0.05,
+        "without the guard the largest gain is {:.2}%: a test that cannot fail",
+        gain * 100.0
+    );
+}
+
 /// Colliders by size: tiny debris gets a box, a pebble its hull, a large
 /// concave fragment a convex decomposition, a large convex one its hull.
 #[test]
