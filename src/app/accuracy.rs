@@ -16,7 +16,7 @@ use crate::{
     geom::P3,
     mesh, scene,
     shell::{self, ShellParams},
-    springs::{self, Impulse, Integrator, Layers, Loads, Simulator, SpringModel, SpringParams},
+    springs::{self, Integrator, Layers, Loads, Simulator, SpringModel, SpringParams},
     Error,
 };
 
@@ -110,16 +110,7 @@ pub fn models(config: &Config) -> Result<Vec<(String, SpringModel, Loads)>, Erro
     let hit = |sh: &shell::Shell, j: f64| {
         let top =
             sh.outer.positions.iter().copied().max_by(|a, b| a.z.total_cmp(&b.z)).unwrap_or(P3::origin());
-        Loads {
-            impulses: vec![Impulse {
-                point: [top.x, top.y, top.z],
-                impulse: [0.0, 0.0, -j],
-                radius: 0.05 * sh.outer.aabb().diagonal(),
-                start: 0.0,
-                duration: 2e-3,
-            }],
-            ..Default::default()
-        }
+        Loads::impulse([top.x, top.y, top.z], [0.0, 0.0, -j], 0.05 * sh.outer.aabb().diagonal(), 2e-3)
     };
     Ok(vec![
         (

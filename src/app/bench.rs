@@ -296,7 +296,7 @@ pub struct SpringsBenchOptions {
 /// of `opts.runs` runs, each from the same start.
 pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<SpringsBench>, Error> {
     use crate::pipeline::{Breakable, Resolution, Setup};
-    use crate::springs::{Impulse, Integrator, Layers, Loads};
+    use crate::springs::{Integrator, Layers, Loads};
     let dir = crate::app::source_dir().join("tests/data");
     let s = scene::load(&dir.join("cow.obj"), config)?;
     let mat = config.materials.get("porcelain", "")?;
@@ -328,16 +328,7 @@ pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<Spring
             let mut start = prepared.clone();
             start.integrator = integ;
             let p = start.state.x[0];
-            let loads = Loads {
-                impulses: vec![Impulse {
-                    point: [p.x, p.y, p.z],
-                    impulse: [0.0, 0.0, -0.1],
-                    radius: 0.5,
-                    start: 0.0,
-                    duration: 0.0,
-                }],
-                ..Default::default()
-            };
+            let loads = Loads::impulse([p.x, p.y, p.z], [0.0, 0.0, -0.1], 0.5, 0.0);
             let (mut walls, mut cg) = (vec![], 0u64);
             for _ in 0..opts.runs.max(1) {
                 let mut sim = start.clone();

@@ -13,7 +13,7 @@ use crate::{
     mesh::TriMesh,
     pipeline::{Breakable, Resolution, Setup, StageTimes},
     shell::ShellParams,
-    springs::{Impulse, Layers, Loads},
+    springs::{Layers, Loads},
     Error,
 };
 
@@ -277,16 +277,7 @@ pub fn run(opts: &FractureOptions, config: &Config, progress: bool) -> Result<Fr
     output::write_atomic(&opts.out.join(&intact), output::obj_text(&whole, &header).as_bytes())?;
     let at = P3::from(opts.at);
     let applied = obj.nearest_surface_point(at);
-    let loads = Loads {
-        impulses: vec![Impulse {
-            point: applied.into(),
-            impulse: opts.impulse,
-            radius: opts.radius,
-            start: 0.0,
-            duration: opts.duration,
-        }],
-        ..Default::default()
-    };
+    let loads = Loads::impulse(applied.into(), opts.impulse, opts.radius, opts.duration);
     let frames = (opts.time * 600.0).ceil().max(1.0) as usize;
     let dt = opts.time / frames as f64;
     bar.set_length(frames as u64);

@@ -12,7 +12,7 @@ use crate::{
     pipeline::{ActiveRegion, Breakable, Resolution, Setup},
     scene,
     shell::ShellParams,
-    springs::{Impulse, Layers, Loads},
+    springs::{Layers, Loads},
     Error,
 };
 
@@ -45,16 +45,7 @@ fn breaks(
     setup.fracture.mode = Mode::Coarse;
     setup.fracture.check_invariants = false;
     let mut obj = Breakable::new(mesh, mat, &setup)?;
-    let loads = Loads {
-        impulses: vec![Impulse {
-            point: [0.0, 0.0, 0.0],
-            impulse: [0.0, 0.0, -j],
-            radius,
-            start: 0.0,
-            duration,
-        }],
-        ..Default::default()
-    };
+    let loads = Loads::impulse([0.0, 0.0, 0.0], [0.0, 0.0, -j], radius, duration);
     let total = obj.sim.model.total_mass();
     let chunks = 10;
     let mut cracked = false;
@@ -346,16 +337,7 @@ pub fn table2(
             // 5 m/s worth of the whole mass, in 1 ms over 3 cm: a hard knock.
             let j = V3::new(0.3, 0.0, -1.0).normalize() * (5.0 * mass);
             let diag = mesh.aabb().diagonal();
-            let loads = Loads {
-                impulses: vec![Impulse {
-                    point: obj.sim.state.x[top].into(),
-                    impulse: j.into(),
-                    radius: 0.05 * diag,
-                    start: 0.0,
-                    duration: 1e-3,
-                }],
-                ..Default::default()
-            };
+            let loads = Loads::impulse(obj.sim.state.x[top].into(), j.into(), 0.05 * diag, 1e-3);
             let t0 = std::time::Instant::now();
             let mut frag_s = 0.0;
             let mut count = 0;
@@ -513,16 +495,7 @@ fn region_setup(thickness: f64, region: Option<ActiveRegion>) -> Setup {
 }
 
 fn region_loads(obj: &Breakable, c: &RegionCase, j: f64, contact: f64) -> Loads {
-    Loads {
-        impulses: vec![Impulse {
-            point: obj.nearest_surface_point(c.4).into(),
-            impulse: (c.5 * j).into(),
-            radius: c.6,
-            start: 0.0,
-            duration: contact,
-        }],
-        ..Default::default()
-    }
+    Loads::impulse(obj.nearest_surface_point(c.4).into(), (c.5 * j).into(), c.6, contact)
 }
 
 /// Whether an impulse of `j` N*s cracks `c` within `time` s.
@@ -786,16 +759,12 @@ pub fn resolution_study(
             let (mut wall, mut simulated) = (0.0, 0.0);
             let cracks = |j: f64| -> Result<bool, Error> {
                 let mut obj = world.breakable(i, &pose)?;
-                let loads = Loads {
-                    impulses: vec![Impulse {
-                        point: point.into(),
-                        impulse: (dir * j).into(),
-                        radius: params.contact_radius,
-                        start: 0.0,
-                        duration: params.contact_time,
-                    }],
-                    ..Default::default()
-                };
+                let loads = Loads::impulse(
+                    point.into(),
+                    (dir * j).into(),
+                    params.contact_radius,
+                    params.contact_time,
+                );
                 let t0 = std::time::Instant::now();
                 let cracked = splits_within(&mut obj, &loads, time)?;
                 wall += t0.elapsed().as_secs_f64();

@@ -302,6 +302,17 @@ pub struct Loads {
     pub obstacles: Vec<Obstacle>,
 }
 
+impl Loads {
+    /// One impulse and nothing else: `impulse` (N*s) at `point` (m), spread
+    /// over `radius` (m) and `duration` (s) from time 0.
+    pub fn impulse(point: [f64; 3], impulse: [f64; 3], radius: f64, duration: f64) -> Loads {
+        Loads {
+            impulses: vec![Impulse { point, impulse, radius, start: 0.0, duration }],
+            ..Default::default()
+        }
+    }
+}
+
 /// Which integrator.
 #[derive(Debug, Clone, Copy, PartialEq, Deserialize, Serialize)]
 #[serde(tag = "kind", rename_all = "snake_case")]

@@ -11,7 +11,7 @@ use shatter::{
     mesh::{primitives, TriMesh},
     pipeline::{Breakable, Resolution, Setup},
     shell::{self, ShellParams},
-    springs::{self, Impulse, Layers, Loads, Simulator, SpringParams},
+    springs::{self, Layers, Loads, Simulator, SpringParams},
 };
 
 use crate::common::{run, shatter};
@@ -209,16 +209,7 @@ fn tile_setup(thickness: f64, mode: Mode, seed: u64) -> Setup {
 }
 
 fn hit(j: f64) -> Loads {
-    Loads {
-        impulses: vec![Impulse {
-            point: [0.0, 0.0, 0.0],
-            impulse: [0.0, 0.0, -j],
-            radius: 0.0,
-            start: 0.0,
-            duration: 0.0,
-        }],
-        ..Default::default()
-    }
+    Loads::impulse([0.0, 0.0, 0.0], [0.0, 0.0, -j], 0.0, 0.0)
 }
 
 /// Runs a fracture of the 20 cm plate; checks mass, momentum and the
@@ -257,16 +248,7 @@ fn plate_breaks_with_invariants_in_every_mode() {
         // A blow spread over 2 cm and 0.2 ms: a point impulse in one
         // substep puts its energy into the highest modes, and whether it
         // breaks the plate then depends on the step itself.
-        let blow = Loads {
-            impulses: vec![Impulse {
-                point: [0.0, 0.0, 0.0],
-                impulse: [0.0, 0.0, -3.0],
-                radius: 0.02,
-                start: 0.0,
-                duration: 2e-4,
-            }],
-            ..Default::default()
-        };
+        let blow = Loads::impulse([0.0, 0.0, 0.0], [0.0, 0.0, -3.0], 0.02, 2e-4);
         let mut obj = run_plate_under(&mesh, &tile_setup(0.008, mode, 3), &blow, 0.002);
         let frags = obj.fragments();
         assert!(obj.fracture.stats.splits > 0, "{mode:?}: no split");
@@ -546,15 +528,8 @@ fn a_window_that_allows_split_passes_ends_at_the_quiet_time_after_the_load() {
 #[ignore = "study: cargo test --release --test it -- fracture::step_study --ignored --nocapture"]
 fn step_study() {
     let mesh = plate(12);
-    let blow = |j: f64, radius: f64, duration: f64| Loads {
-        impulses: vec![Impulse {
-            point: [0.0, 0.0, 0.0],
-            impulse: [0.0, 0.0, -j],
-            radius,
-            start: 0.0,
-            duration,
-        }],
-        ..Default::default()
+    let blow = |j: f64, radius: f64, duration: f64| {
+        Loads::impulse([0.0, 0.0, 0.0], [0.0, 0.0, -j], radius, duration)
     };
     for (name, loads) in [("spread 3 N*s", blow(3.0, 0.02, 2e-4)), ("point 2 N*s", blow(2.0, 0.0, 0.0))] {
         for mode in [Mode::Coarse, Mode::Fine, Mode::Large] {

@@ -9,7 +9,7 @@ use shatter::{
     geom::{P3, V3},
     pipeline::{ActiveRegion, Breakable, Resolution, Setup},
     shell::ShellParams,
-    springs::{Impulse, Layers, Loads},
+    springs::{Layers, Loads},
 };
 
 fn ceramic() -> Material {
@@ -30,16 +30,7 @@ fn tile_object(cells: u32, region: Option<ActiveRegion>, layers: Layers) -> Brea
 }
 
 fn hit(j: f64, duration: f64) -> Loads {
-    Loads {
-        impulses: vec![Impulse {
-            point: [0.0, 0.0, 0.0],
-            impulse: [0.0, 0.0, -j],
-            radius: 0.01,
-            start: 0.0,
-            duration,
-        }],
-        ..Default::default()
-    }
+    Loads::impulse([0.0, 0.0, 0.0], [0.0, 0.0, -j], 0.01, duration)
 }
 
 /// Runs `n` substeps.
