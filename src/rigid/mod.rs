@@ -177,9 +177,11 @@ pub struct RigidParams {
     pub max_spin_substeps: usize,
     /// Penetration depth, m, above which two fragments of one hit that
     /// start inside each other (their convex colliders fill each other's
-    /// notches along the crack) do not collide with each other until their
-    /// bounding boxes have come apart (default 0.0005; infinite: never
-    /// grace a pair). See `rigid/siblings.rs`.
+    /// notches along the crack) do not collide with each other until they
+    /// have come apart: their bounding boxes loosened by this no longer
+    /// meet, or parry's exact distance between them is more than the
+    /// smaller one's length (default 0.0005; infinite: never grace a
+    /// pair). See `rigid/siblings.rs`.
     pub sibling_overlap: f64,
     /// A fragment lighter than 1 / this of a dynamic body it meets does not
     /// collide with that body (it still collides with the fixed scene and

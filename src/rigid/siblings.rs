@@ -15,11 +15,16 @@
 //! step, whose first contact is deeper than [`RigidParams::sibling_overlap`]
 //! is released from collision ("graced"): its contacts are dropped, and the
 //! pair is filtered out of the narrow phase at later steps, until the two
-//! bounding boxes (loosened by that depth) no longer meet. From then on the
-//! pair collides like any other. Found in the narrow phase's own first pass
-//! (a contact-modification hook), so it costs no extra geometry; later steps
-//! pay one set lookup per candidate pair of a graced body and two bounding
-//! boxes per graced pair whose bodies are awake.
+//! have come apart: their bounding boxes (loosened by that depth) no longer
+//! meet, or, where they do, parry's exact distance between the two
+//! colliders is more than the smaller one's length. From then on the pair
+//! collides like any other. (By boxes alone, a chip that left its large
+//! neighbour and came back within its box passed into it: 12 mm in a
+//! test.) Found in the
+//! narrow phase's own first pass (a contact-modification hook), so it costs
+//! no extra geometry; later steps pay one set lookup per candidate pair of
+//! a graced body, two bounding boxes per graced pair whose bodies are
+//! awake, and a distance query (GJK) for those whose boxes meet.
 //!
 //! [`RigidParams::sibling_overlap`]: super::RigidParams::sibling_overlap
 
@@ -29,7 +34,10 @@ use std::{
 };
 
 use rapier3d::{
-    parry::bounding_volume::{Aabb, BoundingVolume},
+    parry::{
+        bounding_volume::{Aabb, BoundingVolume},
+        query,
+    },
     prelude::{
         ActiveHooks, ColliderHandle, ColliderSet, ContactModificationContext, PairFilterContext,
         RigidBodySet, SolverFlags,
@@ -88,8 +96,8 @@ impl Siblings {
         self.graced().retain(|&(a, b)| a != id && b != id);
     }
 
-    /// After a step: the newborn are grown up, pairs whose loosened boxes
-    /// no longer meet are released, and each collider keeps only the hooks
+    /// After a step: the newborn are grown up, pairs that have come apart
+    /// are released, and each collider keeps only the hooks
     /// it still needs, on top of `base` (what other rules need of every
     /// fragment). `collider_of` maps a `user_data` to its collider. Returns how
     /// many pairs were graced during the step.
@@ -126,9 +134,30 @@ impl Siblings {
             if !(awake(ca) || awake(cb)) {
                 return true;
             }
-            match (aabb(a), aabb(b)) {
+            let near = match (aabb(a), aabb(b)) {
                 (Some(x), Some(y)) => x.loosened(depth).intersects(&y),
                 _ => false,
+            };
+            if !near {
+                return false;
+            }
+            // Boxes that meet: the shapes themselves are apart when further
+            // from each other than the smaller one is long (a chip that left
+            // its neighbour and came down on it again would otherwise pass
+            // into it). Nearer than that, a chip may lie where the other's
+            // convex parts bridge a notch or a hole of it, and colliding
+            // would push it through its face into what it rests on: released
+            // at the depth, the four blows of the table test and eight more
+            // had 593 fragment-steps more than 1 mm inside the table (the
+            // longest run 34 steps) against 466 at this rule and 430 by
+            // boxes alone (19 and 19).
+            let (Some(x), Some(y)) = (colliders.get(ca), colliders.get(cb)) else { return false };
+            let size = |c: Option<Aabb>| c.map_or(0.0, |c| c.extents().max_element());
+            let clear = depth.max(size(aabb(a)).min(size(aabb(b))));
+            match query::distance(x.position(), x.shape(), y.position(), y.shape()) {
+                Ok(d) => d.distance <= clear,
+                // A pair of shapes parry cannot measure: by the boxes.
+                Err(_) => true,
             }
         });
         // Hooks: the newborn lose the modification hook; a body without a

@@ -16,7 +16,7 @@ use shatter::{
         BodyId, ColliderKind, Other, RemovalReason, RigidError, RigidParams, RigidWorld, StaticShape,
     },
     shell::ShellParams,
-    springs::{Impulse, Loads},
+    springs::Loads,
 };
 
 fn rel(a: f64, b: f64) -> f64 {
@@ -71,16 +71,7 @@ fn broken_tile(about: P3) -> (Vec<shatter::fragments::Fragment>, f64, V3, V3, f6
     setup.fracture.seed = 3;
     let mesh = primitives::plate([0.2, 0.2], [12, 12]).unwrap();
     let mut obj = Breakable::new(&mesh, &mat, &setup).unwrap();
-    let loads = Loads {
-        impulses: vec![Impulse {
-            point: [0.02, -0.01, 0.0],
-            impulse: [0.3, 0.1, -2.0],
-            radius: 0.0,
-            start: 0.0,
-            duration: 0.0,
-        }],
-        ..Default::default()
-    };
+    let loads = Loads::impulse([0.02, -0.01, 0.0], [0.3, 0.1, -2.0], 0.0, 0.0);
     while obj.sim.state.time < 0.002 {
         let h = obj.max_substep();
         obj.sim.step(h, &loads).unwrap();
@@ -757,6 +748,54 @@ fn fragments_born_inside_each_other_are_graced_until_apart() {
             "overlap {overlap}, separate steps {separate}: L at z = {za} m, chip at z = {zb} m"
         );
     }
+}
+
+/// A graced pair is released when the two shapes are apart, not only their
+/// boxes: a 6 mm chip born 2 mm inside the edge of a 6 cm plate turned by
+/// 45 degrees (so its box is far larger than it), in free space, moves
+/// 10 mm away from the edge (more than its own length), still inside the
+/// plate's box, and is released; sent back, it collides with the plate
+/// instead of passing into it. By boxes alone the pair stayed graced and
+/// the chip went 12 mm into the plate.
+#[test]
+fn a_graced_chip_that_left_its_neighbour_collides_with_it_again() {
+    let p = RigidParams { gravity: [0.0; 3], ground_height: None, ..params() };
+    let mut world = RigidWorld::new(&p).unwrap();
+    let turn = Isometry3::rotation(V3::z() * std::f64::consts::FRAC_PI_4);
+    let diag = V3::new(1.0, 1.0, 0.0).normalize();
+    let mut plate = primitives::cuboid([0.06, 0.06, 0.004], &Default::default()).unwrap();
+    plate.transform(&turn);
+    let mut chip = primitives::cuboid([0.006, 0.006, 0.004], &Default::default()).unwrap();
+    chip.transform(&(Isometry3::translation(0.031 * diag.x, 0.031 * diag.y, 0.0) * turn));
+    let frags = [resting_fragment(0, plate, 2300.0).unwrap(), resting_fragment(1, chip, 2300.0).unwrap()];
+    let ids = world.add_fragments(0, &frags, 2300.0).unwrap().bodies;
+    let (a, b) = (ids[0].unwrap(), ids[1].unwrap());
+    assert_eq!(world.step().sibling_overlaps, 1, "the chip starts 2 mm inside the plate");
+    // Touching at 33 mm (half the plate and half the chip).
+    let gap =
+        |w: &RigidWorld| (w.center_of_mass(b).unwrap() - w.center_of_mass(a).unwrap()).dot(&diag) - 0.033;
+    world.set_velocity(b, diag * 0.1, V3::zeros());
+    for _ in 0..4 {
+        world.step();
+    }
+    assert_eq!(world.graced_pairs(), 1, "2 mm apart, less than its length: still graced");
+    for _ in 0..26 {
+        world.step();
+    }
+    assert!(gap(&world) > 0.0095, "the chip moved {} m clear of the edge", gap(&world));
+    // Still inside the plate's box (+-42 mm along x and y).
+    let c = world.center_of_mass(b).unwrap();
+    assert!(c.x.abs().max(c.y.abs()) + 0.0043 < 0.042, "the chip left the plate's box: {c}");
+    assert_eq!(world.graced_pairs(), 0, "apart: released");
+    world.set_velocity(b, -diag * 0.1, V3::zeros());
+    let mut closest = f64::INFINITY;
+    for _ in 0..48 {
+        world.step();
+        closest = closest.min(gap(&world));
+    }
+    assert!(closest > -1e-3, "the chip went {} mm into the plate", -closest * 1e3);
+    let (v, _) = world.velocity(a).unwrap();
+    assert!(v.dot(&diag) < -1e-3, "the plate was not pushed: {v}");
 }
 
 /// With `debris_mass_ratio` 100, a heavy piece landing on a crumb of its
