@@ -8,8 +8,10 @@
 //! [`RigidParams::max_convex_parts`] groups), until no group's hull stands
 //! off the group by more than [`RigidParams::concavity_depth`] of the
 //! piece's size anywhere it is probed ([`shapes::stands_off`]: the centres
-//! of its faces and points halfway to their corners). A bent chip of 14
-//! vertices took V-HACD 10-13 ms; its parts take microseconds.
+//! of its faces and points halfway to their corners; and beside the
+//! boundary edges of the group's outer surface, which find a hole in a wide
+//! flat group that the face probes miss). A bent chip of 14 vertices took
+//! V-HACD 10-13 ms; its parts take microseconds.
 
 use std::collections::VecDeque;
 
@@ -44,14 +46,7 @@ pub(crate) fn shell_parts(
     let corners = |e: usize| elements[e].map(|i| points[i as usize]);
     let centroid: Vec<Vector> =
         (0..elements.len()).map(|e| corners(e).iter().sum::<Vector>() / 6.0).collect();
-    // Bounding boxes, to skip an element whose box is farther than the
-    // depth from a probe before measuring its eight triangles.
-    let boxes: Vec<(Vector, Vector)> = (0..elements.len())
-        .map(|e| {
-            let c = corners(e);
-            (c.iter().fold(c[0], |a, &p| a.min(p)), c.iter().fold(c[0], |a, &p| a.max(p)))
-        })
-        .collect();
+    let boxes = element_boxes(points, elements);
     let deep = params.concavity_depth * size;
     let max_parts = params.max_convex_parts.max(1) as usize;
     let mut seen = vec![u32::MAX; points.len()];
@@ -77,20 +72,10 @@ pub(crate) fn shell_parts(
             return None;
         }
         let splittable = group.len() > 1 && parts.len() + queue.len() + 2 <= max_parts;
-        let far = |p: Vector| {
-            group.iter().all(|&e| {
-                let e = e as usize;
-                let (lo, hi) = boxes[e];
-                if (p - p.clamp(lo, hi)).length() > deep {
-                    return true;
-                }
-                let c = corners(e);
-                PRISM
-                    .iter()
-                    .all(|t| Triangle::new(c[t[0]], c[t[1]], c[t[2]]).distance_to_local_point(p, true) > deep)
-            })
-        };
-        if splittable && shapes::stands_off(&hull, deep, far) {
+        let far = |p: Vector| far_from(points, elements, &boxes, &group, p, deep);
+        if splittable
+            && (shapes::stands_off(&hull, deep, far) || bridges(points, elements, &group, &hull, far, deep))
+        {
             let (first, second) = best_cut(group, &centroid, &boxes);
             queue.push_back(first);
             queue.push_back(second);
@@ -100,6 +85,75 @@ pub(crate) fn shell_parts(
     }
     let n = parts.len();
     Some((SharedShape::compound(parts), n))
+}
+
+/// Per element (a prism over `points`), its bounding box, m: to skip an
+/// element whose box is farther than the depth from a probe before
+/// measuring its eight triangles.
+fn element_boxes(points: &[Vector], elements: &[[u32; 6]]) -> Vec<(Vector, Vector)> {
+    elements
+        .iter()
+        .map(|e| {
+            let c = e.map(|i| points[i as usize]);
+            (c.iter().fold(c[0], |a, &p| a.min(p)), c.iter().fold(c[0], |a, &p| a.max(p)))
+        })
+        .collect()
+}
+
+/// Whether `p` is farther than `deep` (m) from every element of `group`.
+fn far_from(
+    points: &[Vector],
+    elements: &[[u32; 6]],
+    boxes: &[(Vector, Vector)],
+    group: &[u32],
+    p: Vector,
+    deep: f64,
+) -> bool {
+    group.iter().all(|&e| {
+        let e = e as usize;
+        let (lo, hi) = boxes[e];
+        if (p - p.clamp(lo, hi)).length() > deep {
+            return true;
+        }
+        let c = elements[e].map(|i| points[i as usize]);
+        PRISM.iter().all(|t| Triangle::new(c[t[0]], c[t[1]], c[t[2]]).distance_to_local_point(p, true) > deep)
+    })
+}
+
+/// Whether `hull` (of the elements `group`) bridges a hole or a notch of
+/// the group deeper than `deep` (m), probed beside the boundary edges of
+/// the group's outer triangles: a quarter more than the depth out from each
+/// edge's middle, in its triangle's plane, half way to the inner surface;
+/// one inside the hull that is `far` (farther than the depth from the
+/// group) lies in what the hull bridges. The probes at the hull's faces
+/// ([`shapes::stands_off`]) miss a hole in a wide flat piece: a tile with
+/// its middle knocked out.
+fn bridges(
+    points: &[Vector],
+    elements: &[[u32; 6]],
+    group: &[u32],
+    hull: &SharedShape,
+    far: impl Fn(Vector) -> bool,
+    deep: f64,
+) -> bool {
+    // Directed outer edge -> (the triangle's third corner, the edge's inner
+    // partners).
+    let mut edges = std::collections::HashMap::new();
+    for &e in group {
+        let c = elements[e as usize];
+        for k in 0..3 {
+            edges.insert((c[k], c[(k + 1) % 3]), (c[(k + 2) % 3], c[k + 3], c[(k + 1) % 3 + 3]));
+        }
+    }
+    // Whether any probe is out there does not depend on the map's order.
+    edges.iter().filter(|(&(u, v), _)| !edges.contains_key(&(v, u))).any(|(&(u, v), &(w, iu, iv))| {
+        let [u, v, w, iu, iv] = [u, v, w, iu, iv].map(|i| points[i as usize]);
+        let d = v - u;
+        let across = (w - u) - d * (d.dot(w - u) / d.length_squared());
+        let Some(out) = (-across).try_normalize() else { return false };
+        let p = (u + v + iu + iv) * 0.25 + out * (1.25 * deep);
+        hull.contains_local_point(p) && far(p)
+    })
 }
 
 /// The cut of `group` (two or more elements) into two: across one of the
@@ -223,6 +277,12 @@ mod tests {
     /// A flat square frame: the cells of a `k` x `k` grid of unit squares
     /// without the middle `hole` x `hole`, 0.1 thick.
     fn frame(k: usize, hole: usize) -> (Vec<Vector>, Vec<[u32; 6]>) {
+        let lo = (k - hole) / 2;
+        plate_with_hole(k, hole, (lo, lo))
+    }
+
+    /// The same with the hole's first cell at `at`.
+    fn plate_with_hole(k: usize, hole: usize, at: (usize, usize)) -> (Vec<Vector>, Vec<[u32; 6]>) {
         let id = |i: usize, j: usize| (j * (k + 1) + i) as u32;
         let mut outer = vec![];
         for j in 0..=k {
@@ -233,11 +293,10 @@ mod tests {
         let n = outer.len() as u32;
         let mut points = outer.clone();
         points.extend(outer.iter().map(|p| *p - Vector::new(0.0, 0.0, 0.1)));
-        let lo = (k - hole) / 2;
         let mut elements = vec![];
         for j in 0..k {
             for i in 0..k {
-                if (lo..lo + hole).contains(&i) && (lo..lo + hole).contains(&j) {
+                if (at.0..at.0 + hole).contains(&i) && (at.1..at.1 + hole).contains(&j) {
                     continue;
                 }
                 let (a, b, c, d) = (id(i, j), id(i + 1, j), id(i + 1, j + 1), id(i, j + 1));
@@ -259,6 +318,26 @@ mod tests {
             assert!(parts.iter().all(|(_, s)| !s.contains_local_point(p)), "{p:?} in one of {n} parts");
         }
         assert!(n <= 8, "four sides, each perhaps cut once: {n}");
+    }
+
+    /// A small hole in a wide plate (3 x 3 of 30 x 30 cells, off its
+    /// centre: its middle is 1.5 from the rim, beyond 3% of 30) is not
+    /// bridged: the probes at the hull's faces (its top and bottom, at their
+    /// centre and halfway to their corners, and the thin sides) missed it;
+    /// the centre of its boundary loop does not.
+    #[test]
+    fn no_part_covers_a_small_hole_in_a_wide_plate() {
+        let (points, elements) = plate_with_hole(30, 3, (5, 20));
+        let (shape, n) = shell_parts(&points, &elements, 30.0, &RigidParams::default()).unwrap();
+        let parts = shape.as_compound().unwrap().shapes();
+        let p = Vector::new(6.5, 21.5, -0.05);
+        assert!(
+            parts.iter().all(|(_, s)| !s.contains_local_point(p)),
+            "the hole's centre is in one of {n} parts"
+        );
+        // A hole within the depth (1 cell, 0.5 from the rim) may be bridged.
+        let (points, elements) = frame(31, 1);
+        assert_eq!(shell_parts(&points, &elements, 31.0, &RigidParams::default()).unwrap().1, 1);
     }
 
     #[test]
