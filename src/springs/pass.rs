@@ -195,12 +195,85 @@ impl ForcePass {
             // a join from outside wakes the pool's threads each time.
             return rayon::scope(|_| self.run(on, force, over, half, parallel));
         }
+        assert!(force.len() >= on.m.points);
+        let Some(best) = self.evaluate_all(on, over, half, parallel) else {
+            return self.scatter(on, force, over, self.inc.half);
+        };
+        let (inc, per, n) = (&self.inc, &self.per, on.m.points);
+        let (fa, fb) = force[..n].split_at_mut(n / 2);
+        let sum = |f: &mut [V3], p0: usize| gather(inc, per, p0, f.len(), |i, s| f[i] = s);
+        if parallel {
+            rayon::join(|| sum(fa, 0), || sum(fb, n / 2));
+        } else {
+            sum(fa, 0);
+            sum(fb, n / 2);
+        }
+        best
+    }
+
+    /// [`ForcePass::run`] and a step of symplectic Euler in one pass over
+    /// the points: each point's force, its springs' sum plus `external`
+    /// (N), is integrated over `h` s at once, v += f h / m, x += v h, with
+    /// the same operations in the same order as [`ForcePass::run`] into a
+    /// force buffer and the integration after it, so the same bits, without
+    /// writing the forces and reading them back. `None` (nothing done) where
+    /// a spring has zero length: the caller takes the other path.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn run_and_integrate(
+        &mut self,
+        m: &SpringModel,
+        state: (&mut [P3], &mut [V3]),
+        watch: Option<StrainWatch>,
+        over: &mut Vec<(u32, f64)>,
+        half: usize,
+        parallel: bool,
+        external: &[V3],
+        h: f64,
+    ) -> Option<f64> {
+        if parallel && rayon::current_thread_index().is_none() {
+            return rayon::scope(|_| {
+                self.run_and_integrate(m, state, watch, over, half, parallel, external, h)
+            });
+        }
+        let (x, v) = state;
+        let n = m.points;
+        assert!(external.len() >= n && m.inv_mass.len() >= n);
+        let best = self.evaluate_all(Springs { m, x, v, watch }, over, half, parallel)?;
+        let (inc, per) = (&self.inc, &self.per);
+        let (xa, xb) = x[..n].split_at_mut(n / 2);
+        let (va, vb) = v[..n].split_at_mut(n / 2);
+        let step = |x: &mut [P3], v: &mut [V3], p0: usize| {
+            gather(inc, per, p0, x.len(), |i, s| {
+                let f = s + external[p0 + i];
+                v[i] += f * (h * m.inv_mass[p0 + i]);
+                x[i] += v[i] * h;
+            })
+        };
+        if parallel {
+            rayon::join(|| step(xa, va, 0), || step(xb, vb, n / 2));
+        } else {
+            step(xa, va, 0);
+            step(xb, vb, n / 2);
+        }
+        Some(best)
+    }
+
+    /// The evaluation of every spring into `per` (two halves, on two
+    /// threads if `parallel`), with the strain watch into `over`; the
+    /// largest strain, or `None` if a spring has zero length.
+    fn evaluate_all(
+        &mut self,
+        on: Springs,
+        over: &mut Vec<(u32, f64)>,
+        half: usize,
+        parallel: bool,
+    ) -> Option<f64> {
         let Springs { m, x, v, .. } = on;
         let ns = m.a.len();
         if self.inc.springs != ns || self.inc.points != m.points || self.inc.half != half.min(ns) {
             self.inc.build(m, half);
         }
-        assert!(x.len() >= m.points && v.len() >= m.points && force.len() >= m.points);
+        assert!(x.len() >= m.points && v.len() >= m.points);
         self.per.resize(ns, [0.0; 4]);
         let h = self.inc.half;
         let (pa, pb) = self.per.split_at_mut(h);
@@ -211,21 +284,10 @@ impl ForcePass {
         let mut second = || evaluate(on, h, pb, over_b);
         let ((ea, ia), (eb, ib)) = if parallel { rayon::join(first, second) } else { (first(), second()) };
         if ia || ib {
-            return self.scatter(on, force, over, h);
+            return None;
         }
         over.extend_from_slice(over_b);
-        let inc = &self.inc;
-        let per = &self.per;
-        let n = m.points;
-        let (fa, fb) = force[..n].split_at_mut(n / 2);
-        let sum = |f: &mut [V3], p0: usize| gather(inc, per, f, p0);
-        if parallel {
-            rayon::join(|| sum(fa, 0), || sum(fb, n / 2));
-        } else {
-            sum(fa, 0);
-            sum(fb, n / 2);
-        }
-        ea.max(eb)
+        Some(ea.max(eb))
     }
 
     /// What [`ForcePass::run`] computes, by [`scatter_pass`]: springs
@@ -283,14 +345,27 @@ fn evaluate_scalar(
     (best, false)
 }
 
-/// `force[i]` for points `p0 + i`: the sum of their springs' forces, first
-/// half and second half apart, then added.
-fn gather(inc: &Incidence, per: &[[f64; 4]], force: &mut [V3], p0: usize) {
+/// For points `p0 + i`, `i < count`: `finish(i, sum)` with the sum of their
+/// springs' forces (N), first half and second half apart, then added.
+#[inline(always)]
+fn gather(inc: &Incidence, per: &[[f64; 4]], p0: usize, count: usize, finish: impl FnMut(usize, V3)) {
     #[cfg(target_arch = "x86_64")]
     if std::is_x86_feature_detected!("avx2") {
         // SAFETY: the CPU has AVX2.
-        return unsafe { avx2::gather(inc, per, force, p0) };
+        return unsafe { avx2::gather(inc, per, p0, count, finish) };
     }
+    gather_scalar(inc, per, p0, count, finish)
+}
+
+/// [`gather`] one coordinate at a time.
+#[inline(always)]
+fn gather_scalar(
+    inc: &Incidence,
+    per: &[[f64; 4]],
+    p0: usize,
+    count: usize,
+    mut finish: impl FnMut(usize, V3),
+) {
     let sum = |r: std::ops::Range<u32>| {
         let mut acc = V3::zeros();
         for &e in &inc.entry[r.start as usize..r.end as usize] {
@@ -306,10 +381,10 @@ fn gather(inc: &Incidence, per: &[[f64; 4]], force: &mut [V3], p0: usize) {
         acc
     };
     let two = inc.half < inc.springs;
-    for (i, out) in force.iter_mut().enumerate() {
+    for i in 0..count {
         let p = p0 + i;
         let a = sum(inc.start[p]..inc.mid[p]);
-        *out = if two { a + sum(inc.mid[p]..inc.start[p + 1]) } else { a };
+        finish(i, if two { a + sum(inc.mid[p]..inc.start[p + 1]) } else { a });
     }
 }
 
@@ -425,7 +500,13 @@ mod avx2 {
     /// # Safety
     /// The CPU must have AVX2.
     #[target_feature(enable = "avx2")]
-    pub(super) unsafe fn gather(inc: &Incidence, per: &[[f64; 4]], force: &mut [V3], p0: usize) {
+    pub(super) unsafe fn gather(
+        inc: &Incidence,
+        per: &[[f64; 4]],
+        p0: usize,
+        count: usize,
+        mut finish: impl FnMut(usize, V3),
+    ) {
         // The sign bit to flip for a second end: a - f == a + (-f).
         let flip = [_mm256_setzero_pd(), _mm256_set1_pd(-0.0)];
         let add = |acc: __m256d, e: u32| {
@@ -440,7 +521,7 @@ mod avx2 {
             acc
         };
         let two = inc.half < inc.springs;
-        for (i, out) in force.iter_mut().enumerate() {
+        for i in 0..count {
             let p = p0 + i;
             let mut acc = sum(inc.start[p]..inc.mid[p]);
             if two {
@@ -448,7 +529,7 @@ mod avx2 {
             }
             let mut o = [0.0; 4];
             _mm256_storeu_pd(o.as_mut_ptr(), acc);
-            *out = V3::new(o[0], o[1], o[2]);
+            finish(i, V3::new(o[0], o[1], o[2]));
         }
     }
 }
@@ -550,6 +631,58 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// The fused pass gives the bits of the pass into a force buffer and
+    /// the integration after it, on one thread and two; and does nothing
+    /// with a spring of zero length.
+    #[test]
+    fn summing_and_integrating_at_once_gives_the_same_bits() {
+        let watch = Some(StrainWatch { tension: 0.05, compression: 0.08 });
+        let (m, x0, v0) = net(11, 300, 2001, false);
+        let external: Vec<V3> = (0..300).map(|i| V3::new(0.1, -0.2, 0.3) * (i as f64)).collect();
+        let h = 1e-4;
+        for half in [usize::MAX, 1000] {
+            for parallel in [false, true] {
+                let (mut x1, mut v1, mut f, mut o1) =
+                    (x0.clone(), v0.clone(), vec![V3::zeros(); 300], vec![]);
+                let b1 = ForcePass::default().run(
+                    Springs { m: &m, x: &x0, v: &v0, watch },
+                    &mut f,
+                    &mut o1,
+                    half,
+                    parallel,
+                );
+                for i in 0..300 {
+                    let fi = f[i] + external[i];
+                    v1[i] += fi * (h * m.inv_mass[i]);
+                    x1[i] += v1[i] * h;
+                }
+                let (mut x2, mut v2, mut o2) = (x0.clone(), v0.clone(), vec![]);
+                let b2 = ForcePass::default()
+                    .run_and_integrate(&m, (&mut x2, &mut v2), watch, &mut o2, half, parallel, &external, h)
+                    .unwrap();
+                let pos = |x: &[P3]| {
+                    x.iter().flat_map(|p| p.coords.iter().map(|c| c.to_bits())).collect::<Vec<_>>()
+                };
+                assert_eq!(pos(&x1), pos(&x2), "positions, half {half}, parallel {parallel}");
+                assert_eq!(bits(&v1), bits(&v2), "velocities, half {half}, parallel {parallel}");
+                assert_eq!((o1, b1.to_bits()), (o2, b2.to_bits()));
+            }
+        }
+        let (m, x, mut v) = net(12, 100, 900, true);
+        let mut y = x.clone();
+        let none = ForcePass::default().run_and_integrate(
+            &m,
+            (&mut y, &mut v),
+            None,
+            &mut vec![],
+            450,
+            false,
+            &vec![V3::zeros(); 100],
+            h,
+        );
+        assert!(none.is_none() && y == x, "a zero-length spring: nothing done");
     }
 
     #[test]

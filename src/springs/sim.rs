@@ -233,6 +233,49 @@ impl ImpulseCache {
     }
 }
 
+/// The springs in two fixed halves, each summed from zero, then added (on
+/// two threads for large models, if the pool has two): the same bits
+/// whatever the thread count. On one thread, one after the other: a join
+/// from outside a pool hands the work to the pool's thread and back, at a
+/// cost of a few microseconds a step. The first spring of the second half
+/// (usize::MAX: one sum), and whether to run them on two threads.
+fn halves(m: &SpringModel) -> (usize, bool) {
+    let ns = m.a.len();
+    let half = if ns >= PARALLEL_SPRINGS { ns / 2 } else { usize::MAX };
+    (half, half != usize::MAX && rayon::current_num_threads() > 1)
+}
+
+/// `external` (N) at positions `x` (m) and velocities `v` (m/s): gravity,
+/// the point forces, the impulses' share of the substep `(t, h)` (s) and the
+/// penalty ground, in that order.
+fn external_forces(
+    m: &SpringModel,
+    x: &[P3],
+    v: &[V3],
+    loads: &Loads,
+    weights: &[Option<ImpulseCache>],
+    (t, h): (f64, f64),
+    external: &mut [V3],
+) {
+    for i in 0..m.points {
+        external[i] = loads.gravity * m.mass[i];
+    }
+    for &(i, f) in &loads.forces {
+        if i < m.points {
+            external[i] += f;
+        }
+    }
+    add_impulses(weights, loads, t, h, external);
+    if let Some(Ground::Penalty { height, stiffness, damping }) = loads.ground {
+        for i in 0..m.points {
+            let pen = height - x[i].z;
+            if pen > 0.0 {
+                external[i].z += stiffness * pen - damping * v[i].z.min(0.0);
+            }
+        }
+    }
+}
+
 /// Adds the impulses' forces over the substep [t, t + h) to `external`
 /// (an impulse J over h is a force J / h).
 fn add_impulses(cache: &[Option<ImpulseCache>], loads: &Loads, t: f64, h: f64, external: &mut [V3]) {
@@ -355,7 +398,8 @@ pub struct StrainWatch {
 /// Seconds per phase, accumulated.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
 pub struct PhaseTimes {
-    /// Forces.
+    /// Forces (with the symplectic integration where the two run as one
+    /// pass: no active region, no area or volume terms).
     pub forces_s: f64,
     /// Linear solve (implicit).
     pub solve_s: f64,
@@ -674,10 +718,14 @@ impl Simulator {
             match self.integrator {
                 Integrator::SymplecticEuler => {
                     let t0 = Instant::now();
-                    self.forces(loads, h);
+                    let fused = self.forces_and_integrate(loads, h);
+                    if !fused {
+                        self.forces(loads, h);
+                    }
                     let t1 = Instant::now();
                     self.times.forces_s += (t1 - t0).as_secs_f64();
                     match &mut self.region {
+                        _ if fused => {}
                         Some(r) if !r.dissolved => {
                             let m = &self.model;
                             let st = &mut self.state;
@@ -815,33 +863,8 @@ impl Simulator {
     /// With an active region, only for the active points (and only the
     /// springs touching them are evaluated).
     fn forces(&mut self, loads: &Loads, h: f64) {
+        self.impulse_patches(loads, h);
         let t = self.state.time;
-        // Impulses: the surface points near each are found once, when it
-        // starts (seeding the region there); the weights are recomputed
-        // over those only.
-        self.impulse_weights.resize(loads.impulses.len(), None);
-        for (k, imp) in loads.impulses.iter().enumerate() {
-            if impulse_fraction(imp, t, h) == 0.0 {
-                continue;
-            }
-            let start = !matches!(&self.impulse_weights[k], Some(c) if c.imp == *imp);
-            if start {
-                self.impulse_weights[k] = Some(ImpulseCache::new(&self.model, &self.state.x, imp));
-            }
-            let Some(c) = self.impulse_weights[k].as_mut() else { continue };
-            c.update(&self.model, &self.state.x);
-            if let Some(r) = self.region.as_mut().filter(|r| !r.dissolved) {
-                if start {
-                    r.seed(P3::from(imp.point), t, &self.state.x, c.weights.iter().map(|p| p.0));
-                } else {
-                    // Points the patch reaches now are active.
-                    for &(i, _) in &c.weights {
-                        r.activate(i);
-                    }
-                    r.commit();
-                }
-            }
-        }
         let Simulator {
             model: m,
             state,
@@ -925,20 +948,11 @@ impl Simulator {
             }
             return;
         }
-        for i in 0..m.points {
-            external[i] = loads.gravity * m.mass[i];
-        }
+        // Nothing the loads add depends on the springs: all of it first.
+        external_forces(m, x, v, loads, &self.impulse_weights, (t, h), external);
         *spring_evaluations += m.a.len() as u64;
-        // The springs in two fixed halves, each summed from zero, then
-        // added (on two threads for large models): the same bits whatever
-        // the thread count.
         let watch = *strain_watch;
-        let ns = m.a.len();
-        let half = if ns >= PARALLEL_SPRINGS { ns / 2 } else { usize::MAX };
-        // On one thread, one after the other: a join from outside a pool
-        // hands the work to the pool's thread and back, at a cost of a few
-        // microseconds a step.
-        let parallel = half != usize::MAX && rayon::current_num_threads() > 1;
+        let (half, parallel) = halves(m);
         let on = Springs { m, x, v, watch };
         let best = pass.run(on, force, over, half, parallel);
         if watch.is_some() {
@@ -947,22 +961,65 @@ impl Simulator {
         if !m.terms.is_empty() {
             m.terms.add_forces(x, v, force);
         }
-        for &(i, f) in &loads.forces {
-            if i < m.points {
-                external[i] += f;
-            }
-        }
-        add_impulses(&self.impulse_weights, loads, t, h, external);
-        if let Some(Ground::Penalty { height, stiffness, damping }) = loads.ground {
-            for i in 0..m.points {
-                let pen = height - x[i].z;
-                if pen > 0.0 {
-                    external[i].z += stiffness * pen - damping * v[i].z.min(0.0);
-                }
-            }
-        }
         for i in 0..m.points {
             force[i] += external[i];
+        }
+    }
+
+    /// One substep of `h` s of symplectic Euler with the forces of
+    /// [`Simulator::forces`] summed and integrated point by point, in one
+    /// pass ([`ForcePass::run_and_integrate`]: the same bits as
+    /// [`Simulator::forces`] and the integration after it), where nothing
+    /// needs the forces whole: no active region, no area or volume terms.
+    /// False (nothing done) otherwise, or with a spring of zero length.
+    fn forces_and_integrate(&mut self, loads: &Loads, h: f64) -> bool {
+        if self.region.as_ref().is_some_and(|r| !r.dissolved) || !self.model.terms.is_empty() {
+            return false;
+        }
+        self.impulse_patches(loads, h);
+        let t = self.state.time;
+        let Simulator { model: m, state, external, over, strain_watch, watched_max_strain, pass, .. } = self;
+        external_forces(m, &state.x, &state.v, loads, &self.impulse_weights, (t, h), external);
+        let watch = *strain_watch;
+        let (half, parallel) = halves(m);
+        let fused = (&mut state.x[..], &mut state.v[..]);
+        let Some(best) = pass.run_and_integrate(m, fused, watch, over, half, parallel, external, h) else {
+            return false;
+        };
+        self.spring_evaluations += m.a.len() as u64;
+        if watch.is_some() {
+            *watched_max_strain = best;
+        }
+        true
+    }
+
+    /// Impulses: the surface points near each are found once, when it
+    /// starts (seeding the region there); the weights are recomputed over
+    /// those only.
+    fn impulse_patches(&mut self, loads: &Loads, h: f64) {
+        let t = self.state.time;
+        self.impulse_weights.resize(loads.impulses.len(), None);
+        for (k, imp) in loads.impulses.iter().enumerate() {
+            if impulse_fraction(imp, t, h) == 0.0 {
+                continue;
+            }
+            let start = !matches!(&self.impulse_weights[k], Some(c) if c.imp == *imp);
+            if start {
+                self.impulse_weights[k] = Some(ImpulseCache::new(&self.model, &self.state.x, imp));
+            }
+            let Some(c) = self.impulse_weights[k].as_mut() else { continue };
+            c.update(&self.model, &self.state.x);
+            if let Some(r) = self.region.as_mut().filter(|r| !r.dissolved) {
+                if start {
+                    r.seed(P3::from(imp.point), t, &self.state.x, c.weights.iter().map(|p| p.0));
+                } else {
+                    // Points the patch reaches now are active.
+                    for &(i, _) in &c.weights {
+                        r.activate(i);
+                    }
+                    r.commit();
+                }
+            }
         }
     }
 
