@@ -467,7 +467,26 @@ impl Limits {
         self.b.truncate(m.a.len());
         self.k.truncate(m.a.len());
         self.c.truncate(m.a.len());
+        // Blocks of springs that are all unchanged are passed over by a
+        // comparison of whole slices (a fracture pass touches a few).
+        const BLOCK: usize = 64;
+        let kept = old.min(m.a.len());
+        let mut skip_to = 0;
         for s in 0..m.a.len() {
+            if s < skip_to {
+                continue;
+            }
+            if s % BLOCK == 0 && s + BLOCK <= kept {
+                let r = s..s + BLOCK;
+                if m.a[r.clone()] == self.a[r.clone()]
+                    && m.b[r.clone()] == self.b[r.clone()]
+                    && bits_equal(&m.k[r.clone()], &self.k[r.clone()])
+                    && bits_equal(&m.c[r.clone()], &self.c[r])
+                {
+                    skip_to = s + BLOCK;
+                    continue;
+                }
+            }
             let (a, b, k, c) = (m.a[s], m.b[s], m.k[s], m.c[s]);
             if s >= old {
                 self.a.push(a);
@@ -488,6 +507,11 @@ impl Limits {
             flags[b as usize] = true;
         }
     }
+}
+
+/// Whether two slices hold the same bits (NaN equal to itself).
+fn bits_equal(x: &[f64], y: &[f64]) -> bool {
+    x.len() == y.len() && x.iter().zip(y).all(|(p, q)| p.to_bits() == q.to_bits())
 }
 
 /// A running simulation.
