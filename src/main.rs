@@ -1018,11 +1018,11 @@ fn run(cli: Cli) -> Result<(), Error> {
             let cfg = g.config()?;
             let opts = app::bench::SpringsBenchOptions { steps, implicit_steps, runs, threads };
             let rows = app::bench::springs(&cfg, &opts)?;
-            emitln!("| model | layers | points | springs | integrator | dt s | steps/s | ns/spring/step | CG iterations |");
-            emitln!("|---|---|---|---|---|---|---|---|---|");
+            emitln!("| model | layers | points | springs | integrator | dt s | steps/s | best run, steps/s | ns/spring/step | CG iterations |");
+            emitln!("|---|---|---|---|---|---|---|---|---|---|");
             for r in rows {
                 emitln!(
-                    "| {} | {} | {} | {} | {} | {:.3e} | {:.0} | {:.2} | {:.1} |",
+                    "| {} | {} | {} | {} | {} | {:.3e} | {:.0} | {:.0} | {:.2} | {:.1} |",
                     r.model,
                     r.layers,
                     r.points,
@@ -1030,6 +1030,7 @@ fn run(cli: Cli) -> Result<(), Error> {
                     r.integrator,
                     r.dt,
                     r.steps_per_s,
+                    r.best_steps_per_s,
                     r.ns_per_spring,
                     r.cg_iterations
                 );

@@ -268,9 +268,13 @@ pub struct SpringsBench {
     pub integrator: String,
     /// Time step, s (symplectic: at 0.9 of its stability limit, one substep).
     pub dt: f64,
-    /// Steps per second of wall time.
+    /// Steps per second of wall time (the median run).
     pub steps_per_s: f64,
-    /// Nanoseconds per spring per step.
+    /// Steps per second of wall time in the fastest run: on a machine
+    /// whose speed drifts (a shared VM), the steadier figure for comparing
+    /// two builds.
+    pub best_steps_per_s: f64,
+    /// Nanoseconds per spring per step (the median run).
     pub ns_per_spring: f64,
     /// Mean CG iterations per step (implicit).
     pub cg_iterations: f64,
@@ -293,7 +297,7 @@ pub struct SpringsBenchOptions {
 /// after a small impulse, as the fracture pipeline runs it (the strain watch
 /// of the fracture stage on, no extra strain pass, a checkpoint every 32
 /// steps), in a pool of `opts.threads`, and reports the median throughput
-/// of `opts.runs` runs, each from the same start.
+/// of `opts.runs` runs, each from the same start, and the fastest run's.
 pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<SpringsBench>, Error> {
     use crate::pipeline::{Breakable, Resolution, Setup};
     use crate::springs::{Integrator, Layers, Loads};
@@ -343,6 +347,7 @@ pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<Spring
                 })?;
                 walls.push(secs);
             }
+            let fastest = walls.iter().copied().fold(f64::INFINITY, f64::min);
             let secs = median(&mut walls);
             out.push(SpringsBench {
                 model: "cow".into(),
@@ -355,6 +360,7 @@ pub fn springs(config: &Config, opts: &SpringsBenchOptions) -> Result<Vec<Spring
                 },
                 dt,
                 steps_per_s: steps as f64 / secs,
+                best_steps_per_s: steps as f64 / fastest,
                 ns_per_spring: secs / steps as f64 / model.a.len() as f64 * 1e9,
                 cg_iterations: cg as f64 / steps as f64,
             });
